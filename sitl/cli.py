@@ -1,0 +1,80 @@
+"""``sitl``: the simulator's command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+from usvlink.errors import UsvlinkError
+from usvlink.scenario import load_scenario
+
+log = logging.getLogger("sitl")
+
+
+@contextmanager
+def progress_bar(enabled: bool, label: str) -> Iterator[object]:
+    """A rich progress bar over simulated time on a terminal; nothing otherwise."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
+        TimeElapsedColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(label, total=1.0)
+
+        def update(t_s: float, total_s: float) -> None:
+            bar.update(task, completed=t_s, total=total_s)
+
+        yield update
+
+
+def _offline(args: argparse.Namespace) -> int:
+    from sitl.offline import run_offline
+
+    scenario = load_scenario(args.config)
+    out = Path(args.out)
+    show = sys.stderr.isatty() and not args.quiet
+    with progress_bar(show, scenario.name) as update:
+        summary = run_offline(scenario, out, update)  # type: ignore[arg-type]
+    print(json.dumps({k: summary[k] for k in ("scenario", "constraints_held", "pairs")}, indent=2))
+    print(f"run directory: {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sitl", description="usvlink fleet simulator")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = parser.add_subparsers(dest="command", required=True)
+    off = sub.add_parser("offline", help="closed loop in one process, no networking")
+    off.add_argument("config", help="scenario TOML file")
+    off.add_argument("--out", required=True, help="run directory to write")
+    off.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    off.set_defaults(func=_offline)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args))
+    except UsvlinkError as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sitl: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""Pure vessel physics: derivatives, disturbances, leader schedules and the integrator."""

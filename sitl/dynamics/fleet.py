@@ -1,0 +1,81 @@
+"""The fleet's derivative: every vessel's eqs. (1)-(2) (or its schedule), stacked."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from sitl.dynamics.disturbance import walk_value
+from sitl.dynamics.integrator import rk4_step
+from sitl.dynamics.leader import scheduled_velocity
+from sitl.dynamics.vessel import KIND_SCHEDULE, FleetModel, body_acceleration, fleet_rates
+from usvlink._jit import jitable
+
+
+@jitable
+def disturbance(model: FleetModel, i: int, dof: int, t_s: float) -> float:
+    """d_i,dof(t)."""
+    return (
+        model.disturbance_constant[i, dof]
+        + model.disturbance_amplitude[i, dof]
+        * math.sin(model.disturbance_omega_radps[i, dof] * t_s + model.disturbance_phase_rad[i, dof])
+        + walk_value(model.walk, model.walk_dt_s, i, dof, t_s)
+    )
+
+
+@jitable
+def fleet_derivative(
+    t_s: float, x: npt.NDArray[np.float64], model: FleetModel
+) -> npt.NDArray[np.float64]:
+    """x' for the (n, 6) fleet state at time t with the model's held commands."""
+    n = x.shape[0]
+    xdot = np.empty_like(x)
+    for i in range(n):
+        psi = x[i, 2]
+        if model.kinds[i] == KIND_SCHEDULE:
+            u, v, r = scheduled_velocity(model.schedule, t_s)
+            du = 0.0
+            dv = 0.0
+            dr = 0.0
+        else:
+            u = x[i, 3]
+            v = x[i, 4]
+            r = x[i, 5]
+            du, dv, dr = body_acceleration(
+                model.hulls[i], model.masses[i], u, v, r, model.commands[i, 0], model.commands[i, 1]
+            )
+            du += disturbance(model, i, 0, t_s)
+            dv += disturbance(model, i, 1, t_s)
+            dr += disturbance(model, i, 2, t_s)
+        dx, dy, dpsi = fleet_rates(psi, u, v, r)
+        xdot[i, 0] = dx
+        xdot[i, 1] = dy
+        xdot[i, 2] = dpsi
+        xdot[i, 3] = du
+        xdot[i, 4] = dv
+        xdot[i, 5] = dr
+    return xdot
+
+
+@jitable
+def sync_scheduled_velocities(t_s: float, x: npt.NDArray[np.float64], model: FleetModel) -> None:
+    """Write the schedule's (u, v, r) into the state rows of kinematic vessels."""
+    for i in range(x.shape[0]):
+        if model.kinds[i] == KIND_SCHEDULE:
+            u, v, r = scheduled_velocity(model.schedule, t_s)
+            x[i, 3] = u
+            x[i, 4] = v
+            x[i, 5] = r
+
+
+@jitable
+def advance(
+    t_s: float, x: npt.NDArray[np.float64], dt_s: float, steps: int, model: FleetModel
+) -> npt.NDArray[np.float64]:
+    """``steps`` RK4 steps of dt_s from t_s with the model's commands held."""
+    for k in range(steps):
+        x = rk4_step(fleet_derivative, t_s + k * dt_s, x, dt_s, model)
+        sync_scheduled_velocities(t_s + (k + 1) * dt_s, x, model)
+    return x

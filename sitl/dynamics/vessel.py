@@ -1,0 +1,112 @@
+"""3-DOF underactuated surface vessel: the paper's truth model, eqs. (1)-(2).
+
+    q' = R(psi) nu                                   (1)
+    nu' = h(u, v, r) + d + [tau_u/m11, -m23 tau_r/Delta, m22 tau_r/Delta]   (2)
+
+with h the Coriolis and damping terms written out in the paper (the X, Y, N derivatives of
+``usvlink.hull``). Only surge force and yaw moment are actuated. State rows are
+(x_m, y_m, psi_rad, u_mps, v_mps, r_radps) in the NED fleet frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from usvlink._jit import jitable
+from usvlink.hull import HullParams, MassTerms
+
+#: Kinds of vessel in a fleet model.
+KIND_HULL = 0  # dynamics (2) driven by surge force and yaw moment
+KIND_SCHEDULE = 1  # kinematic: body velocities prescribed by a schedule (the global leader)
+
+STATE_SIZE = 6
+
+
+@jitable
+def damping_terms(
+    hull: HullParams, u: float, v: float, r: float
+) -> tuple[float, float, float, float, float]:
+    """kappa_11, kappa_22, kappa_23, kappa_32, kappa_33 of eq. (2) at (u, v, r)."""
+    au = abs(u)
+    av = abs(v)
+    ar = abs(r)
+    k11 = -(hull.X_u + hull.X_absu_u * au)
+    k22 = -(hull.Y_v + hull.Y_absv_v * av + hull.Y_absr_v * ar)
+    k23 = -(hull.Y_r + hull.Y_absv_r * av + hull.Y_absr_r * ar)
+    k32 = -(hull.N_v + hull.N_absv_v * av + hull.N_absr_v * ar)
+    k33 = -(hull.N_r + hull.N_absv_r * av + hull.N_absr_r * ar)
+    return k11, k22, k23, k32, k33
+
+
+@jitable
+def body_acceleration(
+    hull: HullParams,
+    m: MassTerms,
+    u: float,
+    v: float,
+    r: float,
+    surge_force_n: float,
+    yaw_moment_nm: float,
+) -> tuple[float, float, float]:
+    """(u', v', r') of eq. (2) without disturbance."""
+    k11, k22, k23, k32, k33 = damping_terms(hull, u, v, r)
+    h1 = (m.m22 * v * r + m.mt * r * r - k11 * u) / m.m11
+    h2 = (
+        (m.m22 * m.m23 - m.m11 * m.m23) * u * v
+        + (m.m23 * m.mt - m.m11 * m.m33) * u * r
+        + (k33 * r + k32 * v) * m.m23
+        - (k23 * r + k22 * v) * m.m33
+    ) / m.delta
+    h3 = (
+        (m.m11 * m.m22 - m.m22 * m.m22) * u * v
+        + (m.m11 * m.m32 - m.mt * m.m22) * u * r
+        - (k33 * r + k32 * v) * m.m22
+        + (k23 * r + k22 * v) * m.m32
+    ) / m.delta
+    return (
+        h1 + surge_force_n / m.m11,
+        h2 - m.m23 * yaw_moment_nm / m.delta,
+        h3 + m.m22 * yaw_moment_nm / m.delta,
+    )
+
+
+@jitable
+def fleet_rates(psi: float, u: float, v: float, r: float) -> tuple[float, float, float]:
+    """(x', y', psi') = R(psi) (u, v, r): eq. (1)."""
+    c = math.cos(psi)
+    s = math.sin(psi)
+    return c * u - s * v, s * u + c * v, r
+
+
+@jitable
+def saturate(value: float, limit: float) -> float:
+    """Clip to [-limit, limit]."""
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+class FleetModel(NamedTuple):
+    """Everything the fleet derivative needs besides time and state.
+
+    ``commands`` (n, 2) holds the applied (saturated) surge force and yaw moment, zero-order held
+    over a physics step; the caller writes it between steps.
+    """
+
+    kinds: npt.NDArray[np.int64]  # (n,) KIND_HULL or KIND_SCHEDULE
+    hulls: tuple[HullParams, ...]
+    masses: tuple[MassTerms, ...]
+    commands: npt.NDArray[np.float64]  # (n, 2): tau_u [N], tau_r [N m]
+    schedule: npt.NDArray[np.float64]  # (k, 6) leader schedule rows, see leader.py
+    disturbance_constant: npt.NDArray[np.float64]  # (n, 3) [m/s^2, m/s^2, rad/s^2]
+    disturbance_amplitude: npt.NDArray[np.float64]  # (n, 3)
+    disturbance_omega_radps: npt.NDArray[np.float64]  # (n, 3)
+    disturbance_phase_rad: npt.NDArray[np.float64]  # (n, 3)
+    walk: npt.NDArray[np.float64]  # (n, K, 3) seeded random walk samples
+    walk_dt_s: float

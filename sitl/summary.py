@@ -1,0 +1,136 @@
+"""The run summary (``summary.json``), computed from recorded truth over the whole run.
+
+Pure: takes arrays and the scenario, returns a JSON-ready dict. Distances are between the
+control points (x-bar, y-bar) of the paper's transformation, as the paper measures them.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from usvlink.hull import control_point_offset_m
+from usvlink.scenario import Scenario
+
+ERROR_NAMES = ("e1", "e2", "e3", "e4", "e5", "e6")
+
+
+def control_points(
+    scenario: Scenario, truth: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(m, n) arrays of x-bar and y-bar from (m, n, >=3) truth rows (x, y, psi, ...)."""
+    zeta = np.array([control_point_offset_m(v.hull) for v in scenario.vessels])
+    xb = truth[:, :, 0] + zeta * np.cos(truth[:, :, 2])
+    yb = truth[:, :, 1] + zeta * np.sin(truth[:, :, 2])
+    return xb, yb
+
+
+def obstacle_distances(
+    scenario: Scenario, xb: npt.NDArray[np.float64], yb: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """(m, n, n_obstacles) surface distances from each control point to each obstacle."""
+    out = np.empty((*xb.shape, len(scenario.obstacles)))
+    for k, ob in enumerate(scenario.obstacles):
+        out[:, :, k] = np.hypot(xb - ob.x_m, yb - ob.y_m) - ob.radius_m
+    return out
+
+
+def _wrap(a: npt.NDArray[np.float64] | float) -> Any:
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def summarise(
+    scenario: Scenario,
+    mode: str,
+    t_s: npt.NDArray[np.float64],
+    truth: npt.NDArray[np.float64],
+    outside_masks: dict[int, npt.NDArray[np.int64]],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Build ``summary.json``.
+
+    ``truth`` is (m, n, 6) in scenario vessel order; ``outside_masks`` maps a follower id to its
+    per-sample bit mask of errors outside their funnels (bit n-1 for e_n), as recorded by the
+    controller. Constraint checks use truth only.
+    """
+    xb, yb = control_points(scenario, truth)
+    obs = obstacle_distances(scenario, xb, yb)
+    pairs: dict[str, Any] = {}
+    obstacles: dict[str, Any] = {}
+    held = True
+    violations: list[str] = []
+    for vessel in scenario.followers:
+        f = vessel.follower
+        assert f is not None
+        i = scenario.index_of(vessel.id)
+        j = scenario.index_of(f.leader_id)
+        dist = np.hypot(xb[:, j] - xb[:, i], yb[:, j] - yb[:, i])
+        bearing = np.arctan2(yb[:, j] - yb[:, i], xb[:, j] - xb[:, i])
+        key = f"{vessel.id}-{f.leader_id}"
+        mask = outside_masks.get(vessel.id, np.zeros(len(t_s), dtype=np.int64)).astype(np.int64)
+        breaches = {name: int(np.count_nonzero((mask >> n) & 1)) for n, name in enumerate(ERROR_NAMES)}
+        below = dist <= f.min_separation_m
+        beyond = dist >= f.comm_range_m
+        pair = {
+            "min_distance_m": float(dist.min()),
+            "max_distance_m": float(dist.max()),
+            "t_min_distance_s": float(t_s[int(dist.argmin())]),
+            "R_m": f.min_separation_m,
+            "L": f.comm_range_m,
+            "desired_distance_m": f.desired_distance_m,
+            "desired_bearing_rad": f.desired_bearing_rad,
+            "final_distance_error_m": float(abs(dist[-1] - f.desired_distance_m)),
+            "final_angle_error_rad": float(abs(_wrap(bearing[-1] - f.desired_bearing_rad))),
+            "funnel_violations": int(np.count_nonzero(mask & 0b11)),
+            "funnel_breaches": breaches,
+            "samples_below_R_m": int(np.count_nonzero(below)),
+            "samples_beyond_L": int(np.count_nonzero(beyond)),
+        }
+        pairs[key] = pair
+        if below.any() or beyond.any():
+            held = False
+            violations.append(f"pair {key}: distance left ({f.min_separation_m}, {f.comm_range_m})")
+        if obs.shape[2]:
+            nearest = obs[:, i, :].min(axis=1)
+            k_min = int(nearest.argmin())
+            ob_index = int(obs[k_min, i, :].argmin())
+            hit = nearest <= f.min_separation_m
+            obstacles[str(vessel.id)] = {
+                "min_distance_m": float(nearest[k_min]),
+                "t_min_distance_s": float(t_s[k_min]),
+                "R_m": f.min_separation_m,
+                "obstacle_id": scenario.obstacles[ob_index].id,
+                "samples_below_R_m": int(np.count_nonzero(hit)),
+            }
+            if hit.any():
+                held = False
+                violations.append(f"vessel {vessel.id}: within R_m of an obstacle")
+    summary: dict[str, Any] = {
+        "scenario": scenario.name,
+        "mode": mode,
+        "duration_s": float(t_s[-1] - t_s[0]) if len(t_s) else 0.0,
+        "control_rate_hz": scenario.simulation.control_rate_hz,
+        "physics_rate_hz": scenario.simulation.physics_rate_hz,
+        "samples": len(t_s),
+        "pairs": pairs,
+        "obstacles": obstacles,
+        "constraints_held": held,
+        "violations": violations,
+    }
+    if extra:
+        summary.update(extra)
+    return _finite(summary)
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no inf or nan: write them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value

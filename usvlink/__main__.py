@@ -1,0 +1,3 @@
+from usvlink.cli import main
+
+raise SystemExit(main())

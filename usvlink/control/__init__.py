@@ -1,0 +1,1 @@
+"""The paper's formation controller: pure functions of plain values, no I/O, no clocks."""
