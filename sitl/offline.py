@@ -113,7 +113,7 @@ class OfflineRecord:
 
 
 @kernel
-def _closed_loop(  # noqa: PLR0913 - a kernel takes flat arguments
+def _closed_loop(
     x: npt.NDArray[np.float64],
     model: FleetModel,
     params: tuple[FollowerParams, ...],
@@ -157,9 +157,10 @@ def _closed_loop(  # noqa: PLR0913 - a kernel takes flat arguments
                 applied[row, i, 0] = model.commands[i, 0]
                 applied[row, i, 1] = model.commands[i, 1]
                 sat = 0.0
-                if abs(model.commands[i, 0]) >= limits[i, 0] or abs(model.commands[i, 1]) >= limits[
-                    i, 1
-                ]:
+                if (
+                    abs(model.commands[i, 0]) >= limits[i, 0]
+                    or abs(model.commands[i, 1]) >= limits[i, 1]
+                ):
                     sat = 1.0
                 saturated[row, i] = sat
         if k < k_last:

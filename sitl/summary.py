@@ -71,7 +71,9 @@ def summarise(
         bearing = np.arctan2(yb[:, j] - yb[:, i], xb[:, j] - xb[:, i])
         key = f"{vessel.id}-{f.leader_id}"
         mask = outside_masks.get(vessel.id, np.zeros(len(t_s), dtype=np.int64)).astype(np.int64)
-        breaches = {name: int(np.count_nonzero((mask >> n) & 1)) for n, name in enumerate(ERROR_NAMES)}
+        breaches = {
+            name: int(np.count_nonzero((mask >> n) & 1)) for n, name in enumerate(ERROR_NAMES)
+        }
         below = dist <= f.min_separation_m
         beyond = dist >= f.comm_range_m
         pair = {

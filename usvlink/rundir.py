@@ -1,11 +1,11 @@
 """The run directory: the contract between whatever runs a fleet and the tools that read it.
 
-    DIR/scenario.toml        the scenario file as run
-    DIR/scenario.json        the resolved scenario (every default filled in)
-    DIR/vessel-<id>.csv      time series of one vessel, one header row, SI units and radians
-    DIR/vessel-<id>.tlog     MAVLink log of one vessel (networked runs)
-    DIR/summary.json         constraint and accuracy figures computed from truth
-    DIR/figures/*.png        written by ``usvlink report``
+DIR/scenario.toml        the scenario file as run
+DIR/scenario.json        the resolved scenario (every default filled in)
+DIR/vessel-<id>.csv      time series of one vessel, one header row, SI units and radians
+DIR/vessel-<id>.tlog     MAVLink log of one vessel (networked runs)
+DIR/summary.json         constraint and accuracy figures computed from truth
+DIR/figures/*.png        written by ``usvlink report``
 """
 
 from __future__ import annotations

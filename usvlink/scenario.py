@@ -109,7 +109,9 @@ class _Table:
         if not isinstance(value, str):
             raise ScenarioError(self.key(name), f"expected a string, got {value!r}")
         if choices and value not in choices:
-            raise ScenarioError(self.key(name), f"must be one of {', '.join(choices)}; got {value!r}")
+            raise ScenarioError(
+                self.key(name), f"must be one of {', '.join(choices)}; got {value!r}"
+            )
         return value
 
     def boolean(self, name: str, default: bool) -> bool:
@@ -376,7 +378,9 @@ def _follower(t: _Table) -> FollowerConfig:
     comm = t.number("comm_range_m", positive=True)
     bearing = t.angle("desired_bearing")
     if not -math.pi / 2 < bearing < math.pi / 2:
-        raise ScenarioError(t.key("desired_bearing_rad"), "must lie in (-pi/2, pi/2) (Assumption 4)")
+        raise ScenarioError(
+            t.key("desired_bearing_rad"), "must lie in (-pi/2, pi/2) (Assumption 4)"
+        )
     if not min_sep < desired_distance < comm:
         raise ScenarioError(
             t.key("desired_distance_m"),
@@ -498,7 +502,9 @@ def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
     for k, v in enumerate(vessels):
         if v.follower is not None:
             if v.follower.leader_id not in ids:
-                raise ScenarioError(f"vessel[{k}].leader", f"no vessel with id {v.follower.leader_id}")
+                raise ScenarioError(
+                    f"vessel[{k}].leader", f"no vessel with id {v.follower.leader_id}"
+                )
             if v.follower.leader_id == v.id:
                 raise ScenarioError(f"vessel[{k}].leader", "a vessel cannot follow itself")
     _check_tree(vessels)

@@ -20,7 +20,9 @@ def disturbance(model: FleetModel, i: int, dof: int, t_s: float) -> float:
     return (
         model.disturbance_constant[i, dof]
         + model.disturbance_amplitude[i, dof]
-        * math.sin(model.disturbance_omega_radps[i, dof] * t_s + model.disturbance_phase_rad[i, dof])
+        * math.sin(
+            model.disturbance_omega_radps[i, dof] * t_s + model.disturbance_phase_rad[i, dof]
+        )
         + walk_value(model.walk, model.walk_dt_s, i, dof, t_s)
     )
 

@@ -20,9 +20,7 @@ SCHEDULE_COLUMNS = 6
 
 
 @jitable
-def scheduled_velocity(
-    schedule: npt.NDArray[np.float64], t_s: float
-) -> tuple[float, float, float]:
+def scheduled_velocity(schedule: npt.NDArray[np.float64], t_s: float) -> tuple[float, float, float]:
     """(u, v, r) of the schedule at time t (zero before the first row)."""
     row = -1
     for k in range(schedule.shape[0]):

@@ -159,7 +159,7 @@ def follower_step(
     """
     xb_i, yb_i = control_point(own.x_m, own.y_m, own.psi_rad, p.zeta_m)
     xb_j, yb_j = control_point(leader.x_m, leader.y_m, leader.psi_rad, p.leader_zeta_m)
-    l, th = range_bearing(xb_i, yb_i, xb_j, yb_j)
+    l, th = range_bearing(xb_i, yb_i, xb_j, yb_j)  # noqa: E741 - the paper's l_ij
     psi_j = leader.psi_rad
 
     # --- desired bearing to the leader: eqs. (6)-(8) ---
@@ -205,7 +205,9 @@ def follower_step(
     psi_a = approach_angle(l, th, theta_df, psi_j, p.desired_distance_m, p.gamma_a)
     if state.started:
         a_psi = 1.0 - math.exp(-dt / p.gamma_psi_s)
-        psi_af = wrap(state.approach_filtered_rad + a_psi * wrap(psi_a - state.approach_filtered_rad))
+        psi_af = wrap(
+            state.approach_filtered_rad + a_psi * wrap(psi_a - state.approach_filtered_rad)
+        )
     else:
         psi_af = psi_a
 

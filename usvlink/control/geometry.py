@@ -41,8 +41,10 @@ def relative_rates(
 ) -> tuple[float, float]:
     """(l_dot, theta_dot) of follower i and leader j: eq. (4) as corrected in NOTES.md.
 
-    l_dot      = -u_i cos(psi_i - th) + vb_i sin(psi_i - th) + u_j cos(psi_j - th) - vb_j sin(psi_j - th)
-    l th_dot   = -u_i sin(psi_i - th) - vb_i cos(psi_i - th) + u_j sin(psi_j - th) + vb_j cos(psi_j - th)
+    l_dot    = -u_i cos(a_i) + vb_i sin(a_i) + u_j cos(a_j) - vb_j sin(a_j)
+    l th_dot = -u_i sin(a_i) - vb_i cos(a_i) + u_j sin(a_j) + vb_j cos(a_j)
+
+    with a_i = psi_i - th, a_j = psi_j - th and vb = v + zeta r.
     """
     ai = psi_i_rad - bearing_rad
     aj = psi_j_rad - bearing_rad
@@ -69,7 +71,7 @@ def final_funnel_offset_m(
     bearing_final_rad: float,
     conservative: bool,
 ) -> float:
-    """l_a of Theorem 1(2): how far the follower can sit from its desired point in the final funnels.
+    """l_a of Theorem 1(2): how far from its desired point a follower in its final funnels can be.
 
     Default reading: the largest distance between actual and desired positions,
     sqrt(l_r^2 + (l_r + rhoU)^2 - 2 l_r (l_r + rhoU) cos rho2). The conservative reading keeps

@@ -15,13 +15,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import numpy.typing as npt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import numpy.typing as npt
+from matplotlib.figure import Figure
 
-from usvlink.rundir import FIGURES, read_scenario, read_timeseries, timeseries_path  # noqa: E402
-from usvlink.scenario import Scenario  # noqa: E402
+from usvlink.rundir import FIGURES, read_scenario, read_timeseries, timeseries_path
+from usvlink.scenario import Scenario
 
 log = logging.getLogger(__name__)
 Series = dict[str, npt.NDArray[np.float64]]

@@ -1,0 +1,119 @@
+"""Both paper cases end to end: the offline run, its run directory and its figures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl.offline import run_closed_loop, run_offline
+from usvlink.report.figures import FIGURE_BUILDERS, write_report
+from usvlink.rundir import read_timeseries
+from usvlink.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def case2_run(tmp_path_factory: pytest.TempPathFactory, case2_path: Path) -> tuple[Path, Any]:
+    out = tmp_path_factory.mktemp("case2")
+    summary = run_offline(load_scenario(case2_path), out)
+    return out, summary
+
+
+def test_case2_full_run_keeps_every_claim(case2_run: tuple[Path, Any]) -> None:
+    _, s = case2_run
+    assert s["duration_s"] == pytest.approx(200.0)
+    assert s["constraints_held"] is True
+    assert set(s["pairs"]) == {"1-0", "2-0", "3-2"}
+    for key, pair in s["pairs"].items():
+        assert pair["min_distance_m"] > pair["R_m"], key
+        assert pair["max_distance_m"] < pair["L"], key
+        assert pair["final_distance_error_m"] < 0.2, key
+    assert s["pairs"]["3-2"]["min_distance_m"] > 3.0
+    assert s["obstacles"]["1"]["min_distance_m"] > 1.5
+
+
+def test_case2_run_directory(case2_run: tuple[Path, Any]) -> None:
+    out, s = case2_run
+    assert json.loads((out / "summary.json").read_text()) == s
+    assert (out / "scenario.toml").read_text().startswith("# The paper's Case 2")
+    resolved = json.loads((out / "scenario.json").read_text())
+    assert resolved["vessels"][3]["follower"]["min_separation_m"] == 3.0
+    follower = read_timeseries(out / "vessel-1.csv")
+    leader = read_timeseries(out / "vessel-0.csv")
+    assert len(follower["t_s"]) == 40001
+    assert follower["t_s"][-1] == pytest.approx(200.0)
+    for column in ("x_m", "tau_u_n", "l_true_m", "e1", "rho_upper_m", "z6", "l_ob_true_m"):
+        assert column in follower
+    assert "e1" not in leader
+    # the summary is the recorded series' extremes
+    assert s["pairs"]["1-0"]["min_distance_m"] == pytest.approx(follower["l_true_m"].min(), 1e-6)
+    # controller's view equals truth offline (perfect sensing)
+    assert np.allclose(follower["l_m"], follower["l_true_m"], atol=1e-6)
+
+
+def test_report_writes_every_figure(case2_run: tuple[Path, Any]) -> None:
+    out, _ = case2_run
+    written = write_report(out)
+    assert {p.stem for p in written} == set(FIGURE_BUILDERS)
+    for p in written:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert p.stat().st_size > 10_000
+
+
+def test_case1_shows_the_papers_violations(tmp_path: Path, case1_path: Path) -> None:
+    """Through the real command line, as a user runs it."""
+    out = tmp_path / "case1"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sitl", "offline", str(case1_path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["constraints_held"] is False
+    assert s["obstacles"]["1"]["min_distance_m"] < 1.5 or s["pairs"]["3-2"]["min_distance_m"] < 3.0
+    assert s["obstacles"]["1"]["min_distance_m"] < 1.5
+    assert s["pairs"]["3-2"]["min_distance_m"] < 3.0
+
+
+def test_pure_python_path_matches_the_kernel(case2_path: Path) -> None:
+    """The compiled loop runs the same controller and physics code as plain Python does."""
+    from dataclasses import replace
+
+    from sitl.dynamics.fleet import advance
+    from sitl.dynamics.vessel import saturate
+    from sitl.offline import build_fleet_model, initial_fleet_state
+    from usvlink.control.build import follower_params, obstacle_table
+    from usvlink.control.formation import VesselPose, follower_step, initial_state
+
+    scenario = replace(load_scenario(case2_path), duration_s=1.0)
+    record = run_closed_loop(scenario)
+
+    model = build_fleet_model(scenario)
+    x = initial_fleet_state(scenario, model)
+    followers = scenario.followers
+    params = [follower_params(scenario, v.id) for v in followers]
+    states = [initial_state() for _ in followers]
+    obstacles = obstacle_table(scenario)
+    dt = 1.0 / scenario.simulation.control_rate_hz
+    substeps = round(scenario.simulation.physics_rate_hz * dt)
+    for k in range(round(scenario.duration_s / dt)):
+        for f, v in enumerate(followers):
+            assert v.follower is not None
+            i, j = scenario.index_of(v.id), scenario.index_of(v.follower.leader_id)
+            states[f], out = follower_step(
+                params[f], states[f], VesselPose(*x[i]), VesselPose(*x[j]), obstacles, k * dt
+            )
+            model.commands[i] = (
+                saturate(out.surge_force_n, v.max_surge_force_n),
+                saturate(out.yaw_moment_nm, v.max_yaw_moment_nm),
+            )
+        x = advance(k * dt, x, dt / substeps, substeps, model)
+    assert np.allclose(record.truth[-1], x, rtol=0, atol=1e-9)
+    assert np.abs(record.truth[-1] - record.truth[0]).max() > 0.1

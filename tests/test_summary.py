@@ -1,0 +1,81 @@
+"""The constraint logic of summary.json on crafted trajectories."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl.summary import summarise
+from usvlink.hull import CYBERSHIP2_2005, control_point_offset_m
+from usvlink.scenario import Scenario, parse_scenario
+
+ZETA = control_point_offset_m(CYBERSHIP2_2005)
+
+
+@pytest.fixture(scope="module")
+def two_boats(case2_path: Path) -> Scenario:
+    """Case 2 cut down to the leader and follower 1 (R_m = 1.5, L = 10, l_r = 4)."""
+    doc: dict[str, Any] = tomllib.loads(case2_path.read_text())
+    doc["vessel"] = doc["vessel"][:2]
+    return parse_scenario(doc)
+
+
+def trajectory(gaps_m: list[float], obstacle_gap_m: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """Leader on the north axis, follower due west of it at the given control-point gaps."""
+    m = len(gaps_m)
+    t = np.arange(m) * 0.1
+    truth = np.zeros((m, 2, 6))
+    truth[:, 0, 0] = 15.0 - ZETA  # leader's control point 15 m north, obstacle gap along y
+    truth[:, 0, 1] = 1.46 + obstacle_gap_m + np.asarray(gaps_m)
+    truth[:, 1, 0] = 15.0 - ZETA
+    truth[:, 1, 1] = 1.46 + obstacle_gap_m
+    return t, truth
+
+
+def test_clean_run_holds(two_boats: Scenario) -> None:
+    t, truth = trajectory([5.0, 4.5, 4.0, 4.0])
+    s = summarise(two_boats, "offline", t, truth, {})
+    pair = s["pairs"]["1-0"]
+    assert s["constraints_held"] is True
+    assert pair["min_distance_m"] == pytest.approx(4.0)
+    assert pair["max_distance_m"] == pytest.approx(5.0)
+    assert pair["final_distance_error_m"] == pytest.approx(0.0, abs=1e-12)
+    assert s["obstacles"]["1"]["min_distance_m"] == pytest.approx(10.0)
+
+
+def test_one_sample_inside_rm_breaks_it(two_boats: Scenario) -> None:
+    t, truth = trajectory([4.0, 1.49, 4.0])
+    s = summarise(two_boats, "offline", t, truth, {})
+    assert s["constraints_held"] is False
+    assert s["pairs"]["1-0"]["samples_below_R_m"] == 1
+    assert s["pairs"]["1-0"]["t_min_distance_s"] == pytest.approx(0.1)
+
+
+def test_exactly_on_the_bound_is_a_violation(two_boats: Scenario) -> None:
+    """The paper's bounds are strict: R_m < l < L."""
+    t, truth = trajectory([4.0, 10.0, 4.0])
+    s = summarise(two_boats, "offline", t, truth, {})
+    assert s["constraints_held"] is False
+    assert s["pairs"]["1-0"]["samples_beyond_L"] == 1
+
+
+def test_obstacle_within_rm_breaks_it(two_boats: Scenario) -> None:
+    t, truth = trajectory([4.0, 4.0], obstacle_gap_m=1.2)
+    s = summarise(two_boats, "offline", t, truth, {})
+    assert s["constraints_held"] is False
+    assert s["obstacles"]["1"]["min_distance_m"] == pytest.approx(1.2)
+    assert s["obstacles"]["1"]["samples_below_R_m"] == 2
+
+
+def test_funnel_breaches_counted_from_masks(two_boats: Scenario) -> None:
+    t, truth = trajectory([4.0, 4.0, 4.0])
+    masks = {1: np.array([0, 0b000001, 0b001010])}
+    s = summarise(two_boats, "offline", t, truth, masks)
+    pair = s["pairs"]["1-0"]
+    assert pair["funnel_breaches"] == {"e1": 1, "e2": 1, "e3": 0, "e4": 1, "e5": 0, "e6": 0}
+    assert pair["funnel_violations"] == 2
+    assert s["constraints_held"] is True  # funnels are reported, the constraints are distances
