@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from usvlink.errors import UsvlinkError
 from usvlink.scenario import load_scenario
@@ -47,9 +47,30 @@ def _offline(args: argparse.Namespace) -> int:
     show = sys.stderr.isatty() and not args.quiet
     with progress_bar(show, scenario.name) as update:
         summary = run_offline(scenario, out, update)  # type: ignore[arg-type]
-    print(json.dumps({k: summary[k] for k in ("scenario", "constraints_held", "pairs")}, indent=2))
+    print(format_summary(summary))
     print(f"run directory: {out}")
     return 0
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A few human lines from a summary.json dict."""
+    rate = float(summary["control_rate_hz"])
+    held = "held" if summary["constraints_held"] else "VIOLATED"
+    lines = [f"{summary['scenario']} ({summary['mode']}, {summary['duration_s']:.0f} s): {held}"]
+    for key, p in summary["pairs"].items():
+        out_s = p["funnel_violations"] / rate
+        lines.append(
+            f"  pair {key}: distance {p['min_distance_m']:.3f}..{p['max_distance_m']:.3f} m "
+            f"within ({p['R_m']:g}, {p['L']:g}); final error {p['final_distance_error_m']:.3f} m, "
+            f"{p['final_angle_error_rad']:.3f} rad; e1/e2 outside funnel {out_s:.2f} s"
+        )
+    for vid, o in summary["obstacles"].items():
+        lines.append(
+            f"  vessel {vid} to obstacle {o['obstacle_id']}: min {o['min_distance_m']:.3f} m "
+            f"(R_m {o['R_m']:g})"
+        )
+    lines.extend(f"  violation: {v}" for v in summary.get("violations", []))
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:

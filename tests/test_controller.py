@@ -9,8 +9,8 @@ import pytest
 
 from usvlink.control.build import follower_params
 from usvlink.control.formation import (
-    ControlOutput,
     ControllerState,
+    ControlOutput,
     FollowerParams,
     VesselPose,
     follower_step,
@@ -52,9 +52,7 @@ def test_paper_eta_escapes_where_s_stays_finite(params: FollowerParams) -> None:
     eta, t, dt = 0.0, 0.0, 1e-5
     with np.errstate(over="ignore", invalid="ignore"):
         while t < 1.0 and np.isfinite(eta):
-            eta = eta + dt * (
-                k5 * eps5 * np.cosh(eta) ** 2 - lam * np.sinh(eta) * np.cosh(eta)
-            )
+            eta = eta + dt * (k5 * eps5 * np.cosh(eta) ** 2 - lam * np.sinh(eta) * np.cosh(eta))
             t += dt
     assert not np.isfinite(eta), "the paper's eta should escape within 1 s"
 

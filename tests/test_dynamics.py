@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -83,7 +84,7 @@ def test_zero_thrust_speed_decays() -> None:
     for k in range(60):
         x = advance(k * 1.0, x, 0.01, 100, model)
         speeds.append(math.hypot(x[0, 3], x[0, 4]))
-    assert all(b < a for a, b in zip(speeds, speeds[1:], strict=False))
+    assert all(b < a for a, b in itertools.pairwise(speeds))
     assert speeds[-1] < 0.05
     assert abs(x[0, 5]) < 1e-3
 

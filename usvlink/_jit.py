@@ -50,7 +50,7 @@ def _use_keyed_cache_dir() -> None:
     if _cache_dir_set or os.environ.get("NUMBA_CACHE_DIR"):
         return
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    numba.config.CACHE_DIR = str(base / "usvlink" / f"numba-{_source_hash()}")
+    numba.config.CACHE_DIR = str(base / "usvlink" / f"numba-{_source_hash()}")  # type: ignore[attr-defined]
     _cache_dir_set = True
 
 
