@@ -188,3 +188,15 @@ def test_toml_syntax_error_names_the_file(tmp_path: Path) -> None:
         load_scenario(bad)
     assert err.value.key == str(bad)
     assert "not valid TOML" in err.value.reason
+
+
+def test_reference_example_in_docs_parses() -> None:
+    """docs/scenario.md's example is a complete, valid scenario."""
+    import re
+
+    text = (Path(__file__).parent.parent / "docs" / "scenario.md").read_text()
+    match = re.search(r"```toml\n(.*?)```", text, re.S)
+    assert match is not None
+    scenario = parse_scenario(tomllib.loads(match.group(1)))
+    assert [v.id for v in scenario.vessels] == [0, 1]
+    check_funnel_conditions(scenario)
