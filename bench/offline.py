@@ -26,12 +26,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from sitl.dynamics.fleet import fleet_derivative, sync_scheduled_velocities  # noqa: E402
-from sitl.dynamics.vessel import saturate  # noqa: E402
 from sitl.offline import build_fleet_model, initial_fleet_state, run_closed_loop  # noqa: E402
 from sitl.summary import summarise  # noqa: E402
 from usvlink._jit import HAVE_NUMBA  # noqa: E402
 from usvlink.control.build import follower_params, obstacle_table  # noqa: E402
 from usvlink.control.formation import VesselPose, follower_step, initial_state  # noqa: E402
+from usvlink.numeric import clip_symmetric  # noqa: E402
 from usvlink.scenario import Scenario, load_scenario  # noqa: E402
 
 
@@ -65,8 +65,8 @@ def solve_ivp_closed_loop(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, f
             states[f], out = follower_step(
                 params[f], states[f], VesselPose(*x[i]), VesselPose(*x[j]), obstacles, t
             )
-            model.commands[i, 0] = saturate(out.surge_force_n, limits[i][0])
-            model.commands[i, 1] = saturate(out.yaw_moment_nm, limits[i][1])
+            model.commands[i, 0] = clip_symmetric(out.surge_force_n, limits[i][0])
+            model.commands[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i][1])
         if k == steps:
             break
         sol = solve_ivp(rhs, (t, t + dt), x.ravel(), method="RK45", rtol=1e-6, atol=1e-9)

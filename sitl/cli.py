@@ -3,17 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from usvlink.errors import UsvlinkError
+from usvlink._cli import run
 from usvlink.scenario import load_scenario
-
-log = logging.getLogger("sitl")
 
 
 @contextmanager
@@ -86,16 +83,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
-    try:
-        return int(args.func(args))
-    except UsvlinkError as exc:
-        print(f"sitl: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("sitl: interrupted", file=sys.stderr)
-        return 130
+    return run(build_parser(), argv)

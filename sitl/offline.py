@@ -19,7 +19,7 @@ import numpy.typing as npt
 from sitl.dynamics.disturbance import random_walk_table
 from sitl.dynamics.fleet import advance, sync_scheduled_velocities
 from sitl.dynamics.leader import SCHEDULE_COLUMNS
-from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel, saturate
+from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel
 from sitl.summary import control_points, obstacle_distances, summarise
 from usvlink._jit import HAVE_NUMBA, kernel
 from usvlink.control.build import follower_params, obstacle_table
@@ -33,6 +33,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.hull import mass_terms
+from usvlink.numeric import clip_symmetric
 from usvlink.rundir import timeseries_path, write_scenario, write_summary, write_timeseries
 from usvlink.scenario import ROLE_LEADER, Scenario
 
@@ -144,8 +145,8 @@ def _closed_loop(
             lead = VesselPose(x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5])
             new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t)
             states[f] = new_state
-            model.commands[i, 0] = saturate(out.surge_force_n, limits[i, 0])
-            model.commands[i, 1] = saturate(out.yaw_moment_nm, limits[i, 1])
+            model.commands[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
+            model.commands[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
             if k % log_every == 0:
                 write_output_row(out, diag[k // log_every, f])
         if k % log_every == 0:

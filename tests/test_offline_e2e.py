@@ -87,10 +87,10 @@ def test_pure_python_path_matches_the_kernel(case2_path: Path) -> None:
     from dataclasses import replace
 
     from sitl.dynamics.fleet import advance
-    from sitl.dynamics.vessel import saturate
     from sitl.offline import build_fleet_model, initial_fleet_state
     from usvlink.control.build import follower_params, obstacle_table
     from usvlink.control.formation import VesselPose, follower_step, initial_state
+    from usvlink.numeric import clip_symmetric
 
     scenario = replace(load_scenario(case2_path), duration_s=1.0)
     record = run_closed_loop(scenario)
@@ -111,8 +111,8 @@ def test_pure_python_path_matches_the_kernel(case2_path: Path) -> None:
                 params[f], states[f], VesselPose(*x[i]), VesselPose(*x[j]), obstacles, k * dt
             )
             model.commands[i] = (
-                saturate(out.surge_force_n, v.max_surge_force_n),
-                saturate(out.yaw_moment_nm, v.max_yaw_moment_nm),
+                clip_symmetric(out.surge_force_n, v.max_surge_force_n),
+                clip_symmetric(out.yaw_moment_nm, v.max_yaw_moment_nm),
             )
         x = advance(k * dt, x, dt / substeps, substeps, model)
     assert np.allclose(record.truth[-1], x, rtol=0, atol=1e-9)

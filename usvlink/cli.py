@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from usvlink.errors import UsvlinkError
+from usvlink._cli import run
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -30,13 +28,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
-    try:
-        return int(args.func(args))
-    except UsvlinkError as exc:
-        print(f"usvlink: error: {exc}", file=sys.stderr)
-        return 2
+    return run(build_parser(), argv)

@@ -82,16 +82,6 @@ def fleet_rates(psi: float, u: float, v: float, r: float) -> tuple[float, float,
     return c * u - s * v, s * u + c * v, r
 
 
-@jitable
-def saturate(value: float, limit: float) -> float:
-    """Clip to [-limit, limit]."""
-    if value > limit:
-        return limit
-    if value < -limit:
-        return -limit
-    return value
-
-
 class FleetModel(NamedTuple):
     """Everything the fleet derivative needs besides time and state.
 

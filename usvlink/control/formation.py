@@ -22,7 +22,6 @@ from usvlink.control.funnel import (
     Funnel,
     funnel_value,
     normalised_distance_error,
-    saturate_unit,
     transformed_error,
 )
 from usvlink.control.geometry import (
@@ -31,6 +30,7 @@ from usvlink.control.geometry import (
     control_point,
     range_bearing,
 )
+from usvlink.numeric import clip_symmetric
 
 #: Largest |z| fed to eps = ln((1+z)/(1-z)); eps(1 - 1e-9) = 21.4.
 DEFAULT_Z_LIMIT = 1.0 - 1e-9
@@ -228,9 +228,9 @@ def follower_step(
     z1 = normalised_distance_error(e1, rho_u, rho_l)
     z2 = e2 / rho2
     z3 = e3 / rho3
-    eps1 = transformed_error(saturate_unit(z1, p.z_limit))
-    eps2 = transformed_error(saturate_unit(z2, p.z_limit))
-    eps3 = transformed_error(saturate_unit(z3, p.z_limit))
+    eps1 = transformed_error(clip_symmetric(z1, p.z_limit))
+    eps2 = transformed_error(clip_symmetric(z2, p.z_limit))
+    eps3 = transformed_error(clip_symmetric(z3, p.z_limit))
     c = math.cos(own.psi_rad - th)
     sn = math.sin(own.psi_rad - th)
     u_v = p.k_distance * eps1 * c + p.k_bearing * eps2 * sn
@@ -245,9 +245,9 @@ def follower_step(
     z4 = e4 / rho4
     z5 = e5 / rho5
     z6 = e6 / rho6
-    eps4 = transformed_error(saturate_unit(z4, p.z_limit))
-    eps5 = transformed_error(saturate_unit(z5, p.z_limit))
-    eps6 = transformed_error(saturate_unit(z6, p.z_limit))
+    eps4 = transformed_error(clip_symmetric(z4, p.z_limit))
+    eps5 = transformed_error(clip_symmetric(z5, p.z_limit))
+    eps6 = transformed_error(clip_symmetric(z6, p.z_limit))
     tau_u = -p.k_surge * eps4
     tau_r = -p.k_yaw_rate * eps6
 

@@ -40,16 +40,6 @@ def normalised_distance_error(e: float, rho_upper: float, rho_lower: float) -> f
 
 
 @jitable
-def saturate_unit(z: float, z_limit: float) -> float:
-    """Clamp z to [-z_limit, z_limit] with z_limit just below 1."""
-    if z > z_limit:
-        return z_limit
-    if z < -z_limit:
-        return -z_limit
-    return z
-
-
-@jitable
 def transformed_error(z: float) -> float:
     """eps = ln((1 + z) / (1 - z)) = 2 atanh(z), for |z| < 1."""
     return 2.0 * math.atanh(z)
