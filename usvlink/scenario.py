@@ -18,6 +18,7 @@ from typing import Any
 from usvlink.control.build import check_funnel_conditions
 from usvlink.control.funnel import Funnel
 from usvlink.errors import ScenarioError
+from usvlink.geodesy import Datum
 from usvlink.hull import HULL_PRESETS, HullParams
 
 ROLE_LEADER = "leader"
@@ -37,6 +38,9 @@ class _Table:
 
     def key(self, name: str) -> str:
         return f"{self._path}.{name}" if self._path else name
+
+    def names(self) -> list[str]:
+        return list(self._data)
 
     def has(self, name: str) -> bool:
         return name in self._data
@@ -140,15 +144,6 @@ class _Table:
 
 
 @dataclass(frozen=True)
-class Datum:
-    """Geodetic origin of the NED fleet frame."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-
-
-@dataclass(frozen=True)
 class SimulationConfig:
     physics_rate_hz: float
     control_rate_hz: float
@@ -161,6 +156,75 @@ class ControllerOptions:
 
     z_limit: float
     avoid_radius_reading: str  # "largest" or "conservative" reading of l_a
+
+
+#: Telemetry an autopilot can stream, by MAVLink message name.
+TELEMETRY_MESSAGES = (
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "GLOBAL_POSITION_INT",
+    "LOCAL_POSITION_NED",
+    "ATTITUDE",
+    "ODOMETRY",
+    "VFR_HUD",
+    "HOME_POSITION",
+    "GPS_GLOBAL_ORIGIN",
+    "SYSTEM_TIME",
+)
+
+DEFAULT_RATES_HZ: dict[str, float] = {
+    "HEARTBEAT": 1.0,
+    "SYS_STATUS": 1.0,
+    "GLOBAL_POSITION_INT": 10.0,
+    "LOCAL_POSITION_NED": 10.0,
+    "ATTITUDE": 10.0,
+    "ODOMETRY": 0.0,
+    "VFR_HUD": 4.0,
+    "HOME_POSITION": 0.2,
+    "GPS_GLOBAL_ORIGIN": 0.2,
+    "SYSTEM_TIME": 1.0,
+}
+
+DEFAULT_GCS_RATES_HZ: dict[str, float] = {
+    "HEARTBEAT": 1.0,
+    "SYS_STATUS": 1.0,
+    "GLOBAL_POSITION_INT": 5.0,
+    "LOCAL_POSITION_NED": 0.0,
+    "ATTITUDE": 5.0,
+    "ODOMETRY": 0.0,
+    "VFR_HUD": 2.0,
+    "HOME_POSITION": 0.2,
+    "GPS_GLOBAL_ORIGIN": 0.2,
+    "SYSTEM_TIME": 0.5,
+}
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.host}:{self.port}"
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    """The simulated autopilots' MAVLink side (``[mavlink]``)."""
+
+    bind_host: str = "127.0.0.1"
+    port_base: int = 14540  # vessel i listens on port_base + i unless it sets mavlink_port
+    gcs_output: Endpoint | None = Endpoint("127.0.0.1", 14550)  # fleet GCS stream
+    setpoint_timeout_s: float = 1.0  # failsafe to HOLD after this long without a setpoint
+    # (sysid, compid) allowed to command; compid -1 = any. The vessel's own companion
+    # (its sysid, companion_compid) is always allowed.
+    allowed_sources: tuple[tuple[int, int], ...] = ((255, -1), (245, -1))
+    companion_compid: int = 191
+    rates_hz: tuple[tuple[str, float], ...] = tuple(DEFAULT_RATES_HZ.items())
+    gcs_rates_hz: tuple[tuple[str, float], ...] = tuple(DEFAULT_GCS_RATES_HZ.items())
+
+    def rate_hz(self, name: str, gcs: bool = False) -> float:
+        return dict(self.gcs_rates_hz if gcs else self.rates_hz)[name]
 
 
 @dataclass(frozen=True)
@@ -237,6 +301,12 @@ class VesselConfig:
     max_yaw_moment_nm: float
     disturbance: DisturbanceConfig
     follower: FollowerConfig | None
+    mavlink_port: int | None = None
+
+    @property
+    def sysid(self) -> int:
+        """MAVLink system id: vessel id + 1 (sysid 0 is broadcast)."""
+        return self.id + 1
 
 
 @dataclass(frozen=True)
@@ -269,7 +339,12 @@ class Scenario:
     leader_path: tuple[ScheduleSegment, ...]
     obstacles: tuple[ObstacleConfig, ...]
     allow_funnel_condition_violation: bool
+    mavlink: MavlinkConfig = MavlinkConfig()
     source: str = field(default="", compare=False)
+
+    def mavlink_port(self, vessel_id: int) -> int:
+        v = self.vessel(vessel_id)
+        return v.mavlink_port if v.mavlink_port is not None else self.mavlink.port_base + v.id
 
     def vessel(self, vessel_id: int) -> VesselConfig:
         for v in self.vessels:
@@ -424,7 +499,10 @@ def _vessel(t: _Table) -> VesselConfig:
         max_yaw_moment_nm=t.number("max_yaw_moment_nm", positive=True),
         disturbance=_disturbance(t.table("disturbance", required=False)),
         follower=_follower(t) if role == ROLE_FOLLOWER else None,
+        mavlink_port=t.integer("mavlink_port", minimum=1) if t.has("mavlink_port") else None,
     )
+    if cfg.mavlink_port is not None and cfg.mavlink_port > 65535:
+        raise ScenarioError(t.key("mavlink_port"), "must be a UDP port (<= 65535)")
     t.finish()
     return cfg
 
@@ -528,6 +606,14 @@ def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
         )
         t.finish()
 
+    mavlink = _mavlink(root.table("mavlink", required=False) or _Table({}, "mavlink"))
+    ports = [v.mavlink_port or mavlink.port_base + v.id for v in vessels]
+    for k, port in enumerate(ports):
+        if port > 65535:
+            raise ScenarioError(f"vessel[{k}]", f"MAVLink port {port} is beyond 65535")
+        if port in ports[:k]:
+            raise ScenarioError(f"vessel[{k}].mavlink_port", f"port {port} is used twice")
+
     checks = root.table("checks", required=False) or _Table({}, "checks")
     allow = checks.boolean("allow_funnel_condition_violation", False)
     checks.finish()
@@ -543,8 +629,64 @@ def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
         leader_path=path,
         obstacles=tuple(obstacles),
         allow_funnel_condition_violation=allow,
+        mavlink=mavlink,
         source=source,
     )
+
+
+def _endpoint(t: _Table, name: str, default: Endpoint | None) -> Endpoint | None:
+    if not t.has(name):
+        return default
+    text = t.string(name)
+    if text == "":
+        return None
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        raise ScenarioError(t.key(name), f"expected host:port, got {text!r}")
+    return Endpoint(host, int(port))
+
+
+def _rates(t: _Table | None, defaults: dict[str, float]) -> tuple[tuple[str, float], ...]:
+    rates = dict(defaults)
+    if t is not None:
+        for name in t.names():
+            if name not in TELEMETRY_MESSAGES:
+                known = ", ".join(TELEMETRY_MESSAGES)
+                raise ScenarioError(t.key(name), f"unknown telemetry message; known: {known}")
+            rates[name] = t.number(name, minimum=0.0, maximum=2000.0)
+        t.finish()
+    return tuple(rates.items())
+
+
+def _mavlink(t: _Table) -> MavlinkConfig:
+    d = MavlinkConfig()
+    sources = d.allowed_sources
+    if t.has("allowed_sources"):
+        raw = t.raw("allowed_sources")
+        if not isinstance(raw, list) or not all(
+            isinstance(p, list)
+            and len(p) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in p)
+            and 1 <= p[0] <= 255
+            and -1 <= p[1] <= 255
+            for p in raw
+        ):
+            raise ScenarioError(
+                t.key("allowed_sources"), "expected [[sysid, compid], ...], compid -1 for any"
+            )
+        sources = tuple((int(p[0]), int(p[1])) for p in raw)
+    cfg = MavlinkConfig(
+        bind_host=t.string("bind_host", d.bind_host),
+        port_base=t.integer("port_base", d.port_base, minimum=1),
+        gcs_output=_endpoint(t, "gcs_output", d.gcs_output),
+        setpoint_timeout_s=t.number("setpoint_timeout_s", d.setpoint_timeout_s, positive=True),
+        allowed_sources=sources,
+        companion_compid=t.integer("companion_compid", d.companion_compid, minimum=1),
+        rates_hz=_rates(t.table("rates_hz", required=False), DEFAULT_RATES_HZ),
+        gcs_rates_hz=_rates(t.table("gcs_rates_hz", required=False), DEFAULT_GCS_RATES_HZ),
+    )
+    t.finish()
+    return cfg
 
 
 def _check_tree(vessels: tuple[VesselConfig, ...]) -> None:

@@ -1,0 +1,1 @@
+"""Simulated autopilots: one ArduPilot-Rover-like MAVLink vehicle per vessel."""

@@ -1,0 +1,1 @@
+"""MAVLink: the one codec both sides use (scalings, mode numbers, a datagram parser)."""

@@ -1,0 +1,149 @@
+"""MAVLink scalings and parsing, the only place integer scalings and degrees appear.
+
+Everything else in usvlink and sitl is SI and radians. Setpoints follow ArduPilot Rover:
+MANUAL_CONTROL y = steering and z = throttle in [-1000, 1000]; RC_CHANNELS_OVERRIDE ch1 =
+steering and ch3 = throttle in [1000, 2000] us with 1500 neutral. Positive steering turns to
+starboard (positive yaw rate in NED); both scale linearly to the vessel's actuator limits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from enum import IntEnum
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
+
+MAV = mavlink2
+INT16_MAX = 32767
+UINT16_MAX = 65535
+AXIS_FULL_SCALE = 1000
+PWM_NEUTRAL_US = 1500
+PWM_HALF_RANGE_US = 500
+MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+GCS_SYSID = 255
+
+
+class RoverMode(IntEnum):
+    """ArduPilot Rover custom_mode numbers (Rover/mode.h)."""
+
+    MANUAL = 0
+    ACRO = 1
+    STEERING = 3
+    HOLD = 4
+    LOITER = 5
+    FOLLOW = 6
+    SIMPLE = 7
+    DOCK = 8
+    CIRCLE = 9
+    AUTO = 10
+    RTL = 11
+    SMART_RTL = 12
+    GUIDED = 15
+    INITIALISING = 16
+
+
+def mode_name(custom_mode: int) -> str:
+    try:
+        return RoverMode(custom_mode).name
+    except ValueError:
+        return f"MODE({custom_mode})"
+
+
+def deg_e7(angle_deg: float) -> int:
+    return round(angle_deg * 1e7)
+
+
+def from_deg_e7(value: int) -> float:
+    return value * 1e-7
+
+
+def heading_cdeg(psi_rad: float) -> int:
+    """GLOBAL_POSITION_INT.hdg: 0..35999 centidegrees from north."""
+    return round(math.degrees(psi_rad) * 100.0) % 36000
+
+
+def yaw_quaternion(psi_rad: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a pure yaw rotation (roll = pitch = 0), NED to body FRD."""
+    return (math.cos(0.5 * psi_rad), 0.0, 0.0, math.sin(0.5 * psi_rad))
+
+
+def quaternion_yaw(q: tuple[float, float, float, float] | list[float]) -> float:
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def axis_from_unit(value: float) -> int:
+    """A normalised command in [-1, 1] as a MANUAL_CONTROL axis (clipped)."""
+    return max(-AXIS_FULL_SCALE, min(AXIS_FULL_SCALE, round(value * AXIS_FULL_SCALE)))
+
+
+def unit_from_axis(axis: int) -> float | None:
+    """A MANUAL_CONTROL axis as [-1, 1]; None when invalid (INT16_MAX or out of range)."""
+    if axis == INT16_MAX or not -AXIS_FULL_SCALE <= axis <= AXIS_FULL_SCALE:
+        return None
+    return axis / AXIS_FULL_SCALE
+
+
+def unit_from_pwm(pwm_us: int) -> float | None:
+    """An RC override channel as [-1, 1]; None when released/ignored or out of range."""
+    if pwm_us in (0, UINT16_MAX) or not 1000 <= pwm_us <= 2000:
+        return None
+    return (pwm_us - PWM_NEUTRAL_US) / PWM_HALF_RANGE_US
+
+
+def pwm_from_unit(value: float) -> int:
+    return max(1000, min(2000, round(PWM_NEUTRAL_US + value * PWM_HALF_RANGE_US)))
+
+
+@dataclass
+class ParseStats:
+    """What a receiver counted: messages decoded and bytes or frames dropped."""
+
+    messages: int = 0
+    bad_frames: int = 0  # bad CRC, bad prefix, truncated
+    unknown_ids: int = 0
+    datagrams: int = 0
+
+
+class DatagramParser:
+    """Parses one UDP datagram at a time; junk never leaks into the next datagram.
+
+    pymavlink's robust mode turns bad CRCs and junk into ``MAVLink_bad_data``; those and
+    messages with unknown ids are counted and dropped. A frame cut short at the end of a
+    datagram is dropped with the parser's buffer.
+    """
+
+    def __init__(self) -> None:
+        self._mav = MAV.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.stats = ParseStats()
+
+    def _reset(self) -> None:
+        m = self._mav
+        m.buf = bytearray()
+        m.buf_index = 0
+        m.expected_length = MAV.HEADER_LEN_V1 + 2
+        m.have_prefix_error = False
+
+    def parse(self, datagram: bytes) -> Iterator[MAVLink_message]:
+        self.stats.datagrams += 1
+        try:
+            messages = self._mav.parse_buffer(datagram) or []
+        except Exception:
+            messages = []
+            self.stats.bad_frames += 1
+        for msg in messages:
+            if isinstance(msg, MAV.MAVLink_bad_data):
+                self.stats.bad_frames += 1
+            elif isinstance(msg, MAV.MAVLink_unknown):
+                self.stats.unknown_ids += 1
+            else:
+                self.stats.messages += 1
+                yield msg
+        if self._mav.buf_len() > 0:
+            self.stats.bad_frames += 1
+        self._reset()
