@@ -55,11 +55,15 @@ def format_summary(summary: dict[str, Any]) -> str:
     held = "held" if summary["constraints_held"] else "VIOLATED"
     lines = [f"{summary['scenario']} ({summary['mode']}, {summary['duration_s']:.0f} s): {held}"]
     for key, p in summary["pairs"].items():
-        out_s = p["funnel_violations"] / rate
+        funnel = (
+            f"; e1/e2 outside funnel {p['funnel_violations'] / rate:.2f} s"
+            if p["funnel_violations"] is not None
+            else ""
+        )
         lines.append(
             f"  pair {key}: distance {p['min_distance_m']:.3f}..{p['max_distance_m']:.3f} m "
             f"within ({p['R_m']:g}, {p['L']:g}); final error {p['final_distance_error_m']:.3f} m, "
-            f"{p['final_angle_error_rad']:.3f} rad; e1/e2 outside funnel {out_s:.2f} s"
+            f"{p['final_angle_error_rad']:.3f} rad{funnel}"
         )
     for vid, o in summary["obstacles"].items():
         lines.append(
@@ -68,6 +72,41 @@ def format_summary(summary: dict[str, Any]) -> str:
         )
     lines.extend(f"  violation: {v}" for v in summary.get("violations", []))
     return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import signal
+    import time
+
+    from sitl.run import FleetSim
+
+    scenario = load_scenario(args.config)
+    duration = args.duration if args.duration is not None else scenario.duration_s
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with FleetSim(scenario, out, args.speedup) as sim:
+            for line in sim.endpoints():
+                print(line, flush=True)
+            print(f"running {duration:g} s at {args.speedup:g}x; Ctrl-C stops", flush=True)
+            sim.run(duration, lambda: bool(stop))
+            summary = sim.close()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if summary is not None:
+        print(format_summary(summary))
+    print(f"run directory: {out}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,6 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     off.add_argument("--out", required=True, help="run directory to write")
     off.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     off.set_defaults(func=_offline)
+    run = sub.add_parser("run", help="the fleet in real time behind MAVLink endpoints")
+    run.add_argument("config", help="scenario TOML file")
+    run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    run.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")
+    run.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
+    run.set_defaults(func=_run)
     return parser
 
 

@@ -77,6 +77,7 @@ def build_fleet_model(scenario: Scenario) -> FleetModel:
         masses=tuple(mass_terms(v.hull) for v in scenario.vessels),
         commands=np.zeros((n, 2)),
         schedule=schedule,
+        schedule_start_s=np.zeros(n),
         disturbance_constant=const,
         disturbance_amplitude=amp,
         disturbance_omega_radps=omega,

@@ -47,14 +47,15 @@ def summarise(
     mode: str,
     t_s: npt.NDArray[np.float64],
     truth: npt.NDArray[np.float64],
-    outside_masks: dict[int, npt.NDArray[np.int64]],
+    outside_masks: dict[int, npt.NDArray[np.int64]] | None,
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Build ``summary.json``.
 
     ``truth`` is (m, n, 6) in scenario vessel order; ``outside_masks`` maps a follower id to its
     per-sample bit mask of errors outside their funnels (bit n-1 for e_n), as recorded by the
-    controller. Constraint checks use truth only.
+    controller, or is None where the recorder cannot know them (the simulator of a networked
+    run): the funnel fields are then null. Constraint checks use truth only.
     """
     xb, yb = control_points(scenario, truth)
     obs = obstacle_distances(scenario, xb, yb)
@@ -70,10 +71,15 @@ def summarise(
         dist = np.hypot(xb[:, j] - xb[:, i], yb[:, j] - yb[:, i])
         bearing = np.arctan2(yb[:, j] - yb[:, i], xb[:, j] - xb[:, i])
         key = f"{vessel.id}-{f.leader_id}"
-        mask = outside_masks.get(vessel.id, np.zeros(len(t_s), dtype=np.int64)).astype(np.int64)
-        breaches = {
-            name: int(np.count_nonzero((mask >> n) & 1)) for n, name in enumerate(ERROR_NAMES)
-        }
+        breaches: dict[str, int] | None = None
+        violations_count: int | None = None
+        if outside_masks is not None:
+            mask = outside_masks.get(vessel.id, np.zeros(len(t_s), dtype=np.int64))
+            mask = mask.astype(np.int64)
+            breaches = {
+                name: int(np.count_nonzero((mask >> n) & 1)) for n, name in enumerate(ERROR_NAMES)
+            }
+            violations_count = int(np.count_nonzero(mask & 0b11))
         below = dist <= f.min_separation_m
         beyond = dist >= f.comm_range_m
         pair = {
@@ -86,7 +92,7 @@ def summarise(
             "desired_bearing_rad": f.desired_bearing_rad,
             "final_distance_error_m": float(abs(dist[-1] - f.desired_distance_m)),
             "final_angle_error_rad": float(abs(_wrap(bearing[-1] - f.desired_bearing_rad))),
-            "funnel_violations": int(np.count_nonzero(mask & 0b11)),
+            "funnel_violations": violations_count,
             "funnel_breaches": breaches,
             "samples_below_R_m": int(np.count_nonzero(below)),
             "samples_beyond_L": int(np.count_nonzero(beyond)),

@@ -45,6 +45,7 @@ def fleet(
         masses=tuple(mass_terms(hull) for _ in kinds),
         commands=np.zeros((n, 2)),
         schedule=schedule,
+        schedule_start_s=np.zeros(n),
         disturbance_constant=z.copy() if constant is None else constant,
         disturbance_amplitude=z.copy(),
         disturbance_omega_radps=z.copy(),

@@ -36,11 +36,39 @@ def tlog_path(run_dir: Path, vessel_id: int) -> Path:
     return run_dir / f"vessel-{vessel_id}.tlog"
 
 
+class SeriesWriter:
+    """A CSV time series written block by block (9 significant digits), flushed per block."""
+
+    def __init__(self, path: Path, columns: list[str]) -> None:
+        self.path = path
+        self.columns = columns
+        self._fh = path.open("w", encoding="utf-8", newline="")
+        self._fh.write(",".join(columns) + "\n")
+        self._fh.flush()
+        self.rows = 0
+
+    def append(self, block: npt.NDArray[np.float64]) -> None:
+        if block.ndim != 2 or block.shape[1] != len(self.columns):
+            raise ValueError(f"{len(self.columns)} columns named for a block of {block.shape}")
+        if len(block):
+            np.savetxt(self._fh, block, delimiter=",", fmt="%.9g")
+            self._fh.flush()
+            self.rows += len(block)
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> SeriesWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def write_timeseries(path: Path, columns: list[str], data: npt.NDArray[np.float64]) -> None:
-    """CSV with one header row; full double precision is not needed, 9 significant digits are."""
-    if data.shape[1] != len(columns):
-        raise ValueError(f"{len(columns)} columns named for {data.shape[1]} in the data")
-    np.savetxt(path, data, delimiter=",", fmt="%.9g", header=",".join(columns), comments="")
+    """A whole time series at once."""
+    with SeriesWriter(path, columns) as writer:
+        writer.append(data)
 
 
 def read_timeseries(path: Path) -> dict[str, npt.NDArray[np.float64]]:

@@ -123,9 +123,7 @@ class Autopilot:
 
     # ---- messages -----------------------------------------------------------------------
     def _allowed(self, sysid: int, compid: int) -> bool:
-        return any(
-            sysid == s and (c == -1 or compid == c) for s, c in self.config.allowed_sources
-        )
+        return any(sysid == s and (c == -1 or compid == c) for s, c in self.config.allowed_sources)
 
     def _addressed(self, target_system: int, target_component: int | None = None) -> bool:
         if target_system != self.config.sysid:

@@ -11,7 +11,7 @@ from sitl.dynamics.disturbance import walk_value
 from sitl.dynamics.integrator import rk4_step
 from sitl.dynamics.leader import scheduled_velocity
 from sitl.dynamics.vessel import KIND_SCHEDULE, FleetModel, body_acceleration, fleet_rates
-from usvlink._jit import jitable
+from usvlink._jit import jitable, kernel
 
 
 @jitable
@@ -37,7 +37,7 @@ def fleet_derivative(
     for i in range(n):
         psi = x[i, 2]
         if model.kinds[i] == KIND_SCHEDULE:
-            u, v, r = scheduled_velocity(model.schedule, t_s)
+            u, v, r = scheduled_velocity(model.schedule, t_s - model.schedule_start_s[i])
             du = 0.0
             dv = 0.0
             dr = 0.0
@@ -66,7 +66,7 @@ def sync_scheduled_velocities(t_s: float, x: npt.NDArray[np.float64], model: Fle
     """Write the schedule's (u, v, r) into the state rows of kinematic vessels."""
     for i in range(x.shape[0]):
         if model.kinds[i] == KIND_SCHEDULE:
-            u, v, r = scheduled_velocity(model.schedule, t_s)
+            u, v, r = scheduled_velocity(model.schedule, t_s - model.schedule_start_s[i])
             x[i, 3] = u
             x[i, 4] = v
             x[i, 5] = r
@@ -81,3 +81,11 @@ def advance(
         x = rk4_step(fleet_derivative, t_s + k * dt_s, x, dt_s, model)
         sync_scheduled_velocities(t_s + (k + 1) * dt_s, x, model)
     return x
+
+
+@kernel
+def advance_compiled(
+    t_s: float, x: npt.NDArray[np.float64], dt_s: float, steps: int, model: FleetModel
+) -> npt.NDArray[np.float64]:
+    """``advance`` as one compiled call, for loops that run in Python (the real-time sim)."""
+    return advance(t_s, x, dt_s, steps, model)

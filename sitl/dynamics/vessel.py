@@ -94,6 +94,7 @@ class FleetModel(NamedTuple):
     masses: tuple[MassTerms, ...]
     commands: npt.NDArray[np.float64]  # (n, 2): tau_u [N], tau_r [N m]
     schedule: npt.NDArray[np.float64]  # (k, 6) leader schedule rows, see leader.py
+    schedule_start_s: npt.NDArray[np.float64]  # (n,) when each vessel's schedule began
     disturbance_constant: npt.NDArray[np.float64]  # (n, 3) [m/s^2, m/s^2, rad/s^2]
     disturbance_amplitude: npt.NDArray[np.float64]  # (n, 3)
     disturbance_omega_radps: npt.NDArray[np.float64]  # (n, 3)

@@ -1,0 +1,72 @@
+"""Telemetry scheduling on simulated time: one rate table per (vessel, link)."""
+
+from __future__ import annotations
+
+import math
+
+from usvlink.mavlink.codec import MAV
+from usvlink.scenario import TELEMETRY_MESSAGES
+
+#: ArduPilot's REQUEST_DATA_STREAM groups, restricted to what we stream.
+DATA_STREAMS: dict[int, tuple[str, ...]] = {
+    int(MAV.MAV_DATA_STREAM_EXTENDED_STATUS): ("SYS_STATUS",),
+    int(MAV.MAV_DATA_STREAM_POSITION): ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    int(MAV.MAV_DATA_STREAM_EXTRA1): ("ATTITUDE",),
+    int(MAV.MAV_DATA_STREAM_EXTRA2): ("VFR_HUD",),
+    int(MAV.MAV_DATA_STREAM_EXTRA3): ("SYSTEM_TIME",),
+}
+DATA_STREAMS[int(MAV.MAV_DATA_STREAM_ALL)] = tuple(
+    name for names in DATA_STREAMS.values() for name in names
+)
+
+
+class RateTable:
+    """When each telemetry message is next due, in simulated seconds."""
+
+    def __init__(self, rates_hz: dict[str, float], t0_s: float = 0.0) -> None:
+        self._default = {name: _interval(rates_hz.get(name, 0.0)) for name in TELEMETRY_MESSAGES}
+        self.interval_s = dict(self._default)
+        self._next = {name: t0_s for name in TELEMETRY_MESSAGES}
+        self._earliest = t0_s
+
+    def _refresh(self) -> None:
+        self._earliest = min(
+            (self._next[n] for n, i in self.interval_s.items() if math.isfinite(i)),
+            default=math.inf,
+        )
+
+    def next_due_s(self) -> float:
+        return self._earliest
+
+    def due(self, t_s: float) -> list[str]:
+        """Messages due at t_s; each is rescheduled one interval on (no bursts to catch up)."""
+        if t_s < self._earliest:
+            return []
+        out = []
+        for name, interval in self.interval_s.items():
+            if math.isfinite(interval) and self._next[name] <= t_s + 1e-9:
+                out.append(name)
+                nxt = self._next[name] + interval
+                self._next[name] = nxt if nxt > t_s else t_s + interval
+        self._refresh()
+        return out
+
+    def set_interval(self, name: str, interval_s: float | None, t_s: float) -> None:
+        """None restores the default; inf stops the message."""
+        interval = self._default[name] if interval_s is None else interval_s
+        self.interval_s[name] = interval
+        if math.isfinite(interval):
+            self._next[name] = t_s + interval
+        self._refresh()
+
+    def request_stream(self, stream_id: int, rate_hz: float, start: bool, t_s: float) -> None:
+        for name in DATA_STREAMS.get(stream_id, ()):
+            self.set_interval(name, _interval(rate_hz) if start else math.inf, t_s)
+
+    def rate_hz(self, name: str) -> float:
+        interval = self.interval_s[name]
+        return 0.0 if not math.isfinite(interval) else 1.0 / interval
+
+
+def _interval(rate_hz: float) -> float:
+    return math.inf if rate_hz <= 0.0 else 1.0 / rate_hz

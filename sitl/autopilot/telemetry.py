@@ -1,0 +1,108 @@
+"""Telemetry messages built from the simulated truth: plain values in, MAVLink out.
+
+Time fields carry simulated time (time_boot_ms, time_usec since the simulator started).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
+
+from usvlink.control.angles import wrap
+from usvlink.geodesy import Datum, ned_to_geodetic
+from usvlink.mavlink.codec import MAV, deg_e7, heading_cdeg, yaw_quaternion
+
+SENSORS = int(
+    MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | MAV.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | MAV.MAV_SYS_STATUS_SENSOR_GPS
+    | MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | MAV.MAV_SYS_STATUS_AHRS
+)
+NAN21 = [math.nan] + [0.0] * 20
+
+
+class VehicleSnapshot(NamedTuple):
+    """What telemetry reports of one vessel at one instant."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    psi_rad: float
+    u_mps: float
+    v_mps: float
+    r_radps: float
+    home_x_m: float
+    home_y_m: float
+    throttle: float  # [-1, 1]
+    base_mode: int
+    custom_mode: int
+    system_status: int
+    errors_comm: int
+    load_permille: int
+
+
+def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
+    """(north, east) velocity from body surge and sway."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * u - s * v, s * u + c * v
+
+
+def encode(
+    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, unix_start_s: float
+) -> MAVLink_message:
+    """The telemetry message ``name`` for this snapshot."""
+    boot_ms = int(snap.t_s * 1000.0) & 0xFFFFFFFF
+    usec = int(snap.t_s * 1e6)
+    if name == "HEARTBEAT":
+        return mav.heartbeat_encode(
+            MAV.MAV_TYPE_SURFACE_BOAT,
+            MAV.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            snap.base_mode,
+            snap.custom_mode,
+            snap.system_status,
+        )
+    if name == "SYS_STATUS":
+        return mav.sys_status_encode(
+            SENSORS, SENSORS, SENSORS, snap.load_permille, 12600, -1, -1, 0,
+            min(snap.errors_comm, 65535), 0, 0, 0, 0,
+        )  # fmt: skip
+    vn, ve = ground_velocity(snap.psi_rad, snap.u_mps, snap.v_mps)
+    if name == "GLOBAL_POSITION_INT":
+        lat, lon = ned_to_geodetic(snap.x_m, snap.y_m, datum)
+        return mav.global_position_int_encode(
+            boot_ms, deg_e7(lat), deg_e7(lon), round(datum.alt_m * 1000.0), 0,
+            round(vn * 100.0), round(ve * 100.0), 0, heading_cdeg(snap.psi_rad),
+        )  # fmt: skip
+    if name == "LOCAL_POSITION_NED":
+        return mav.local_position_ned_encode(boot_ms, snap.x_m, snap.y_m, 0.0, vn, ve, 0.0)
+    if name == "ATTITUDE":
+        return mav.attitude_encode(boot_ms, 0.0, 0.0, wrap(snap.psi_rad), 0.0, 0.0, snap.r_radps)
+    if name == "ODOMETRY":
+        return mav.odometry_encode(
+            usec, MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_BODY_FRD, snap.x_m, snap.y_m, 0.0,
+            yaw_quaternion(snap.psi_rad), snap.u_mps, snap.v_mps, 0.0, 0.0, 0.0, snap.r_radps,
+            NAN21, NAN21, 0, MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
+        )  # fmt: skip
+    if name == "VFR_HUD":
+        speed = math.hypot(vn, ve)
+        return mav.vfr_hud_encode(
+            speed, speed, heading_cdeg(snap.psi_rad) // 100, round(abs(snap.throttle) * 100),
+            datum.alt_m, 0.0,
+        )  # fmt: skip
+    if name == "HOME_POSITION":
+        lat, lon = ned_to_geodetic(snap.home_x_m, snap.home_y_m, datum)
+        return mav.home_position_encode(
+            deg_e7(lat), deg_e7(lon), round(datum.alt_m * 1000.0), snap.home_x_m, snap.home_y_m,
+            0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, usec,
+        )  # fmt: skip
+    if name == "GPS_GLOBAL_ORIGIN":
+        return mav.gps_global_origin_encode(
+            deg_e7(datum.lat_deg), deg_e7(datum.lon_deg), round(datum.alt_m * 1000.0), usec
+        )
+    if name == "SYSTEM_TIME":
+        return mav.system_time_encode(int((unix_start_s + snap.t_s) * 1e6), boot_ms)
+    raise ValueError(f"not a telemetry message: {name}")

@@ -1,0 +1,77 @@
+"""Synthetic scenarios for tests and benchmarks: N vessels in a line, any ports."""
+
+from __future__ import annotations
+
+from usvlink.scenario import TELEMETRY_MESSAGES
+
+_FOLLOWER = """\
+leader = 0
+desired_distance_m = 4.0
+desired_bearing_deg = 45.0
+min_separation_m = 1.5
+comm_range_m = 10.0
+gains = {{ k_distance = 10.0, k_bearing = 3.0, k_heading = 5.0, k_surge = 20.0, k_sway = 20.0, \
+k_yaw_rate = 20.0, eta_decay_per_s = 10.0, gamma_theta_s = 0.1, gamma_psi_s = 0.1, \
+gamma_o1_m = 1.0, gamma_o2_rad = 1.0, gamma_a = 0.1, gamma_b_m = 0.1 }}
+[vessel.funnels]
+upper = {{ initial = 2.2, final = 0.1, decay_per_s = 0.2 }}
+lower = {{ initial = 1.0, final = 0.1, decay_per_s = 0.2 }}
+bearing = {{ initial = 3.141592653589793, final = 0.5, decay_per_s = 0.1 }}
+heading = {{ initial = 6.283185307179586, final = 0.1, decay_per_s = 0.3 }}
+surge = {{ initial = 10.0, final = 0.1, decay_per_s = 0.3 }}
+sway = {{ initial = 100.0, final = 0.5, decay_per_s = 0.01 }}
+yaw_rate = {{ initial = 10.0, final = 0.1, decay_per_s = 0.3 }}
+"""
+
+
+def line_fleet_toml(
+    vessels: int,
+    port_base: int,
+    gcs_output: str = "",
+    rates_hz: dict[str, float] | None = None,
+    duration_s: float = 600.0,
+    physics_rate_hz: float = 1000.0,
+    setpoint_timeout_s: float = 1.0,
+) -> str:
+    """A leader and ``vessels - 1`` followers 20 m apart along the east axis, at rest.
+
+    The followers carry the paper's follower-1 design but do not start in formation, so the
+    scenario marks the funnel conditions as deliberately unchecked.
+    """
+    lines = [
+        "[scenario]",
+        f'name = "line_{vessels}"',
+        f"duration_s = {duration_s}",
+        "[simulation]",
+        f"physics_rate_hz = {physics_rate_hz}",
+        "control_rate_hz = 200.0",
+        "log_rate_hz = 50.0",
+        "[mavlink]",
+        f"port_base = {port_base}",
+        f'gcs_output = "{gcs_output}"',
+        f"setpoint_timeout_s = {setpoint_timeout_s}",
+    ]
+    if rates_hz:
+        lines.append("[mavlink.rates_hz]")
+        for name in TELEMETRY_MESSAGES:
+            if name in rates_hz:
+                lines.append(f"{name} = {rates_hz[name]}")
+    lines += [
+        "[[leader_path]]",
+        "t_start_s = 0.0",
+        "surge_mps = 0.2",
+        "[checks]",
+        "allow_funnel_condition_violation = true",
+    ]
+    for k in range(vessels):
+        lines += [
+            "[[vessel]]",
+            f"id = {k}",
+            f'role = "{"leader" if k == 0 else "follower"}"',
+            f"initial = {{ x_m = 0.0, y_m = {20.0 * k}, psi_rad = 0.0 }}",
+            "max_surge_force_n = 10.0",
+            "max_yaw_moment_nm = 2.0",
+        ]
+        if k > 0:
+            lines.append(_FOLLOWER.format())
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,125 @@
+"""Helpers for tests that talk to a real ``sitl run`` process over UDP with pymavlink."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port_block(count: int) -> int:
+    """A base port with ``count`` consecutive free UDP ports on loopback."""
+    for _ in range(200):
+        base = random.randint(20000, 60000 - count)
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free port block")
+
+
+def connect(port: int, sysid: int = 255, compid: int = 190) -> Any:
+    """A pymavlink connection that sends to an autopilot endpoint (and hears its replies)."""
+    conn = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid
+    )
+    gcs_heartbeat(conn)
+    return conn
+
+
+def gcs_heartbeat(conn: Any) -> None:
+    conn.mav.heartbeat_send(
+        mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+    )
+
+
+def wait_for(
+    conn: Any, predicate: Callable[[Any], bool], timeout_s: float, what: str = "message"
+) -> Any:
+    """Read until a message satisfies ``predicate``; fail after ``timeout_s``.
+
+    Sends a GCS heartbeat every half second meanwhile, as a ground station does, so an
+    autopilot that started after us still learns where to send.
+    """
+    deadline = time.monotonic() + timeout_s
+    next_beat = 0.0
+    while time.monotonic() < deadline:
+        if time.monotonic() >= next_beat:
+            gcs_heartbeat(conn)
+            next_beat = time.monotonic() + 0.5
+        msg = conn.recv_match(
+            blocking=True, timeout=min(0.2, max(deadline - time.monotonic(), 0.01))
+        )
+        if msg is not None and msg.get_type() != "BAD_DATA" and predicate(msg):
+            return msg
+    raise AssertionError(f"no {what} within {timeout_s} s")
+
+
+def heartbeat_from(
+    conn: Any, sysid: int, timeout_s: float = 5.0, when: Callable[[Any], bool] = lambda m: True
+) -> Any:
+    return wait_for(
+        conn,
+        lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sysid and when(m),
+        timeout_s,
+        f"HEARTBEAT from sysid {sysid}",
+    )
+
+
+def command(conn: Any, sysid: int, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(sysid, 1, cmd, 0, *p)
+    return wait_for(
+        conn,
+        lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd and m.get_srcSystem() == sysid,
+        timeout_s,
+        f"COMMAND_ACK for {cmd}",
+    )
+
+
+class SitlProcess:
+    """``python -m sitl run`` on a scenario file, stopped with SIGINT."""
+
+    def __init__(self, scenario: Path, out: Path, *extra: str) -> None:
+        self.out = out
+        env = dict(os.environ)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sitl", "run", str(scenario), "--out", str(out), *extra],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=ROOT,
+        )
+
+    def stop(
+        self, sig: int = signal.SIGINT, timeout_s: float = 10.0
+    ) -> tuple[int, float, str, str]:
+        start = time.monotonic()
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate()
+        return self.proc.returncode, time.monotonic() - start, out, err

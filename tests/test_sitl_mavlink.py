@@ -1,0 +1,349 @@
+"""The simulated autopilots over real UDP sockets, driven with pymavlink as a GCS would."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mavhelpers import SitlProcess, command, connect, free_port_block, heartbeat_from, wait_for
+from pymavlink import mavutil
+
+from sitl.synthetic import line_fleet_toml
+
+MAV = mavutil.mavlink
+RATES = {
+    "HEARTBEAT": 2.0,
+    "SYS_STATUS": 2.0,
+    "GLOBAL_POSITION_INT": 20.0,
+    "LOCAL_POSITION_NED": 25.0,
+    "ATTITUDE": 50.0,
+    "ODOMETRY": 200.0,
+    "VFR_HUD": 5.0,
+    "HOME_POSITION": 1.0,
+    "GPS_GLOBAL_ORIGIN": 1.0,
+    "SYSTEM_TIME": 2.0,
+}
+VESSELS = 10
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    base = free_port_block(VESSELS + 1)
+    gcs_port = base + VESSELS
+    tmp = tmp_path_factory.mktemp("sitl")
+    scenario = tmp / "line.toml"
+    scenario.write_text(line_fleet_toml(VESSELS, base, f"127.0.0.1:{gcs_port}", RATES))
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    sim = SitlProcess(scenario, tmp / "run")
+    info = {"base": base, "gcs": gcs, "sim": sim, "out": tmp / "run", "stopped": None}
+    try:
+        probe = connect(base)
+        heartbeat_from(probe, 1, timeout_s=60.0)  # first start may compile the physics kernel
+        yield info
+    finally:
+        if info["stopped"] is None:
+            sim.stop()
+        gcs.close()
+
+
+def port(fleet: dict[str, Any], vessel: int) -> int:
+    return int(fleet["base"]) + vessel
+
+
+def arm_manual(conn: Any, sysid: int) -> None:
+    assert (
+        command(conn, sysid, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == MAV.MAV_RESULT_ACCEPTED
+    )
+    ack = command(conn, sysid, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+
+
+def odometry(conn: Any, sysid: int) -> Any:
+    return wait_for(
+        conn, lambda m: m.get_type() == "ODOMETRY" and m.get_srcSystem() == sysid, 2.0, "ODOMETRY"
+    )
+
+
+def test_heartbeat_looks_like_a_rover_boat(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 1))
+    hb = heartbeat_from(conn, 2)
+    assert hb.get_srcComponent() == 1
+    assert hb.type == MAV.MAV_TYPE_SURFACE_BOAT
+    assert hb.autopilot == MAV.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.custom_mode == 4  # HOLD
+    assert hb.system_status == MAV.MAV_STATE_STANDBY
+    assert hb.mavlink_version == 3
+    # pymavlink's own mode mapping reads it as an ArduPilot Rover
+    assert mavutil.mode_string_v10(hb) == "HOLD"
+
+
+def _measure_rates(conn: Any, sysid: int, seconds: float) -> dict[str, float]:
+    stamps: dict[str, list[float]] = {}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(blocking=True, timeout=0.1)
+        if msg is None or msg.get_srcSystem() != sysid:
+            continue
+        kind = msg.get_type()
+        if hasattr(msg, "time_boot_ms"):
+            t = msg.time_boot_ms * 1e-3
+        elif kind in ("ODOMETRY", "HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
+            t = msg.time_usec * 1e-6
+        else:
+            t = time.monotonic()
+        stamps.setdefault(kind, []).append(t)
+    return {k: (len(v) - 1) / (v[-1] - v[0]) for k, v in stamps.items() if len(v) > 2}
+
+
+def test_every_telemetry_message_at_its_configured_rate(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 2))
+    heartbeat_from(conn, 3)
+    rates = _measure_rates(conn, 3, 4.0)
+    for name, expected in RATES.items():
+        assert name in rates, name
+        assert rates[name] == pytest.approx(expected, rel=0.10), name
+
+
+def test_telemetry_carries_position_and_simulated_time(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 3))
+    gpi = wait_for(conn, lambda m: m.get_type() == "GLOBAL_POSITION_INT", 2.0)
+    origin = wait_for(conn, lambda m: m.get_type() == "GPS_GLOBAL_ORIGIN", 3.0)
+    local = wait_for(conn, lambda m: m.get_type() == "LOCAL_POSITION_NED", 2.0)
+    assert (origin.latitude, origin.longitude) == (634305000, 103951000)
+    assert local.y == pytest.approx(60.0, abs=1e-3)  # vessel 3 starts 60 m east of the datum
+    assert gpi.lon > origin.longitude and abs(gpi.lat - origin.latitude) < 10
+    sys_time = wait_for(conn, lambda m: m.get_type() == "SYSTEM_TIME", 2.0)
+    assert abs(sys_time.time_unix_usec * 1e-6 - time.time()) < 5.0
+
+
+def test_mode_and_arming_are_acknowledged(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 4))
+    sysid = 5
+    ack = command(conn, sysid, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    assert (ack.target_system, ack.target_component) == (255, 190)
+    heartbeat_from(conn, sysid, when=lambda m: bool(m.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED))
+    ack = command(conn, sysid, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    wait_for(conn, lambda m: m.get_type() == "STATUSTEXT" and m.text == "Mode MANUAL", 1.0)
+    hb = heartbeat_from(conn, sysid, when=lambda m: m.custom_mode == 0)
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    # a follower has no mission: AUTO is denied; an unknown command is unsupported
+    ack = command(conn, sysid, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10)
+    assert ack.result == MAV.MAV_RESULT_DENIED
+    assert command(conn, sysid, MAV.MAV_CMD_NAV_TAKEOFF).result == MAV.MAV_RESULT_UNSUPPORTED
+    # the legacy SET_MODE message is acked as ArduPilot does, with command = its msg id (11)
+    conn.mav.set_mode_send(sysid, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+    ack = wait_for(conn, lambda m: m.get_type() == "COMMAND_ACK" and m.command == 11, 2.0)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    heartbeat_from(conn, sysid, when=lambda m: m.custom_mode == 4)
+    assert command(conn, sysid, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == 0
+    heartbeat_from(conn, sysid, when=lambda m: not m.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def _drive(conn: Any, sysid: int, seconds: float, throttle: int, steering: int) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        conn.mav.manual_control_send(sysid, 0, steering, throttle, 0, 0)
+        conn.recv_match(blocking=True, timeout=0.05)
+
+
+def test_manual_control_forward_and_steering_sign(fleet: dict[str, Any]) -> None:
+    """Throttle moves the boat along its heading; positive steering yaws it to starboard."""
+    conn = connect(port(fleet, 5))
+    sysid = 6
+    arm_manual(conn, sysid)
+    start = odometry(conn, sysid)
+    _drive(conn, sysid, 1.5, throttle=600, steering=0)
+    moved = odometry(conn, sysid)
+    assert moved.vx > 0.2  # body surge speed
+    assert moved.x - start.x > 0.1  # forward = north at heading 0
+    assert abs(moved.y - start.y) < 1e-3
+    assert abs(moved.yawspeed) < 1e-6
+    _drive(conn, sysid, 1.0, throttle=600, steering=500)
+    turning = odometry(conn, sysid)
+    assert turning.yawspeed > 0.05  # NED: positive yaw rate, north towards east
+    _drive(conn, sysid, 1.0, throttle=600, steering=-500)
+    assert odometry(conn, sysid).yawspeed < turning.yawspeed
+
+
+def test_rc_override_drives_too(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 6))
+    sysid = 7
+    arm_manual(conn, sysid)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        conn.mav.rc_channels_override_send(sysid, 1, 1500, 65535, 1900, 65535, 0, 0, 0, 0)
+        conn.recv_match(blocking=True, timeout=0.05)
+    assert odometry(conn, sysid).vx > 0.2
+
+
+def test_wrong_target_or_unauthorised_source_changes_nothing(fleet: dict[str, Any]) -> None:
+    sysid = 8
+    intruder = connect(port(fleet, 7), sysid=77, compid=1)
+    intruder.mav.command_long_send(
+        sysid, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+    )
+    with pytest.raises(AssertionError):
+        wait_for(intruder, lambda m: m.get_type() == "COMMAND_ACK", 1.0)
+    hb = heartbeat_from(intruder, sysid)
+    assert not hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED
+
+    gcs = connect(port(fleet, 7))
+    arm_manual(gcs, sysid)
+    end = time.monotonic() + 0.8
+    while time.monotonic() < end:
+        intruder.mav.manual_control_send(sysid, 0, 0, 1000, 0, 0)  # right target, wrong source
+        gcs.mav.manual_control_send(99, 0, 0, 1000, 0, 0)  # right source, wrong target
+        gcs.mav.manual_control_send(sysid, 0, 0, 5000, 0, 0)  # out of range
+        time.sleep(0.02)
+    assert abs(odometry(gcs, sysid).vx) < 1e-9
+
+
+def test_failsafe_to_hold_after_the_setpoint_timeout(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 8))
+    sysid = 9
+    arm_manual(conn, sysid)
+    _drive(conn, sysid, 0.5, throttle=300, steering=0)
+    stopped = time.monotonic()
+    hb = heartbeat_from(conn, sysid, timeout_s=4.0, when=lambda m: m.custom_mode == 4)
+    elapsed = time.monotonic() - stopped
+    assert 0.9 < elapsed < 2.0  # 1.0 s timeout, heartbeats at 2 Hz
+    assert hb.system_status == MAV.MAV_STATE_CRITICAL
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED  # still armed, holding
+    # zero thrust: the boat coasts down
+    first = odometry(conn, sysid).vx
+    time.sleep(0.5)
+    assert odometry(conn, sysid).vx < first
+
+
+def test_set_message_interval_and_request_message(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 9))
+    sysid = 10
+    heartbeat_from(conn, sysid)
+    ack = command(
+        conn, sysid, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ATTITUDE, 100_000
+    )
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    time.sleep(0.3)
+    assert _measure_rates(conn, sysid, 2.0)["ATTITUDE"] == pytest.approx(10.0, rel=0.1)
+    ack = command(conn, sysid, MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_HOME_POSITION)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    home = wait_for(conn, lambda m: m.get_type() == "HOME_POSITION", 0.5)
+    assert home.y == pytest.approx(180.0)
+    conn.mav.request_data_stream_send(sysid, 1, MAV.MAV_DATA_STREAM_POSITION, 4, 1)
+    time.sleep(0.3)
+    assert _measure_rates(conn, sysid, 2.5)["GLOBAL_POSITION_INT"] == pytest.approx(4.0, rel=0.1)
+
+
+def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, Any]) -> None:
+    gcs = fleet["gcs"]
+    seen: set[int] = set()
+    deadline = time.monotonic() + 5.0
+    while len(seen) < VESSELS and time.monotonic() < deadline:
+        m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if m is not None:
+            seen.add(m.get_srcSystem())
+    assert seen == set(range(1, VESSELS + 1))
+    # commands sent back on the GCS link reach the addressed vessel only
+    gcs.mav.srcSystem = 255
+    gcs.mav.command_long_send(1, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    ack = wait_for(gcs, lambda m: m.get_type() == "COMMAND_ACK" and m.get_srcSystem() == 1, 3.0)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    gcs.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0)
+    ack = wait_for(gcs, lambda m: m.get_type() == "COMMAND_ACK" and m.command == 176, 3.0)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED  # the leader runs its path in AUTO
+    start = wait_for(
+        gcs, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1, 2.0
+    )
+    time.sleep(1.0)
+    later = wait_for(
+        gcs, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1, 2.0
+    )
+    assert later.lat > start.lat  # 0.2 m/s north
+    assert later.vx == pytest.approx(20, abs=1)
+
+
+def test_junk_flood_does_not_stop_telemetry(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 2))
+    heartbeat_from(conn, 3)
+    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target = ("127.0.0.1", port(fleet, 2))
+    good = connect(port(fleet, 2))
+    frames = [os.urandom(n) for n in (1, 7, 40, 280)]
+    # a valid frame with its CRC broken, a truncated one, and an unknown message id
+    hb = good.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(good.mav)
+    frames += [
+        hb[:-1] + bytes([hb[-1] ^ 0xFF]),
+        hb[:9],
+        b"\xfd\x00\x00\x00\x00\xff\x01\xee\xee\xee\x00\x00",
+    ]
+    sent = 0
+    end = time.monotonic() + 3.0
+    stamps = []
+    while time.monotonic() < end:
+        for f in frames:
+            flood.sendto(f, target)
+            sent += 1
+        msg = conn.recv_match(type="ODOMETRY", blocking=False)
+        while msg is not None:
+            stamps.append(msg.time_usec * 1e-6)
+            msg = conn.recv_match(type="ODOMETRY", blocking=False)
+    flood.close()
+    time.sleep(0.2)
+    while (msg := conn.recv_match(type="ODOMETRY", blocking=False)) is not None:
+        stamps.append(msg.time_usec * 1e-6)
+    assert sent > 10_000
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate == pytest.approx(200.0, rel=0.1)
+    sys_status = wait_for(conn, lambda m: m.get_type() == "SYS_STATUS", 2.0)
+    assert sys_status.errors_comm > 0  # junk is counted
+
+
+def test_sigint_stops_fast_and_leaves_complete_logs(fleet: dict[str, Any]) -> None:
+    """Runs last in this module: stops the fleet and reads what it left."""
+    sim = fleet["sim"]
+    rc, elapsed, out, err = sim.stop(signal.SIGINT)
+    fleet["stopped"] = rc
+    assert rc == 0, err
+    assert elapsed < 2.0
+    run = Path(fleet["out"])
+    import json
+
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["mode"] == "sitl"
+    auto = summary["autopilots"]
+    assert auto["7"]["counters"]["dropped_unauthorised"] >= 1
+    assert auto["7"]["counters"]["dropped_not_addressed"] >= 1
+    assert auto["7"]["counters"]["dropped_out_of_range"] >= 1
+    assert auto["8"]["counters"]["failsafe"] == 1
+    assert auto["2"]["bad_frames"] > 1000
+    # every vessel's tlog parses to its end and holds what was sent and received
+    for vid in range(VESSELS):
+        log = mavutil.mavlink_connection(str(run / f"vessel-{vid}.tlog"))
+        kinds: dict[str, int] = {}
+        last = None
+        while (m := log.recv_match()) is not None:
+            kinds[m.get_type()] = kinds.get(m.get_type(), 0) + 1
+            last = m
+        assert kinds.get("HEARTBEAT", 0) > 2, vid
+        assert last is not None
+    log = mavutil.mavlink_connection(str(run / "vessel-4.tlog"))
+    arms = []
+    while (m := log.recv_match(type=["COMMAND_LONG", "COMMAND_ACK"])) is not None:
+        if m.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM:
+            arms.append((m.get_type(), m.get_srcSystem()))
+    assert arms == [("COMMAND_LONG", 255), ("COMMAND_ACK", 5)] * 2
+    # the time series reaches the moment of the stop
+    csv_rows = (run / "vessel-0.csv").read_text().strip().splitlines()
+    assert float(csv_rows[-1].split(",")[0]) > 10.0
+    assert not math.isnan(summary["pairs"]["1-0"]["min_distance_m"])
