@@ -312,7 +312,7 @@ def test_junk_flood_does_not_stop_telemetry(fleet: dict[str, Any]) -> None:
 def test_sigint_stops_fast_and_leaves_complete_logs(fleet: dict[str, Any]) -> None:
     """Runs last in this module: stops the fleet and reads what it left."""
     sim = fleet["sim"]
-    rc, elapsed, out, err = sim.stop(signal.SIGINT)
+    rc, elapsed, _out, err = sim.stop(signal.SIGINT)
     fleet["stopped"] = rc
     assert rc == 0, err
     assert elapsed < 2.0
