@@ -30,6 +30,7 @@ from sitl.autopilot.vehicle import (
     Action,
     Autopilot,
     AutopilotConfig,
+    ParamValue,
     SendOnce,
     SetInterval,
     StatusText,
@@ -37,7 +38,7 @@ from sitl.autopilot.vehicle import (
 )
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
-from sitl.offline import build_fleet_model, initial_fleet_state
+from sitl.offline import build_fleet_model
 from sitl.summary import control_points, obstacle_distances, summarise
 from usvlink.mavlink.codec import MAV, DatagramParser
 from usvlink.rundir import (
@@ -103,7 +104,15 @@ class FleetSim:
         self.dt = 1.0 / scenario.simulation.physics_rate_hz
         self.log_dt = 1.0 / scenario.simulation.log_rate_hz
         self.model = build_fleet_model(scenario)
-        self.x = initial_fleet_state(scenario, self.model)
+        # every vessel starts as a hull at its configured state; the leader follows its path
+        # (kinematically) only while armed in AUTO
+        self.model.kinds[:] = KIND_HULL
+        self.x = np.array(
+            [
+                (p.x_m, p.y_m, p.psi_rad, p.u_mps, p.v_mps, p.r_radps)
+                for p in (v.initial for v in scenario.vessels)
+            ]
+        )
         self.steps = 0
         self.next_log_s = 0.0
         self.vessels = [SimVessel(scenario, v, i) for i, v in enumerate(scenario.vessels)]
@@ -215,6 +224,7 @@ class FleetSim:
     def run(self, duration_s: float | None, should_stop: Callable[[], bool]) -> None:
         """Run until ``duration_s`` of simulated time has passed or ``should_stop()``."""
         wall0 = time.monotonic()
+        self.unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
         self._emit_and_record()
         while not should_stop():
             if duration_s is not None and self.t_s >= duration_s - 1e-9:
@@ -346,6 +356,18 @@ class FleetSim:
                         self._snapshot(v),
                         self.scenario.datum,
                         self.unix_start_s,
+                    ),
+                )
+            elif isinstance(action, ParamValue):
+                self._send(
+                    v,
+                    link,
+                    link.mav.param_value_encode(
+                        action.name.encode(),
+                        action.value,
+                        MAV.MAV_PARAM_TYPE_REAL32,
+                        action.count,
+                        action.index,
                     ),
                 )
             elif isinstance(action, SetInterval):

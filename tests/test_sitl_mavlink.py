@@ -273,6 +273,37 @@ def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, A
     assert later.vx == pytest.approx(20, abs=1)
 
 
+def test_parameters_download_and_are_read_only(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 3))
+    heartbeat_from(conn, 4)
+    conn.mav.param_request_list_send(4, 1)
+    values = {}
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if m is not None:
+            values[m.param_id] = (m.param_value, m.param_index, m.param_count)
+            if len(values) == m.param_count:
+                break
+    assert values["SYSID_THISMAV"][0] == 4.0
+    assert values["FRAME_CLASS"][0] == 2.0  # boat
+    assert values["FS_TIMEOUT"][0] == pytest.approx(1.0)
+    assert sorted(v[1] for v in values.values()) == list(range(len(values)))
+    conn.mav.param_set_send(4, 1, b"FS_TIMEOUT", 30.0, MAV.MAV_PARAM_TYPE_REAL32)
+    m = wait_for(conn, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "FS_TIMEOUT", 2.0)
+    assert m.param_value == pytest.approx(1.0)
+
+
+def test_a_second_simulator_on_the_same_ports_fails_cleanly(
+    fleet: dict[str, Any], tmp_path: Path
+) -> None:
+    scenario = Path(fleet["out"]) / "scenario.toml"
+    other = SitlProcess(scenario, tmp_path / "other")
+    _, err = other.proc.communicate(timeout=60)
+    assert other.proc.returncode == 2
+    assert "cannot bind udp 127.0.0.1:" in err and "Traceback" not in err
+
+
 def test_junk_flood_does_not_stop_telemetry(fleet: dict[str, Any]) -> None:
     conn = connect(port(fleet, 2))
     heartbeat_from(conn, 3)

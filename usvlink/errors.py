@@ -16,3 +16,7 @@ class ScenarioError(UsvlinkError):
 
 class RunDirectoryError(UsvlinkError):
     """A run directory is missing files or holds data that cannot be read."""
+
+
+class EndpointError(UsvlinkError):
+    """A network endpoint cannot be opened (port in use, bad address)."""

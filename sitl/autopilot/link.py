@@ -15,6 +15,7 @@ import time
 from collections.abc import Iterator
 from types import TracebackType
 
+from usvlink.errors import EndpointError
 from usvlink.scenario import Endpoint
 
 log = logging.getLogger(__name__)
@@ -40,7 +41,9 @@ class UdpChannel:
             self.sock.bind((bind.host, bind.port))
         except OSError as exc:
             self.sock.close()
-            raise OSError(exc.errno, f"{name}: cannot bind {bind}: {exc.strerror}") from exc
+            raise EndpointError(
+                f"{name}: cannot bind udp {bind}: {exc.strerror} (another sitl running?)"
+            ) from exc
         self.sock.setblocking(False)
         self.destination: Address | None = (
             (destination.host, destination.port) if destination else None

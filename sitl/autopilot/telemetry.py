@@ -22,6 +22,9 @@ SENSORS = int(
     | MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     | MAV.MAV_SYS_STATUS_AHRS
 )
+# No geofence is configured; report its health bit set ("not breached") as ArduPilot does,
+# so that ground stations do not announce a breach.
+HEALTH = SENSORS | int(MAV.MAV_SYS_STATUS_GEOFENCE)
 NAN21 = [math.nan] + [0.0] * 20
 
 
@@ -67,7 +70,7 @@ def encode(
         )
     if name == "SYS_STATUS":
         return mav.sys_status_encode(
-            SENSORS, SENSORS, SENSORS, snap.load_permille, 12600, -1, -1, 0,
+            SENSORS, SENSORS, HEALTH, snap.load_permille, 12600, -1, -1, 0,
             min(snap.errors_comm, 65535), 0, 0, 0, 0,
         )  # fmt: skip
     vn, ve = ground_velocity(snap.psi_rad, snap.u_mps, snap.v_mps)

@@ -70,7 +70,15 @@ class StatusText:
     text: str
 
 
-Action = Ack | SendOnce | SetInterval | StreamRequest | StatusText
+@dataclass(frozen=True)
+class ParamValue:
+    name: str
+    value: float
+    index: int
+    count: int
+
+
+Action = Ack | SendOnce | SetInterval | StreamRequest | StatusText | ParamValue
 
 
 @dataclass
@@ -87,6 +95,28 @@ class Autopilot:
     manual_since_s: float = 0.0
     mission_start_s: float = 0.0
     counters: Counter[str] = field(default_factory=Counter)
+
+    # ---- parameters (read-only, so ground stations finish their parameter download) ------
+    def parameters(self) -> list[tuple[str, float]]:
+        c = self.config
+        return [
+            ("SYSID_THISMAV", float(c.sysid)),
+            ("FRAME_CLASS", 2.0),  # ArduPilot Rover: 2 = boat
+            ("FS_TIMEOUT", c.setpoint_timeout_s),
+            ("USV_MAX_SURGE_N", c.max_surge_force_n),
+            ("USV_MAX_YAW_NM", c.max_yaw_moment_nm),
+        ]
+
+    def _param_values(self, which: list[int] | None) -> list[Action]:
+        params = self.parameters()
+        indices = range(len(params)) if which is None else which
+        return [ParamValue(params[k][0], params[k][1], k, len(params)) for k in indices]
+
+    def _param_index(self, name: str, index: int) -> int | None:
+        names = [n for n, _ in self.parameters()]
+        if index >= 0:
+            return index if index < len(names) else None
+        return names.index(name) if name in names else None
 
     # ---- what the vessel's actuators do -------------------------------------------------
     def actuator_commands(self) -> tuple[float, float]:
@@ -145,6 +175,20 @@ class Autopilot:
                 return self._drop("not_addressed")
             rate = float(msg.req_message_rate)
             return [StreamRequest(msg.req_stream_id, rate, msg.start_stop != 0)]
+        if kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if msg.target_system != self.config.sysid:
+                return self._drop("not_addressed")
+            if kind == "PARAM_REQUEST_LIST":
+                return self._param_values(None)
+            index = -1 if kind == "PARAM_SET" else msg.param_index
+            found = self._param_index(_param_id(msg.param_id), index)
+            if found is None:
+                return self._drop("unknown_parameter")
+            if kind == "PARAM_SET":
+                self.counters["param_set_refused"] += 1
+                text = StatusText(MAV.MAV_SEVERITY_WARNING, "Parameters are read-only")
+                return [*self._param_values([found]), text]
+            return self._param_values([found])
         if kind not in ("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_MODE"):
             return self._drop("unhandled")
         target = msg.target if kind == "MANUAL_CONTROL" else msg.target_system
@@ -270,6 +314,11 @@ class Autopilot:
 
     def describe(self) -> str:
         return f"{mode_name(self.mode)} {'armed' if self.armed else 'disarmed'}"
+
+
+def _param_id(raw: str | bytes) -> str:
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else raw
+    return text.split("\x00", 1)[0]
 
 
 _TELEMETRY_IDS: dict[int, str] = {
