@@ -19,7 +19,7 @@ import numpy.typing as npt
 from sitl.dynamics.disturbance import random_walk_table
 from sitl.dynamics.fleet import advance, sync_scheduled_velocities
 from sitl.dynamics.leader import SCHEDULE_COLUMNS
-from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel
+from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel, hull_table, mass_table
 from sitl.summary import control_points, obstacle_distances, summarise
 from usvlink._jit import HAVE_NUMBA, kernel
 from usvlink.control.build import follower_params, obstacle_table
@@ -73,8 +73,8 @@ def build_fleet_model(scenario: Scenario) -> FleetModel:
         walk = np.zeros((n, 1, 3))
     return FleetModel(
         kinds=kinds,
-        hulls=tuple(v.hull for v in scenario.vessels),
-        masses=tuple(mass_terms(v.hull) for v in scenario.vessels),
+        hulls=hull_table([v.hull for v in scenario.vessels]),
+        masses=mass_table([mass_terms(v.hull) for v in scenario.vessels]),
         commands=np.zeros((n, 2)),
         schedule=schedule,
         schedule_start_s=np.zeros(n),

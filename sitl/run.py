@@ -23,7 +23,7 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.streams import RateTable
-from sitl.autopilot.telemetry import VehicleSnapshot, encode
+from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
     Ack,
@@ -40,7 +40,7 @@ from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
 from sitl.offline import build_fleet_model
 from sitl.summary import control_points, obstacle_distances, summarise
-from usvlink.mavlink.codec import MAV, DatagramParser
+from usvlink.mavlink.codec import MAV, DatagramParser, decode_manual_control, frame
 from usvlink.rundir import (
     SeriesWriter,
     timeseries_path,
@@ -130,6 +130,7 @@ class FleetSim:
         self._busy_s = 0.0
         self._wall_s = 1e-9
         self.lag_events = 0
+        self._next_event = 0.0
         self.dropped_no_target = 0
         self.closed = False
         # compile (or load from the cache) before any socket or clock starts
@@ -165,7 +166,7 @@ class FleetSim:
             port = self.scenario.mavlink_port(v.config.id)
             channel = UdpChannel(f"vessel {v.config.id}", Endpoint(mv.bind_host, port))
             self.channels.append(channel)
-            self._selector.register(channel.sock, selectors.EVENT_READ, (channel, v))
+            self._selector.register(channel.sock, selectors.EVENT_READ, len(self.channels) - 1)
             v.links.append(
                 VehicleLink(channel, _packer(v.sysid), RateTable(dict(mv.rates_hz)), gcs=False)
             )
@@ -174,7 +175,9 @@ class FleetSim:
                 "fleet GCS", Endpoint(mv.bind_host, 0), destination=mv.gcs_output
             )
             self.channels.append(self.gcs_channel)
-            self._selector.register(self.gcs_channel.sock, selectors.EVENT_READ, (None, None))
+            self._selector.register(
+                self.gcs_channel.sock, selectors.EVENT_READ, len(self.channels) - 1
+            )
             for v in self.vessels:
                 v.links.append(
                     VehicleLink(
@@ -226,17 +229,19 @@ class FleetSim:
         wall0 = time.monotonic()
         self.unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
         self._emit_and_record()
+        ready: list[int] = []
         while not should_stop():
             if duration_s is not None and self.t_s >= duration_s - 1e-9:
                 break
             busy0 = time.monotonic()
-            self._receive()
+            self._receive(ready)
             self._update_autopilots()
             target = (time.monotonic() - wall0) * self.speedup
             if duration_s is not None:
                 target = min(target, duration_s)
             if target - self.t_s > MAX_LAG_S:
                 self.lag_events += 1
+                log.warning("simulation fell %.2f s behind the wall clock", target - self.t_s)
                 wall0 += (target - self.t_s - MAX_LAG_S) / self.speedup
                 target = self.t_s + MAX_LAG_S
             self._advance_to(target)
@@ -248,17 +253,22 @@ class FleetSim:
             now = time.monotonic()
             self._busy_s += now - busy0
             wake = wall0 + (self.t_s + self.dt) / self.speedup
-            timeout = wake - now
-            if timeout > 0:
-                self._selector.select(timeout)
+            events = self._selector.select(max(wake - now, 0.0))
+            ready = [key.data for key, _ in events]
             self._wall_s = max(time.monotonic() - wall0, 1e-9)
+
+    def _next_event_s(self) -> float:
+        next_event = self.next_log_s
+        for v in self.vessels:
+            for link in v.links:
+                due = link.rates.next_due_s()
+                if due < next_event:
+                    next_event = due
+        return next_event
 
     def _advance_to(self, target_s: float) -> None:
         while self.t_s + 0.5 * self.dt <= target_s:
-            next_event = self.next_log_s
-            for v in self.vessels:
-                for link in v.links:
-                    next_event = min(next_event, link.rates.next_due_s())
+            next_event = self._next_event
             to_target = int((target_s - self.t_s) / self.dt + 1e-9)
             to_event = math.ceil((next_event - self.t_s) / self.dt - 1e-9)
             steps = max(1, min(to_target, to_event))
@@ -286,18 +296,32 @@ class FleetSim:
             self._act(v, None, v.autopilot.update(t))
 
     # ---- inbound --------------------------------------------------------------------------
-    def _receive(self) -> None:
+    def _receive(self, ready: list[int]) -> None:
+        """Read the channels the last select() found readable."""
         t = self.t_s
-        for v, channel in zip(self.vessels, self.channels, strict=False):
-            link = v.links[0]
-            for _addr, data in channel.receive():
-                for msg in v.parser.parse(data):
-                    self._log_in(v, msg)
-                    self._act(v, link, v.autopilot.handle(msg, t))
-        if self.gcs_channel is not None:
-            for _addr, data in self.gcs_channel.receive():
-                for msg in self.gcs_parser.parse(data):
-                    self._route_gcs(msg, t)
+        n = len(self.vessels)
+        for k in ready:
+            channel = self.channels[k]
+            if k < n:
+                v = self.vessels[k]
+                link = v.links[0]
+                for _addr, data in channel.receive():
+                    mc = decode_manual_control(data)
+                    if mc is not None:  # the companion's 200 Hz setpoints: skip the parser
+                        v.parser.stats.messages += 1
+                        if v.tlog is not None:
+                            v.tlog.add(data)
+                        self._act(v, link, v.autopilot.handle_manual_control(mc, t))
+                        continue
+                    for msg in v.parser.parse(data):
+                        self._log_in(v, msg)
+                        self._act(v, link, v.autopilot.handle(msg, t))
+            else:
+                for _addr, data in channel.receive():
+                    for msg in self.gcs_parser.parse(data):
+                        self._route_gcs(msg, t)
+        if ready:
+            self._next_event = self._next_event_s()
 
     def _route_gcs(self, msg: MAVLink_message, t: float) -> None:
         target = getattr(msg, "target_system", getattr(msg, "target", None))
@@ -377,10 +401,13 @@ class FleetSim:
 
     # ---- outbound -------------------------------------------------------------------------
     def _send(self, v: SimVessel, link: VehicleLink, msg: MAVLink_message) -> None:
-        frame = msg.pack(link.mav)
-        link.channel.send(frame)
+        self._send_frame(v, link, frame(link.mav, msg))
+
+    @staticmethod
+    def _send_frame(v: SimVessel, link: VehicleLink, data: bytes) -> None:
+        link.channel.send(data)
         if v.tlog is not None:
-            v.tlog.add(frame)
+            v.tlog.add(data)
 
     def _snapshot(self, v: SimVessel) -> VehicleSnapshot:
         row = self.x[v.index]
@@ -395,6 +422,8 @@ class FleetSim:
 
     def _emit_and_record(self) -> None:
         t = self.t_s
+        if t + 1e-9 < self._next_event:
+            return
         for v in self.vessels:
             snap: VehicleSnapshot | None = None
             for link in v.links:
@@ -404,11 +433,10 @@ class FleetSim:
                 if snap is None:
                     snap = self._snapshot(v)
                 for name in names:
-                    self._send(
-                        v,
-                        link,
-                        encode(name, link.mav, snap, self.scenario.datum, self.unix_start_s),
+                    data = encode_frame(
+                        name, link.mav, snap, self.scenario.datum, self.unix_start_s
                     )
+                    self._send_frame(v, link, data)
         if t + 1e-9 >= self.next_log_s:
             self.next_log_s += self.log_dt
             aux = np.array(
@@ -426,6 +454,7 @@ class FleetSim:
             )
             self._records.append((t, self.x.copy(), aux))
             self._unflushed += 1
+        self._next_event = self._next_event_s()
 
     # ---- records --------------------------------------------------------------------------
     def _flush_records(self) -> None:

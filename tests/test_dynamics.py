@@ -12,7 +12,14 @@ from sitl.dynamics.disturbance import random_walk_table, walk_value
 from sitl.dynamics.fleet import advance
 from sitl.dynamics.integrator import rk4_step
 from sitl.dynamics.leader import scheduled_velocity
-from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel, body_acceleration
+from sitl.dynamics.vessel import (
+    KIND_HULL,
+    KIND_SCHEDULE,
+    FleetModel,
+    body_acceleration,
+    hull_table,
+    mass_table,
+)
 from usvlink.control.geometry import control_point, range_bearing, relative_rates
 from usvlink.hull import (
     CYBERSHIP2_2004,
@@ -41,8 +48,8 @@ def fleet(
     z = np.zeros((n, 3))
     return FleetModel(
         kinds=np.array(kinds, dtype=np.int64),
-        hulls=tuple(hull for _ in kinds),
-        masses=tuple(mass_terms(hull) for _ in kinds),
+        hulls=hull_table([hull for _ in kinds]),
+        masses=mass_table([mass_terms(hull) for _ in kinds]),
         commands=np.zeros((n, 2)),
         schedule=schedule,
         schedule_start_s=np.zeros(n),

@@ -49,6 +49,8 @@ class UdpChannel:
             (destination.host, destination.port) if destination else None
         )
         self.peers: dict[Address, float] = {}
+        self._targets: list[Address] | None = None
+        self._prune_at = 0.0
         self.parse_budget = parse_budget
         self.drain_budget = drain_budget
         self.dropped_flood = 0
@@ -67,6 +69,7 @@ class UdpChannel:
     def receive(self) -> Iterator[tuple[Address, bytes]]:
         """Datagrams waiting now, at most ``parse_budget``; a backlog beyond it is dropped."""
         now = time.monotonic()
+        peers = self.peers
         for _ in range(self.parse_budget):
             try:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
@@ -77,7 +80,9 @@ class UdpChannel:
                     log.warning("%s: receive failed: %s", self.name, exc)
                 continue
             self.received += 1
-            self.peers[addr] = now
+            if addr not in peers:
+                self._targets = None
+            peers[addr] = now
             yield addr, data
         for _ in range(self.drain_budget):
             try:
@@ -86,16 +91,21 @@ class UdpChannel:
                 return
             self.dropped_flood += 1
 
+    def _current_targets(self) -> list[Address]:
+        now = time.monotonic()
+        if self._targets is None or now >= self._prune_at:
+            for a in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT_S]:
+                del self.peers[a]
+            targets = list(self.peers)
+            if self.destination is not None and self.destination not in self.peers:
+                targets.append(self.destination)
+            self._targets = targets
+            self._prune_at = now + 1.0
+        return self._targets
+
     def send(self, data: bytes) -> None:
         """To every peer heard from lately, and the fixed destination."""
-        now = time.monotonic()
-        stale = [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT_S]
-        for a in stale:
-            del self.peers[a]
-        targets = list(self.peers)
-        if self.destination is not None and self.destination not in self.peers:
-            targets.append(self.destination)
-        for addr in targets:
+        for addr in self._current_targets():
             try:
                 self.sock.sendto(data, addr)
                 self.sent += 1

@@ -27,13 +27,13 @@ class RateTable:
         self._default = {name: _interval(rates_hz.get(name, 0.0)) for name in TELEMETRY_MESSAGES}
         self.interval_s = dict(self._default)
         self._next = {name: t0_s for name in TELEMETRY_MESSAGES}
+        self._active: list[str] = []
         self._earliest = t0_s
+        self._refresh()
 
     def _refresh(self) -> None:
-        self._earliest = min(
-            (self._next[n] for n, i in self.interval_s.items() if math.isfinite(i)),
-            default=math.inf,
-        )
+        self._active = [n for n, i in self.interval_s.items() if math.isfinite(i)]
+        self._earliest = min((self._next[n] for n in self._active), default=math.inf)
 
     def next_due_s(self) -> float:
         return self._earliest
@@ -43,12 +43,20 @@ class RateTable:
         if t_s < self._earliest:
             return []
         out = []
-        for name, interval in self.interval_s.items():
-            if math.isfinite(interval) and self._next[name] <= t_s + 1e-9:
+        nxt_all = self._next
+        earliest = math.inf
+        for name in self._active:
+            nxt = nxt_all[name]
+            if nxt <= t_s + 1e-9:
                 out.append(name)
-                nxt = self._next[name] + interval
-                self._next[name] = nxt if nxt > t_s else t_s + interval
-        self._refresh()
+                interval = self.interval_s[name]
+                nxt += interval
+                if nxt <= t_s:
+                    nxt = t_s + interval
+                nxt_all[name] = nxt
+            if nxt < earliest:
+                earliest = nxt
+        self._earliest = earliest
         return out
 
     def set_interval(self, name: str, interval_s: float | None, t_s: float) -> None:

@@ -12,7 +12,14 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
 from usvlink.control.angles import wrap
 from usvlink.geodesy import Datum, ned_to_geodetic
-from usvlink.mavlink.codec import MAV, deg_e7, heading_cdeg, yaw_quaternion
+from usvlink.mavlink.codec import (
+    MAV,
+    deg_e7,
+    frame,
+    frame_payload,
+    heading_cdeg,
+    yaw_quaternion,
+)
 
 SENSORS = int(
     MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -52,6 +59,29 @@ def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
     """(north, east) velocity from body surge and sway."""
     c, s = math.cos(psi), math.sin(psi)
     return c * u - s * v, s * u + c * v
+
+
+_ODOMETRY = MAV.MAVLink_odometry_message
+
+
+def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
+    """ODOMETRY, the controller's high-rate message, framed without a message object."""
+    qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
+    payload = _ODOMETRY.unpacker.pack(
+        int(snap.t_s * 1e6), snap.x_m, snap.y_m, 0.0, qw, qx, qy, qz, snap.u_mps, snap.v_mps,
+        0.0, 0.0, 0.0, snap.r_radps, *NAN21, *NAN21, MAV.MAV_FRAME_LOCAL_NED,
+        MAV.MAV_FRAME_BODY_FRD, 0, MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
+    )  # fmt: skip
+    return frame_payload(mav, _ODOMETRY.id, _ODOMETRY.crc_extra, payload)
+
+
+def encode_frame(
+    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, unix_start_s: float
+) -> bytes:
+    """The telemetry message ``name`` for this snapshot, as a frame with the next sequence."""
+    if name == "ODOMETRY":
+        return odometry_frame(mav, snap)
+    return frame(mav, encode(name, mav, snap, datum, unix_start_s))
 
 
 def encode(

@@ -20,7 +20,14 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_command_long_message, MAVLink_message
 
-from usvlink.mavlink.codec import MAV, RoverMode, mode_name, unit_from_axis, unit_from_pwm
+from usvlink.mavlink.codec import (
+    MAV,
+    ManualControl,
+    RoverMode,
+    mode_name,
+    unit_from_axis,
+    unit_from_pwm,
+)
 from usvlink.scenario import TELEMETRY_MESSAGES
 
 SUPPORTED_MODES = (RoverMode.MANUAL, RoverMode.HOLD, RoverMode.AUTO, RoverMode.GUIDED)
@@ -198,7 +205,7 @@ class Autopilot:
         if not self._allowed(src_sys, src_comp):
             return self._drop("unauthorised")
         if kind == "MANUAL_CONTROL":
-            return self._setpoint(unit_from_axis(msg.z), unit_from_axis(msg.y), t_s)
+            return self._setpoint(unit_from_axis(msg.z), unit_from_axis(msg.y), t_s)  # y steer
         if kind == "RC_CHANNELS_OVERRIDE":
             return self._setpoint(unit_from_pwm(msg.chan3_raw), unit_from_pwm(msg.chan1_raw), t_s)
         if kind == "SET_MODE":
@@ -206,6 +213,14 @@ class Autopilot:
             # ArduPilot acks SET_MODE with COMMAND_ACK whose command is the message id (11).
             return [Ack(MAV.MAVLINK_MSG_ID_SET_MODE, result, src_sys, src_comp), *self._mode_text()]
         return self._command_long(msg, t_s)
+
+    def handle_manual_control(self, mc: ManualControl, t_s: float) -> list[Action]:
+        """The fast path for MANUAL_CONTROL (the same checks as ``handle``)."""
+        if mc.target != self.config.sysid:
+            return self._drop("not_addressed")
+        if not self._allowed(mc.src_system, mc.src_component):
+            return self._drop("unauthorised")
+        return self._setpoint(unit_from_axis(mc.z), unit_from_axis(mc.y), t_s)
 
     def _setpoint(self, throttle: float | None, steering: float | None, t_s: float) -> list[Action]:
         if throttle is None or steering is None:

@@ -10,7 +10,14 @@ import numpy.typing as npt
 from sitl.dynamics.disturbance import walk_value
 from sitl.dynamics.integrator import rk4_step
 from sitl.dynamics.leader import scheduled_velocity
-from sitl.dynamics.vessel import KIND_SCHEDULE, FleetModel, body_acceleration, fleet_rates
+from sitl.dynamics.vessel import (
+    KIND_SCHEDULE,
+    FleetModel,
+    body_acceleration,
+    fleet_rates,
+    hull_of,
+    masses_of,
+)
 from usvlink._jit import jitable, kernel
 
 
@@ -46,7 +53,13 @@ def fleet_derivative(
             v = x[i, 4]
             r = x[i, 5]
             du, dv, dr = body_acceleration(
-                model.hulls[i], model.masses[i], u, v, r, model.commands[i, 0], model.commands[i, 1]
+                hull_of(model.hulls, i),
+                masses_of(model.masses, i),
+                u,
+                v,
+                r,
+                model.commands[i, 0],
+                model.commands[i, 1],
             )
             du += disturbance(model, i, 0, t_s)
             dv += disturbance(model, i, 1, t_s)

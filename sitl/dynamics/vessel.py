@@ -82,6 +82,31 @@ def fleet_rates(psi: float, u: float, v: float, r: float) -> tuple[float, float,
     return c * u - s * v, s * u + c * v, r
 
 
+def hull_table(hulls: list[HullParams]) -> npt.NDArray[np.float64]:
+    """Hull parameters as array rows: a compiled kernel unboxes an array far faster than a
+    tuple of named tuples, which matters when the loop calling it runs in Python."""
+    return np.array([tuple(h) for h in hulls], dtype=np.float64).reshape(len(hulls), 23)
+
+
+def mass_table(masses: list[MassTerms]) -> npt.NDArray[np.float64]:
+    return np.array([tuple(m) for m in masses], dtype=np.float64).reshape(len(masses), 7)
+
+
+@jitable
+def hull_of(table: npt.NDArray[np.float64], i: int) -> HullParams:
+    r = table[i]
+    return HullParams(
+        r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11],
+        r[12], r[13], r[14], r[15], r[16], r[17], r[18], r[19], r[20], r[21], r[22],
+    )  # fmt: skip
+
+
+@jitable
+def masses_of(table: npt.NDArray[np.float64], i: int) -> MassTerms:
+    r = table[i]
+    return MassTerms(r[0], r[1], r[2], r[3], r[4], r[5], r[6])
+
+
 class FleetModel(NamedTuple):
     """Everything the fleet derivative needs besides time and state.
 
@@ -90,8 +115,8 @@ class FleetModel(NamedTuple):
     """
 
     kinds: npt.NDArray[np.int64]  # (n,) KIND_HULL or KIND_SCHEDULE
-    hulls: tuple[HullParams, ...]
-    masses: tuple[MassTerms, ...]
+    hulls: npt.NDArray[np.float64]  # (n, 23) rows of HullParams fields, see hull_row
+    masses: npt.NDArray[np.float64]  # (n, 7) rows of MassTerms fields
     commands: npt.NDArray[np.float64]  # (n, 2): tau_u [N], tau_r [N m]
     schedule: npt.NDArray[np.float64]  # (k, 6) leader schedule rows, see leader.py
     schedule_start_s: npt.NDArray[np.float64]  # (n,) when each vessel's schedule began

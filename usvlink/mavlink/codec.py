@@ -9,12 +9,14 @@ starboard (positive yaw rate in NED); both scale linearly to the vessel's actuat
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
+from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message, x25crc
 
 MAV = mavlink2
 INT16_MAX = 32767
@@ -97,6 +99,81 @@ def unit_from_pwm(pwm_us: int) -> float | None:
 
 def pwm_from_unit(value: float) -> int:
     return max(1000, min(2000, round(PWM_NEUTRAL_US + value * PWM_HALF_RANGE_US)))
+
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def frame(mav: MAVLink, msg: MAVLink_message) -> bytes:
+    """Serialise a message with the sender's next sequence number (what ``mav.send`` does)."""
+    data = msg.pack(mav)
+    mav.seq = (mav.seq + 1) & 0xFF
+    return bytes(data)
+
+
+def frame_payload(mav: MAVLink, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+    """A MAVLink 2 frame around an already packed payload: the hot-path twin of ``frame``.
+
+    Same bytes as pymavlink's ``pack`` (trailing zeros stripped, X.25 CRC with crc_extra,
+    unsigned), without building a message object; ``tests/test_mavlink_codec.py`` checks both
+    agree.
+    """
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:
+        plen -= 1
+    header = _HEADER_V2.pack(
+        253, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+    )
+    mav.seq = (mav.seq + 1) & 0xFF
+    body = header + payload[:plen]
+    crc = x25crc(body[1:])
+    crc.accumulate(bytes((crc_extra,)))
+    return body + _CRC.pack(crc.crc)
+
+
+_MANUAL_CONTROL = mavlink2.MAVLink_manual_control_message
+_MC_FIELDS = _MANUAL_CONTROL.ordered_fieldnames
+_MC_INDEX = {name: k for k, name in enumerate(_MC_FIELDS)}
+_MC_SIZE = _MANUAL_CONTROL.unpacker.size
+
+
+class ManualControl(NamedTuple):
+    """The fields of MANUAL_CONTROL an autopilot uses, with the sender's ids."""
+
+    src_system: int
+    src_component: int
+    target: int
+    x: int
+    y: int
+    z: int
+    r: int
+
+
+def decode_manual_control(datagram: bytes) -> ManualControl | None:
+    """A datagram holding exactly one unsigned MAVLink 2 MANUAL_CONTROL frame, decoded fast.
+
+    None for anything else (the caller then uses the full parser); a frame with a bad CRC is
+    also None, so the full parser sees and counts it.
+    """
+    n = len(datagram)
+    if n < 12 or datagram[0] != 253 or datagram[2] != 0:
+        return None
+    plen = datagram[1]
+    if n != 12 + plen or plen > _MC_SIZE:
+        return None
+    if datagram[7] != _MANUAL_CONTROL.id or datagram[8] or datagram[9]:
+        return None
+    crc = x25crc(datagram[1 : 10 + plen])
+    crc.accumulate(bytes((_MANUAL_CONTROL.crc_extra,)))
+    if crc.crc != datagram[10 + plen] | (datagram[11 + plen] << 8):
+        return None
+    values = _MANUAL_CONTROL.unpacker.unpack(datagram[10 : 10 + plen].ljust(_MC_SIZE, b"\0"))
+    i = _MC_INDEX
+    return ManualControl(
+        datagram[5], datagram[6], values[i["target"]], values[i["x"]], values[i["y"]],
+        values[i["z"]], values[i["r"]],
+    )  # fmt: skip
 
 
 @dataclass
