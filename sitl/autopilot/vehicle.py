@@ -289,6 +289,13 @@ class Autopilot:
             result = self._request_mode(msg.param2, t_s)
             texts = self._mode_text() if self.mode != before else []
             return [ack(result), *texts]
+        if cmd == MAV.MAV_CMD_MISSION_START:
+            # Rover: starts the mission, i.e. AUTO (first/last item arguments unsupported)
+            if msg.param1 != 0.0 or msg.param2 != 0.0:
+                return [ack(MAV.MAV_RESULT_DENIED)]
+            before = self.mode
+            result = self._request_mode(RoverMode.AUTO, t_s)
+            return [ack(result), *(self._mode_text() if self.mode != before else [])]
         if cmd == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = _message_name(msg.param1)
             if name is None:
