@@ -109,6 +109,40 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fleet(args: argparse.Namespace) -> int:
+    import signal
+    import time
+
+    from sitl.fleet import run_fleet
+
+    if not args.headless:
+        print("sitl fleet: the live dashboard is not built yet; running headless", file=sys.stderr)
+    scenario = load_scenario(args.config)
+    out = (
+        Path(args.out)
+        if args.out
+        else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = run_fleet(
+            scenario, Path(args.config), out, args.duration, args.speedup, lambda: bool(stop),
+            on_started=lambda sim: print("\n".join(sim.endpoints()), flush=True),
+        )  # fmt: skip
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if summary is not None:
+        print(format_summary(summary))
+    print(f"run directory: {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="usvlink fleet simulator")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
@@ -124,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")
     run.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     run.set_defaults(func=_run)
+    fl = sub.add_parser("fleet", help="simulator plus one usvlink controller process per vessel")
+    fl.add_argument("config", nargs="?", default="configs/paper_case2.toml", help="scenario TOML")
+    fl.add_argument("--headless", action="store_true", help="no dashboard")
+    fl.add_argument("--duration", type=float, help="simulated seconds after the start")
+    fl.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")
+    fl.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
+    fl.set_defaults(func=_fleet)
     return parser
 
 

@@ -36,11 +36,17 @@ from sitl.autopilot.vehicle import (
     StatusText,
     StreamRequest,
 )
+from sitl.bus import SimBus
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
 from sitl.offline import build_fleet_model
 from sitl.summary import control_points, obstacle_distances, summarise
-from usvlink.mavlink.codec import MAV, DatagramParser, decode_manual_control, frame
+from usvlink.mavlink.codec import (
+    MAV,
+    DatagramParser,
+    decode_manual_control,
+    frame,
+)
 from usvlink.rundir import (
     SeriesWriter,
     timeseries_path,
@@ -95,9 +101,24 @@ class SimVessel:
 class FleetSim:
     """The real-time fleet. Use as a context manager; ``run`` until done or told to stop."""
 
-    def __init__(self, scenario: Scenario, out_dir: Path | None, speedup: float = 1.0) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        out_dir: Path | None,
+        speedup: float = 1.0,
+        bus: bool = True,
+        summary_from_s: float = 0.0,
+    ) -> None:
+        """``bus``: host the Zenoh router, radio and sensors (when the scenario has endpoints).
+        ``summary_from_s``: the summary covers simulated time from here (the formation's start),
+        with times shifted so that it reads 0."""
         if speedup <= 0.0:
             raise ValueError("speedup must be > 0")
+        self.want_bus = bus and bool(scenario.zenoh.router_listen)
+        self.bus: SimBus | None = None
+        self.summary_from_s = summary_from_s
+        self._odom_sent: list[dict[int, float]] = [{} for _ in scenario.vessels]
+        self.latency_s: list[list[float]] = [[] for _ in scenario.vessels]
         self.scenario = scenario
         self.out_dir = out_dir
         self.speedup = speedup
@@ -184,6 +205,8 @@ class FleetSim:
                         self.gcs_channel, _packer(v.sysid), RateTable(dict(mv.gcs_rates_hz)), True
                     )
                 )
+        if self.want_bus:
+            self.bus = SimBus(self.scenario)
         if self.out_dir is not None:
             for v in self.vessels:
                 v.tlog = TlogWriter(tlog_path(self.out_dir, v.config.id))
@@ -221,6 +244,8 @@ class FleetSim:
             for ch in self.channels:
                 ch.close()
             self._selector.close()
+            if self.bus is not None:
+                self.bus.close()
         return summary
 
     # ---- the loop -------------------------------------------------------------------------
@@ -245,6 +270,8 @@ class FleetSim:
                 wall0 += (target - self.t_s - MAX_LAG_S) / self.speedup
                 target = self.t_s + MAX_LAG_S
             self._advance_to(target)
+            if self.bus is not None:
+                self.bus.tick(self.t_s, self.x)
             for v in self.vessels:
                 if v.tlog is not None:
                     v.tlog.flush()
@@ -309,6 +336,9 @@ class FleetSim:
                     mc = decode_manual_control(data)
                     if mc is not None:  # the companion's 200 Hz setpoints: skip the parser
                         v.parser.stats.messages += 1
+                        sent = self._odom_sent[k].get(mc.tag)
+                        if sent is not None and len(self.latency_s[k]) < 1_000_000:
+                            self.latency_s[k].append(time.monotonic() - sent)
                         if v.tlog is not None:
                             v.tlog.add(data)
                         self._act(v, link, v.autopilot.handle_manual_control(mc, t))
@@ -484,10 +514,28 @@ class FleetSim:
                 cols.append(np.arctan2(yb[:, j] - yb[:, i], xb[:, j] - xb[:, i]))
             writer.append(np.column_stack(cols))
 
+    def latency_stats(self) -> dict[str, dict[str, float]]:
+        out = {}
+        for v in self.vessels:
+            samples = self.latency_s[v.index]
+            if samples:
+                ms = np.array(samples) * 1e3
+                out[str(v.config.id)] = {
+                    "p50_ms": float(np.percentile(ms, 50)),
+                    "p99_ms": float(np.percentile(ms, 99)),
+                    "max_ms": float(ms.max()),
+                    "samples": len(samples),
+                }
+        return out
+
     def _write_summary(self) -> dict[str, object]:
         assert self.out_dir is not None
         t = np.array(self._all_t)
         truth = np.concatenate(self._all_truth)
+        keep = t >= self.summary_from_s - 1e-9
+        if keep.any():
+            t = t[keep] - self.summary_from_s
+            truth = truth[keep]
         extra: dict[str, object] = {
             "speedup": self.speedup,
             "wall_time_s": self._wall_s,
@@ -506,7 +554,12 @@ class FleetSim:
                 for v in self.vessels
             },
             "flood_dropped_datagrams": sum(ch.dropped_flood for ch in self.channels),
+            "summary_from_s": self.summary_from_s,
+            "loop_latency": self.latency_stats(),
         }
+        if self.bus is not None:
+            extra["radio"] = self.bus.stats()
+            extra["controllers"] = {str(k): d for k, d in sorted(self.bus.diag.items())}
         summary = summarise(self.scenario, "sitl", t, truth, None, extra)
         write_summary(self.out_dir, summary)
         return summary

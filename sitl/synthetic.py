@@ -32,6 +32,7 @@ def line_fleet_toml(
     duration_s: float = 600.0,
     physics_rate_hz: float = 1000.0,
     setpoint_timeout_s: float = 1.0,
+    zenoh_port: int | None = None,
 ) -> str:
     """A leader and ``vessels - 1`` followers 20 m apart along the east axis, at rest.
 
@@ -50,6 +51,9 @@ def line_fleet_toml(
         f"port_base = {port_base}",
         f'gcs_output = "{gcs_output}"',
         f"setpoint_timeout_s = {setpoint_timeout_s}",
+        "[zenoh]",
+        f'router_listen = ["tcp/127.0.0.1:{zenoh_port}"]' if zenoh_port else "router_listen = []",
+        f'connect = ["tcp/127.0.0.1:{zenoh_port}"]' if zenoh_port else "connect = []",
     ]
     if rates_hz:
         lines.append("[mavlink.rates_hz]")
@@ -75,3 +79,54 @@ def line_fleet_toml(
         if k > 0:
             lines.append(_FOLLOWER.format())
     return "\n".join(lines) + "\n"
+
+
+def pair_toml(
+    port_base: int,
+    zenoh_port: int,
+    leader_speed_mps: float = 0.2,
+    follower_max_surge_n: float = 500.0,
+    radio_range_m: float = 10.0,
+    leader_max_age_s: float = 0.25,
+    gcs_output: str = "",
+    duration_s: float = 600.0,
+) -> str:
+    """The paper's pair 1-0 (leader and follower 1 of Case 2) on chosen ports, no obstacle."""
+    return "\n".join(
+        [
+            "[scenario]",
+            'name = "pair"',
+            f"duration_s = {duration_s}",
+            "[simulation]",
+            "physics_rate_hz = 1000.0",
+            "control_rate_hz = 200.0",
+            "log_rate_hz = 50.0",
+            "[mavlink]",
+            f"port_base = {port_base}",
+            f'gcs_output = "{gcs_output}"',
+            "[zenoh]",
+            f'router_listen = ["tcp/127.0.0.1:{zenoh_port}"]',
+            f'connect = ["tcp/127.0.0.1:{zenoh_port}"]',
+            "[radio]",
+            f"range_m = {radio_range_m}",
+            "[companion]",
+            "start_s = 0.5",
+            f"leader_max_age_s = {leader_max_age_s}",
+            "hold_last_s = 0.25",
+            "[[leader_path]]",
+            "t_start_s = 0.0",
+            f"surge_mps = {leader_speed_mps}",
+            "[[vessel]]",
+            "id = 0",
+            'role = "leader"',
+            "initial = { x_m = 0.0, y_m = 0.0, psi_rad = 0.0 }",
+            "max_surge_force_n = 500.0",
+            "max_yaw_moment_nm = 500.0",
+            "[[vessel]]",
+            "id = 1",
+            "initial = { x_m = 0.0, y_m = -5.0, psi_rad = 0.0 }",
+            f"max_surge_force_n = {follower_max_surge_n}",
+            "max_yaw_moment_nm = 500.0",
+            _FOLLOWER.format(),
+        ]
+    )

@@ -140,7 +140,7 @@ def test_fast_manual_control_decode_equals_pymavlink(
     fast = decode_manual_control(data)
     (slow,) = DatagramParser().parse(data)
     assert fast is not None
-    assert fast == (9, 191, slow.target, slow.x, slow.y, slow.z, slow.r)
+    assert fast == (9, 191, slow.target, slow.x, slow.y, slow.z, slow.r, slow.aux1)
 
 
 def test_fast_manual_control_decode_refuses_what_it_should_not_take() -> None:

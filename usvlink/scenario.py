@@ -228,6 +228,44 @@ class MavlinkConfig:
 
 
 @dataclass(frozen=True)
+class ZenohConfig:
+    """``[zenoh]``: the sitl process hosts a router; everyone else connects to it."""
+
+    router_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+
+
+@dataclass(frozen=True)
+class RadioConfig:
+    """``[radio]``: which vessel hears which over the simulated radio."""
+
+    range_m: float | None = None  # None: the smallest comm_range_m of the followers
+    loss_probability: float = 0.0
+    latency_s: float = 0.0
+    seed: int = 1
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """``[sensors]``: each vessel's obstacle detections."""
+
+    obstacle_range_m: float = 30.0
+    obstacle_rate_hz: float = 20.0
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    """``[companion]``: the per-vessel controller processes."""
+
+    start_s: float = 1.0  # telemetry time at which companions arm and the formation starts
+    leader_max_age_s: float = 0.25  # leader state older than this is LINK_LOST
+    hold_last_s: float = 0.25  # then the last command is held this long, then zero thrust
+    obstacle_max_age_s: float = 1.0
+    diag_rate_hz: float = 10.0
+    receive_prefix: str = "sim/radio/{id}"  # "" on a real fleet (direct keys)
+
+
+@dataclass(frozen=True)
 class Pose:
     x_m: float
     y_m: float
@@ -340,7 +378,17 @@ class Scenario:
     obstacles: tuple[ObstacleConfig, ...]
     allow_funnel_condition_violation: bool
     mavlink: MavlinkConfig = MavlinkConfig()
+    zenoh: ZenohConfig = ZenohConfig()
+    radio: RadioConfig = RadioConfig()
+    sensors: SensorConfig = SensorConfig()
+    companion: CompanionConfig = CompanionConfig()
     source: str = field(default="", compare=False)
+
+    def radio_range_m(self) -> float:
+        if self.radio.range_m is not None:
+            return self.radio.range_m
+        ranges = [v.follower.comm_range_m for v in self.vessels if v.follower is not None]
+        return min(ranges) if ranges else math.inf
 
     def mavlink_port(self, vessel_id: int) -> int:
         v = self.vessel(vessel_id)
@@ -614,6 +662,16 @@ def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
         if port in ports[:k]:
             raise ScenarioError(f"vessel[{k}].mavlink_port", f"port {port} is used twice")
 
+    zenoh_cfg = _zenoh(root.table("zenoh", required=False) or _Table({}, "zenoh"))
+    radio = _radio(root.table("radio", required=False) or _Table({}, "radio"))
+    sensors_t = root.table("sensors", required=False) or _Table({}, "sensors")
+    sensors = SensorConfig(
+        obstacle_range_m=sensors_t.number("obstacle_range_m", 30.0, positive=True),
+        obstacle_rate_hz=sensors_t.number("obstacle_rate_hz", 20.0, positive=True),
+    )
+    sensors_t.finish()
+    companion = _companion(root.table("companion", required=False) or _Table({}, "companion"))
+
     checks = root.table("checks", required=False) or _Table({}, "checks")
     allow = checks.boolean("allow_funnel_condition_violation", False)
     checks.finish()
@@ -630,6 +688,10 @@ def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
         obstacles=tuple(obstacles),
         allow_funnel_condition_violation=allow,
         mavlink=mavlink,
+        zenoh=zenoh_cfg,
+        radio=radio,
+        sensors=sensors,
+        companion=companion,
         source=source,
     )
 
@@ -684,6 +746,52 @@ def _mavlink(t: _Table) -> MavlinkConfig:
         companion_compid=t.integer("companion_compid", d.companion_compid, minimum=1),
         rates_hz=_rates(t.table("rates_hz", required=False), DEFAULT_RATES_HZ),
         gcs_rates_hz=_rates(t.table("gcs_rates_hz", required=False), DEFAULT_GCS_RATES_HZ),
+    )
+    t.finish()
+    return cfg
+
+
+def _endpoints(t: _Table, name: str, default: tuple[str, ...]) -> tuple[str, ...]:
+    if not t.has(name):
+        return default
+    raw = t.raw(name)
+    if isinstance(raw, str):
+        raw = [raw]
+    if not isinstance(raw, list) or not all(isinstance(e, str) and "/" in e for e in raw):
+        raise ScenarioError(t.key(name), 'expected Zenoh endpoints like ["tcp/127.0.0.1:7447"]')
+    return tuple(raw)
+
+
+def _zenoh(t: _Table) -> ZenohConfig:
+    d = ZenohConfig()
+    cfg = ZenohConfig(
+        router_listen=_endpoints(t, "router_listen", d.router_listen),
+        connect=_endpoints(t, "connect", d.connect),
+    )
+    t.finish()
+    return cfg
+
+
+def _radio(t: _Table) -> RadioConfig:
+    cfg = RadioConfig(
+        range_m=t.number("range_m", positive=True) if t.has("range_m") else None,
+        loss_probability=t.number("loss_probability", 0.0, minimum=0.0, maximum=1.0),
+        latency_s=t.number("latency_s", 0.0, minimum=0.0, maximum=10.0),
+        seed=t.integer("seed", 1, minimum=0),
+    )
+    t.finish()
+    return cfg
+
+
+def _companion(t: _Table) -> CompanionConfig:
+    d = CompanionConfig()
+    cfg = CompanionConfig(
+        start_s=t.number("start_s", d.start_s, minimum=0.0),
+        leader_max_age_s=t.number("leader_max_age_s", d.leader_max_age_s, positive=True),
+        hold_last_s=t.number("hold_last_s", d.hold_last_s, minimum=0.0),
+        obstacle_max_age_s=t.number("obstacle_max_age_s", d.obstacle_max_age_s, positive=True),
+        diag_rate_hz=t.number("diag_rate_hz", d.diag_rate_hz, positive=True, maximum=200.0),
+        receive_prefix=t.string("receive_prefix", d.receive_prefix),
     )
     t.finish()
     return cfg

@@ -148,6 +148,14 @@ class ManualControl(NamedTuple):
     y: int
     z: int
     r: int
+    tag: int = 0  # aux1: which telemetry sample this answers (see latency_tag)
+
+
+def latency_tag(telemetry_t_s: float) -> int:
+    """A companion puts this in MANUAL_CONTROL.aux1 (its extension bit left clear, so
+    autopilots ignore the axis) to say which telemetry sample the setpoint answers: the
+    sample's time in ms modulo 30000. The simulator uses it to measure loop latency."""
+    return round(telemetry_t_s * 1000.0) % 30000
 
 
 def decode_manual_control(datagram: bytes) -> ManualControl | None:
@@ -172,7 +180,7 @@ def decode_manual_control(datagram: bytes) -> ManualControl | None:
     i = _MC_INDEX
     return ManualControl(
         datagram[5], datagram[6], values[i["target"]], values[i["x"]], values[i["y"]],
-        values[i["z"]], values[i["r"]],
+        values[i["z"]], values[i["r"]], values[i["aux1"]],
     )  # fmt: skip
 
 

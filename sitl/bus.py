@@ -1,0 +1,128 @@
+"""The simulator's side of the Zenoh bus: router session, radio relay, obstacle sensors.
+
+Zenoh delivers in its own threads; callbacks only queue what arrives. ``tick`` runs in the
+simulator loop with the simulated time and the truth, decides what the radio delivers and
+publishes it, and publishes the sensors' detections at their rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import zenoh
+
+from sitl.radio import Radio
+from sitl.sensors import detections, positions_of
+from usvlink.bus import keys
+from usvlink.bus.codec import ObstacleReport, encode_obstacles
+from usvlink.bus.session import BusConfig, open_session
+from usvlink.errors import EndpointError
+from usvlink.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+
+class SimBus:
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.index = {v.id: k for k, v in enumerate(scenario.vessels)}
+        r = scenario.radio
+        self.radio = Radio(scenario.radio_range_m(), r.loss_probability, r.latency_s, r.seed)
+        self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._alive: set[int] = set()
+        self.diag: dict[int, dict[str, Any]] = {}
+        self._sensor_dt = 1.0 / scenario.sensors.obstacle_rate_hz
+        self._next_sensor_s = 0.0
+        self._sensor_seq = 0
+        try:
+            self.session = open_session(
+                BusConfig(mode="router", connect=(), listen=scenario.zenoh.router_listen)
+            )
+        except zenoh.ZError as exc:
+            raise EndpointError(
+                f"zenoh router cannot listen on {', '.join(scenario.zenoh.router_listen)}: {exc}"
+            ) from exc
+        self._subs = [
+            self.session.declare_subscriber(keys.ALL_STATES, self._on_state),
+            self.session.declare_subscriber(keys.ALL_DIAG, self._on_diag),
+            self.session.liveliness().declare_subscriber(
+                keys.ALL_ALIVE, self._on_alive, history=True
+            ),
+        ]
+
+    # zenoh threads -----------------------------------------------------------------------
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+
+    def _on_diag(self, sample: zenoh.Sample) -> None:
+        from usvlink.bus.codec import PayloadError, decode_diag
+
+        vid = keys.vessel_of(str(sample.key_expr))
+        try:
+            if vid is not None:
+                self.diag[vid] = decode_diag(sample.payload.to_bytes())
+        except PayloadError:
+            pass
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        vid = keys.vessel_of(str(sample.key_expr))
+        if vid is None:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._alive.add(vid)
+        else:
+            self._alive.discard(vid)
+
+    def alive(self) -> set[int]:
+        return set(self._alive)
+
+    # simulator loop ----------------------------------------------------------------------
+    def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        positions = positions_of(truth)
+        while True:
+            try:
+                key, payload = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+            vid = keys.vessel_of(key)
+            if vid is None or vid not in self.index:
+                continue
+            self.radio.offer(self.index[vid], key, payload, t_s, positions)
+        for d in self.radio.due(t_s):
+            rx = self.scenario.vessels[d.receiver].id
+            self.session.put(keys.heard(keys.radio_prefix(rx), d.key), d.payload)
+        if t_s + 1e-9 >= self._next_sensor_s:
+            self._next_sensor_s += self._sensor_dt
+            self._publish_detections(t_s, truth)
+
+    def _publish_detections(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        sc = self.scenario
+        if not sc.obstacles:
+            return
+        self._sensor_seq += 1
+        for k, v in enumerate(sc.vessels):
+            found = detections(
+                truth[k, 0], truth[k, 1], truth[k, 2], sc.obstacles, sc.sensors.obstacle_range_m
+            )
+            payload = encode_obstacles(ObstacleReport(v.id, self._sensor_seq, t_s, found))
+            # the vessel's own sensor: heard by its own companion, and on the direct key
+            self.session.put(keys.heard(keys.radio_prefix(v.id), keys.obstacles(v.id)), payload)
+            self.session.put(keys.obstacles(v.id), payload)
+
+    def stats(self) -> dict[str, int]:
+        r = self.radio
+        return {
+            "offered": r.offered,
+            "delivered": r.delivered,
+            "out_of_range": r.out_of_range,
+            "lost": r.lost,
+        }
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self.session.close()

@@ -1,0 +1,131 @@
+"""Zenoh payload codec (round trips, malformed input), key expressions, the radio model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sitl.radio import Radio
+from sitl.sensors import detections
+from usvlink.bus import keys
+from usvlink.bus.codec import (
+    Detection,
+    ObstacleReport,
+    PayloadError,
+    VesselState,
+    decode_diag,
+    decode_obstacles,
+    decode_state,
+    encode_diag,
+    encode_obstacles,
+    encode_state,
+)
+from usvlink.scenario import ObstacleConfig
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+f32 = st.floats(-1e3, 1e3, allow_nan=False, width=32)
+
+
+@given(
+    vid=st.integers(0, 65535), seq=st.integers(0, 2**32 - 1), t=finite, n=finite, e=finite,
+    lat=st.floats(-90, 90), lon=st.floats(-180, 180), psi=finite, u=f32, v=f32, r=f32,
+)  # fmt: skip
+def test_state_round_trip(
+    vid: int, seq: int, t: float, n: float, e: float, lat: float, lon: float, psi: float,
+    u: float, v: float, r: float,
+) -> None:  # fmt: skip
+    msg = VesselState(vid, seq, t, n, e, lat, lon, psi, u, v, r)
+    assert decode_state(encode_state(msg)) == msg
+
+
+@given(st.lists(st.tuples(st.integers(0, 65535), finite, finite, f32, f32, f32), max_size=20))
+def test_obstacle_report_round_trip(
+    items: list[tuple[int, float, float, float, float, float]],
+) -> None:
+    report = ObstacleReport(3, 7, 12.5, tuple(Detection(*i) for i in items))
+    assert decode_obstacles(encode_obstacles(report)) == report
+
+
+def test_diag_round_trip() -> None:
+    diag = {"vessel": 1, "link": "OK", "errors": [0.1, -0.2], "nested": {"a": None}}
+    assert decode_diag(encode_diag(diag)) == diag
+
+
+GOOD = encode_state(VesselState(1, 2, 3.0, 4.0, 5.0, 63.0, 10.0, 0.5, 0.2, 0.0, 0.01))
+
+
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (b"", "too short"),
+        (b"XX\x01\x01" + GOOD[4:], "bad magic"),
+        (GOOD[:2] + b"\x02" + GOOD[3:], "unsupported version"),
+        (GOOD[:3] + b"\x02" + GOOD[4:], "kind 2"),
+        (GOOD[:-1], "bytes, expected"),
+        (GOOD + b"\x00", "bytes, expected"),
+        (encode_state(VesselState(1, 2, math.nan, 0, 0, 0, 0, 0, 0, 0, 0)), "non-finite"),
+    ],
+)
+def test_malformed_state_is_refused(payload: bytes, reason: str) -> None:
+    with pytest.raises(PayloadError, match=reason):
+        decode_state(payload)
+
+
+def test_malformed_obstacles_and_diag_are_refused() -> None:
+    good = encode_obstacles(ObstacleReport(1, 1, 1.0, (Detection(1, 2.0, 3.0, 0.0, 4.0, 0.1),)))
+    with pytest.raises(PayloadError):
+        decode_obstacles(good[:-3])
+    with pytest.raises(PayloadError):
+        decode_obstacles(GOOD)
+    with pytest.raises(PayloadError):
+        decode_diag(GOOD[:3] + b"\x03" + b"{not json")
+    with pytest.raises(PayloadError):
+        decode_diag(GOOD[:3] + b"\x03" + b"[1, 2]")
+
+
+def test_keys() -> None:
+    assert keys.state(3) == "usv/3/state"
+    assert keys.heard(keys.radio_prefix(2), keys.state(0)) == "sim/radio/2/usv/0/state"
+    assert keys.heard("", keys.state(0)) == "usv/0/state"
+    assert keys.vessel_of("sim/radio/2/usv/17/state") == 17
+    assert keys.vessel_of("usv/4/alive") == 4
+    assert keys.vessel_of("other/thing") is None
+
+
+def test_radio_delivers_only_within_range_after_latency() -> None:
+    radio = Radio(range_m=10.0, loss_probability=0.0, latency_s=0.05, seed=1)
+    positions = np.array([[0.0, 0.0], [0.0, 9.9], [0.0, 10.0], [5.0, 5.0]])
+    radio.offer(0, "usv/0/state", b"p", 1.0, positions)
+    assert radio.due(1.049) == []
+    got = radio.due(1.05)
+    assert sorted(d.receiver for d in got) == [1, 3]  # 10.0 m away is out of range
+    assert radio.out_of_range == 1 and radio.delivered == 2
+
+
+def test_radio_loss_is_seeded_and_about_right() -> None:
+    def run(seed: int) -> list[int]:
+        radio = Radio(10.0, 0.3, 0.0, seed)
+        positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+        for k in range(2000):
+            radio.offer(0, "k", b"", k * 0.01, positions)
+        return [d.order for d in radio.due(1e9)]
+
+    a, b = run(5), run(5)
+    assert a == b
+    assert run(6) != a
+    assert len(a) / 2000 == pytest.approx(0.7, abs=0.04)
+
+
+def test_obstacle_sensor_range_and_bearing() -> None:
+    obs = (ObstacleConfig(1, 15.0, 1.46, 0.0), ObstacleConfig(2, 100.0, 0.0, 0.0))
+    found = detections(10.0, 1.46, 0.0, obs, 30.0)
+    assert [d.obstacle_id for d in found] == [1]
+    assert found[0].range_m == pytest.approx(5.0)
+    assert found[0].bearing_rad == pytest.approx(0.0)
+    assert detections(10.0, 1.46, math.pi / 2, obs, 30.0)[0].bearing_rad == pytest.approx(
+        -math.pi / 2
+    )

@@ -1,0 +1,1 @@
+"""Zenoh bus between vessels: key expressions, payload codec, sessions."""

@@ -1,0 +1,141 @@
+"""The fleet's Zenoh payloads: typed messages and their one codec.
+
+Wire format version 1, little-endian, every payload starting with a 4-byte header
+``b"UV" + version (u8) + kind (u8)``:
+
+- kind 1, VesselState: header, vessel_id u16, seq u32, stamp_s f64 (the vessel's telemetry
+  clock), north_m f64, east_m f64 (fleet frame), lat_deg f64, lon_deg f64, psi_rad f64,
+  u_mps f32, v_mps f32, r_radps f32. 70 bytes.
+- kind 2, ObstacleReport: header, vessel_id u16, seq u32, stamp_s f64, count u16, then count
+  times (obstacle_id u16, north_m f64, east_m f64, radius_m f32, range_m f32, bearing_rad f32).
+- kind 3, diagnostics: header, then UTF-8 JSON of an object (for people and the dashboard).
+
+``decode_*`` raise ``PayloadError`` on anything else (wrong length, header, version, kind,
+non-finite numbers); callers count and drop such payloads.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from typing import Any, NamedTuple
+
+from usvlink.errors import UsvlinkError
+
+MAGIC = b"UV"
+VERSION = 1
+KIND_STATE = 1
+KIND_OBSTACLES = 2
+KIND_DIAG = 3
+
+_HEADER = struct.Struct("<2sBB")
+_STATE = struct.Struct("<2sBBHIdddddd3f")
+_OBS_HEAD = struct.Struct("<2sBBHIdH")
+_OBS_ITEM = struct.Struct("<Hdd3f")
+MAX_OBSTACLES = 1024
+
+
+class PayloadError(UsvlinkError):
+    """A bus payload that does not decode."""
+
+
+class VesselState(NamedTuple):
+    vessel_id: int
+    seq: int
+    stamp_s: float
+    north_m: float
+    east_m: float
+    lat_deg: float
+    lon_deg: float
+    psi_rad: float
+    u_mps: float
+    v_mps: float
+    r_radps: float
+
+
+class Detection(NamedTuple):
+    obstacle_id: int
+    north_m: float
+    east_m: float
+    radius_m: float
+    range_m: float
+    bearing_rad: float
+
+
+class ObstacleReport(NamedTuple):
+    vessel_id: int
+    seq: int
+    stamp_s: float
+    detections: tuple[Detection, ...]
+
+
+def encode_state(s: VesselState) -> bytes:
+    return _STATE.pack(
+        MAGIC, VERSION, KIND_STATE, s.vessel_id, s.seq & 0xFFFFFFFF, s.stamp_s, s.north_m,
+        s.east_m, s.lat_deg, s.lon_deg, s.psi_rad, s.u_mps, s.v_mps, s.r_radps,
+    )  # fmt: skip
+
+
+def _check_header(data: bytes, kind: int) -> None:
+    if len(data) < _HEADER.size:
+        raise PayloadError(f"{len(data)} bytes: too short for a header")
+    magic, version, got = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise PayloadError(f"bad magic {magic!r}")
+    if version != VERSION:
+        raise PayloadError(f"unsupported version {version}")
+    if got != kind:
+        raise PayloadError(f"kind {got}, expected {kind}")
+
+
+def _finite(values: tuple[Any, ...]) -> None:
+    if not all(math.isfinite(v) for v in values if isinstance(v, float)):
+        raise PayloadError("non-finite number")
+
+
+def decode_state(data: bytes) -> VesselState:
+    _check_header(data, KIND_STATE)
+    if len(data) != _STATE.size:
+        raise PayloadError(f"state of {len(data)} bytes, expected {_STATE.size}")
+    fields = _STATE.unpack(data)[3:]
+    _finite(fields)
+    return VesselState(*fields)
+
+
+def encode_obstacles(r: ObstacleReport) -> bytes:
+    parts = [_OBS_HEAD.pack(MAGIC, VERSION, KIND_OBSTACLES, r.vessel_id, r.seq & 0xFFFFFFFF,
+                            r.stamp_s, len(r.detections))]  # fmt: skip
+    parts.extend(_OBS_ITEM.pack(*d) for d in r.detections)
+    return b"".join(parts)
+
+
+def decode_obstacles(data: bytes) -> ObstacleReport:
+    _check_header(data, KIND_OBSTACLES)
+    if len(data) < _OBS_HEAD.size:
+        raise PayloadError("obstacle report too short")
+    _, _, _, vessel_id, seq, stamp, count = _OBS_HEAD.unpack_from(data)
+    if count > MAX_OBSTACLES or len(data) != _OBS_HEAD.size + count * _OBS_ITEM.size:
+        raise PayloadError(f"obstacle report of {len(data)} bytes does not hold {count} items")
+    items = tuple(
+        Detection(*_OBS_ITEM.unpack_from(data, _OBS_HEAD.size + k * _OBS_ITEM.size))
+        for k in range(count)
+    )
+    _finite((stamp, *(v for d in items for v in d)))
+    return ObstacleReport(vessel_id, seq, stamp, items)
+
+
+def encode_diag(diag: dict[str, Any]) -> bytes:
+    text = json.dumps(diag, separators=(",", ":"), allow_nan=False)
+    return _HEADER.pack(MAGIC, VERSION, KIND_DIAG) + text.encode()
+
+
+def decode_diag(data: bytes) -> dict[str, Any]:
+    _check_header(data, KIND_DIAG)
+    try:
+        value = json.loads(data[_HEADER.size :].decode())
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise PayloadError(f"diagnostics are not JSON: {exc}") from exc
+    if not isinstance(value, dict):
+        raise PayloadError("diagnostics must be a JSON object")
+    return value

@@ -1,0 +1,117 @@
+"""The companion's link to its autopilot: a pymavlink connection chosen by connection string.
+
+``udpout:127.0.0.1:14541`` for the simulator, ``/dev/ttyACM0,115200`` or ``udpin:...`` for a
+real autopilot: nothing here knows which.
+"""
+
+from __future__ import annotations
+
+import logging
+from types import TracebackType
+from typing import Any
+
+from pymavlink import mavutil
+
+from usvlink.errors import EndpointError
+from usvlink.mavlink.codec import MAV, RoverMode, axis_from_unit
+
+log = logging.getLogger(__name__)
+
+
+class AutopilotLink:
+    def __init__(self, connection: str, sysid: int, compid: int, target_sysid: int) -> None:
+        try:
+            self.conn: Any = mavutil.mavlink_connection(
+                connection, source_system=sysid, source_component=compid, dialect="ardupilotmega"
+            )
+        except Exception as exc:  # pymavlink raises whatever the transport raises
+            raise EndpointError(f"cannot open MAVLink connection {connection!r}: {exc}") from exc
+        self.conn.mav.robust_parsing = True
+        self.target = target_sysid
+        self.mode: int | None = None
+        self.armed = False
+        self.failsafe = False
+        self.last_heartbeat_s: float | None = None
+        self.bad_frames = 0
+        self._pending_mode: int | None = None
+        self._pending_arm: bool | None = None
+
+    def fileno(self) -> int:
+        return int(self.conn.fd) if getattr(self.conn, "fd", None) is not None else -1
+
+    def poll(self) -> list[Any]:
+        """Every message waiting now (non-blocking); autopilot heartbeats update mode/armed."""
+        out = []
+        while True:
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ConnectionError):
+                break
+            if msg is None:
+                break
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                self.bad_frames += 1
+                continue
+            if msg.get_srcSystem() != self.target:
+                continue
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self.mode = msg.custom_mode
+                self.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.failsafe = msg.system_status == MAV.MAV_STATE_CRITICAL
+            elif kind == "COMMAND_ACK" and msg.result == MAV.MAV_RESULT_ACCEPTED:
+                # an accepted command takes effect now; heartbeats confirm it later
+                if msg.command == MAV.MAV_CMD_DO_SET_MODE and self._pending_mode is not None:
+                    self.mode = self._pending_mode
+                    self.failsafe = False
+                elif (
+                    msg.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM
+                    and self._pending_arm is not None
+                ):
+                    self.armed = self._pending_arm
+            out.append(msg)
+        return out
+
+    def heartbeat(self) -> None:
+        self.conn.mav.heartbeat_send(
+            MAV.MAV_TYPE_ONBOARD_CONTROLLER, MAV.MAV_AUTOPILOT_INVALID, 0, 0, MAV.MAV_STATE_ACTIVE
+        )
+
+    def command(self, command: int, *params: float) -> None:
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self.conn.mav.command_long_send(self.target, 1, command, 0, *p)
+
+    def request_rate(self, message_id: int, rate_hz: float) -> None:
+        self.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate_hz)
+
+    def request_message(self, message_id: int) -> None:
+        self.command(MAV.MAV_CMD_REQUEST_MESSAGE, message_id)
+
+    def set_mode(self, mode: RoverMode) -> None:
+        self._pending_mode = int(mode)
+        self.command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
+
+    def arm(self, arm: bool) -> None:
+        self._pending_arm = arm
+        self.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
+
+    def manual_control(self, throttle: float, steering: float, tag: int = 0) -> None:
+        """Throttle and steering in [-1, 1] (z and y axes); ``tag`` goes in aux1 (ignored)."""
+        self.conn.mav.manual_control_send(
+            self.target, 0, axis_from_unit(steering), axis_from_unit(throttle), 0, 0,
+            0, 0, 0, 0, tag,
+        )  # fmt: skip
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> AutopilotLink:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
