@@ -46,6 +46,7 @@ from usvlink.mavlink.codec import (
     DatagramParser,
     decode_manual_control,
     frame,
+    latency_tag,
 )
 from usvlink.rundir import (
     SeriesWriter,
@@ -467,6 +468,12 @@ class FleetSim:
                         name, link.mav, snap, self.scenario.datum, self.unix_start_s
                     )
                     self._send_frame(v, link, data)
+                    if name == "ODOMETRY" and not link.gcs:
+                        # when it left, for the loop latency of the setpoint that answers it
+                        sent = self._odom_sent[v.index]
+                        sent[latency_tag(int(t * 1e6) * 1e-6)] = time.monotonic()
+                        if len(sent) > 4096:
+                            del sent[next(iter(sent))]
         if t + 1e-9 >= self.next_log_s:
             self.next_log_s += self.log_dt
             aux = np.array(

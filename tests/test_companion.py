@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mavhelpers import ROOT, SitlProcess, free_port_block
 
@@ -140,13 +141,14 @@ def test_out_of_radio_range_is_link_lost_within_the_age_limit(pair: dict[str, An
         states = {s.stamp_s: s for s in w.states[0]}, {s.stamp_s: s for s in w.states[1]}
     first_lost = next(d for d in history if d["link"] == "LINK_LOST")
     # when did the true distance pass the 8 m range? from the two vessels' published states
-    lead, foll = states
-    common = sorted(set(lead) & set(foll))
-    crossing = next(
-        t for t in common
-        if ((lead[t].north_m - foll[t].north_m) ** 2 + (lead[t].east_m - foll[t].east_m) ** 2)
-        ** 0.5 >= 8.0
-    )  # fmt: skip
+    lead, foll = (sorted(d.values(), key=lambda m: m.stamp_s) for d in states)
+    t_f = np.array([m.stamp_s for m in foll])
+    t_l = np.array([m.stamp_s for m in lead])
+    north = np.interp(t_f, t_l, [m.north_m for m in lead]) - [m.north_m for m in foll]
+    east = np.interp(t_f, t_l, [m.east_m for m in lead]) - [m.east_m for m in foll]
+    beyond = np.nonzero((np.hypot(north, east) >= 8.0) & (t_f <= t_l[-1]))[0]
+    assert len(beyond), "the pair never left radio range"
+    crossing = t_f[beyond[0]]
     delay = first_lost["t_s"] - crossing
     assert 0.25 - 0.02 <= delay <= 0.25 + 0.1 + 0.05  # max age, plus one diag period, plus slack
     assert first_lost["leader_age_s"] > 0.25
