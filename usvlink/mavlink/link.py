@@ -7,6 +7,7 @@ real autopilot: nothing here knows which.
 from __future__ import annotations
 
 import logging
+import os
 from types import TracebackType
 from typing import Any
 
@@ -20,6 +21,9 @@ log = logging.getLogger(__name__)
 
 class AutopilotLink:
     def __init__(self, connection: str, sysid: int, compid: int, target_sysid: int) -> None:
+        # MAVLink 2 from the first frame (pymavlink otherwise starts in 1.0 and switches when it
+        # first hears a MAVLink 2 frame)
+        os.environ["MAVLINK20"] = "1"
         try:
             self.conn: Any = mavutil.mavlink_connection(
                 connection, source_system=sysid, source_component=compid, dialect="ardupilotmega"
