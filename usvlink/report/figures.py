@@ -138,6 +138,10 @@ def control_inputs(scenario: Scenario, data: dict[int, Series]) -> Figure:
     return fig
 
 
+#: Columns a figure needs in every follower's time series (offline runs carry the controller's
+#: diagnostics; a networked run's simulator records truth only).
+NEEDS = {"formation_errors": ("e1", "e2", "rho_upper_m", "rho_lower_m", "rho2")}
+
 FIGURE_BUILDERS = {
     "trajectories": trajectories,
     "obstacle_distance": obstacle_distance,
@@ -156,6 +160,14 @@ def write_report(run_dir: Path, dpi: int = 110) -> list[Path]:
     written = []
     for name, build in FIGURE_BUILDERS.items():
         if name == "obstacle_distance" and not scenario.obstacles:
+            continue
+        missing = [
+            c for v in scenario.followers for c in NEEDS.get(name, ()) if c not in data[v.id]
+        ]
+        if missing:
+            log.info(
+                "%s: skipped, the time series have no %s", name, ", ".join(sorted(set(missing)))
+            )
             continue
         fig = build(scenario, data)
         path = out / f"{name}.png"
