@@ -104,8 +104,7 @@ def main() -> int:
     if args.echo:
         echo(*args.echo)
         return 0
-    sys.path.insert(0, str(ROOT / "tests"))
-    from mavhelpers import free_port_block
+    from sitl.synthetic import free_port_block
 
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)

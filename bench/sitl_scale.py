@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
 
-from sitl.synthetic import line_fleet_toml  # noqa: E402
+from sitl.synthetic import free_port_block, line_fleet_toml  # noqa: E402
 
 ODOMETRY_ID = mav2.MAVLINK_MSG_ID_ODOMETRY
 HEARTBEAT_ID = mav2.MAVLINK_MSG_ID_HEARTBEAT
@@ -44,26 +44,6 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def free_base(count: int) -> int:
-    import random
-
-    for _ in range(100):
-        base = random.randint(20000, 60000 - count)
-        socks = []
-        try:
-            for k in range(count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free ports")
-
-
 def frame_msgid(frame: bytes) -> int:
     if len(frame) >= 10 and frame[0] == 0xFD:
         return frame[7] | (frame[8] << 8) | (frame[9] << 16)
@@ -71,7 +51,7 @@ def frame_msgid(frame: bytes) -> int:
 
 
 def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
-    base = free_base(n)
+    base = free_port_block(n)
     scenario = tmp / f"line{n}.toml"
     scenario.write_text(
         line_fleet_toml(

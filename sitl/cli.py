@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -74,19 +76,9 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _run(args: argparse.Namespace) -> int:
-    import signal
-    import time
-
-    from sitl.run import FleetSim
-
-    scenario = load_scenario(args.config)
-    duration = args.duration if args.duration is not None else scenario.duration_s
-    out = (
-        Path(args.out)
-        if args.out
-        else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    )
+@contextmanager
+def stop_on_signals() -> Iterator[Callable[[], bool]]:
+    """SIGINT and SIGTERM set a flag (the loops poll it and stop cleanly) while inside."""
     stop: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -94,53 +86,58 @@ def _run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with FleetSim(scenario, out, args.speedup) as sim:
-            for line in sim.endpoints():
-                print(line, flush=True)
-            print(f"running {duration:g} s at {args.speedup:g}x; Ctrl-C stops", flush=True)
-            sim.run(duration, lambda: bool(stop))
-            summary = sim.close()
+        yield lambda: bool(stop)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def run_directory(arg: str | None, scenario_name: str) -> Path:
+    if arg:
+        return Path(arg)
+    return Path("runs") / f"{scenario_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _finish(summary: dict[str, Any] | None, out: Path) -> int:
     if summary is not None:
         print(format_summary(summary))
     print(f"run directory: {out}")
     return 0
 
 
-def _fleet(args: argparse.Namespace) -> int:
-    import signal
-    import time
+def _run(args: argparse.Namespace) -> int:
+    from sitl.run import FleetSim
 
+    scenario = load_scenario(args.config)
+    duration = args.duration if args.duration is not None else scenario.duration_s
+    out = run_directory(args.out, scenario.name)
+    with stop_on_signals() as should_stop, FleetSim(scenario, out, args.speedup) as sim:
+        for line in sim.endpoints():
+            print(line, flush=True)
+        print(f"running {duration:g} s at {args.speedup:g}x; Ctrl-C stops", flush=True)
+        sim.run(duration, should_stop)
+        summary = sim.close()
+    return _finish(summary, out)
+
+
+def _fleet(args: argparse.Namespace) -> int:
     from sitl.fleet import run_fleet
 
     if not args.headless:
         print("sitl fleet: the live dashboard is not built yet; running headless", file=sys.stderr)
     scenario = load_scenario(args.config)
-    out = (
-        Path(args.out)
-        if args.out
-        else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    )
-    stop: list[int] = []
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stop.append(signum)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    out = run_directory(args.out, scenario.name)
+    with stop_on_signals() as should_stop:
         summary = run_fleet(
-            scenario, Path(args.config), out, args.duration, args.speedup, lambda: bool(stop),
+            scenario,
+            Path(args.config),
+            out,
+            args.duration,
+            args.speedup,
+            should_stop,
             on_started=lambda sim: print("\n".join(sim.endpoints()), flush=True),
-        )  # fmt: skip
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    if summary is not None:
-        print(format_summary(summary))
-    print(f"run directory: {out}")
-    return 0
+        )
+    return _finish(summary, out)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,7 +2,30 @@
 
 from __future__ import annotations
 
+import random
+import socket
+
 from usvlink.scenario import TELEMETRY_MESSAGES
+
+
+def free_port_block(count: int) -> int:
+    """A base port with ``count`` consecutive UDP ports free on loopback right now."""
+    for _ in range(200):
+        base = random.randint(20000, 60000 - count)
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free block of UDP ports")
+
 
 _FOLLOWER = """\
 leader = 0

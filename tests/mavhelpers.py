@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import random
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -15,26 +13,21 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from sitl.synthetic import free_port_block
+
+__all__ = ["free_port_block"]
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def free_port_block(count: int) -> int:
-    """A base port with ``count`` consecutive free UDP ports on loopback."""
-    for _ in range(200):
-        base = random.randint(20000, 60000 - count)
-        socks = []
-        try:
-            for k in range(count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free port block")
+def until(check: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Wait for a condition with a deadline."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if check():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"not within {timeout_s} s: {what}")
 
 
 def connect(port: int, sysid: int = 255, compid: int = 190) -> Any:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from mavhelpers import ROOT, SitlProcess, free_port_block
+from mavhelpers import ROOT, SitlProcess, free_port_block, until
 
 from sitl.synthetic import pair_toml
 from usvlink.bus import keys
@@ -56,12 +56,7 @@ class Watcher:
             return items[-1] if items else None
 
     def until(self, check: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if check():
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"not within {timeout_s} s: {what}")
+        until(check, timeout_s, what)
 
     def close(self) -> None:
         for s in self.subs:

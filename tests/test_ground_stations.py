@@ -6,13 +6,12 @@ position, mode and armed state, and arm and mode commands must work.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import mavsdk
 import pytest
-from mavhelpers import SitlProcess, free_port_block
+from mavhelpers import SitlProcess, free_port_block, until
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mission_raw import MissionRaw
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
@@ -21,15 +20,6 @@ from sitl.synthetic import line_fleet_toml
 from usvlink.geodesy import Datum, ned_to_geodetic
 
 VESSELS = 4
-
-
-def until(check: Callable[[], bool], timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if check():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"not within {timeout_s} s: {what}")
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from usvlink.errors import RunDirectoryError
+from usvlink.resources import Closing
 from usvlink.scenario import Scenario, load_scenario
 
 SUMMARY = "summary.json"
@@ -36,7 +37,7 @@ def tlog_path(run_dir: Path, vessel_id: int) -> Path:
     return run_dir / f"vessel-{vessel_id}.tlog"
 
 
-class SeriesWriter:
+class SeriesWriter(Closing):
     """A CSV time series written block by block (9 significant digits), flushed per block."""
 
     def __init__(self, path: Path, columns: list[str]) -> None:
@@ -57,12 +58,6 @@ class SeriesWriter:
 
     def close(self) -> None:
         self._fh.close()
-
-    def __enter__(self) -> SeriesWriter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def write_timeseries(path: Path, columns: list[str], data: npt.NDArray[np.float64]) -> None:

@@ -13,9 +13,9 @@ import logging
 import socket
 import time
 from collections.abc import Iterator
-from types import TracebackType
 
 from usvlink.errors import EndpointError
+from usvlink.resources import Closing
 from usvlink.scenario import Endpoint
 
 log = logging.getLogger(__name__)
@@ -25,7 +25,7 @@ PEER_TIMEOUT_S = 30.0
 MAX_DATAGRAM = 65535
 
 
-class UdpChannel:
+class UdpChannel(Closing):
     def __init__(
         self,
         name: str,
@@ -114,14 +114,3 @@ class UdpChannel:
 
     def close(self) -> None:
         self.sock.close()
-
-    def __enter__(self) -> UdpChannel:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

@@ -11,12 +11,13 @@ import os
 import struct
 import time
 from pathlib import Path
-from types import TracebackType
+
+from usvlink.resources import Closing
 
 _STAMP = struct.Struct(">Q")
 
 
-class TlogWriter:
+class TlogWriter(Closing):
     def __init__(self, path: Path) -> None:
         self.path = path
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -42,14 +43,3 @@ class TlogWriter:
             self.flush()
             os.close(self._fd)
             self._fd = -1
-
-    def __enter__(self) -> TlogWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

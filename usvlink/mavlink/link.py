@@ -8,18 +8,18 @@ from __future__ import annotations
 
 import logging
 import os
-from types import TracebackType
 from typing import Any
 
 from pymavlink import mavutil
 
 from usvlink.errors import EndpointError
 from usvlink.mavlink.codec import MAV, RoverMode, axis_from_unit
+from usvlink.resources import Closing
 
 log = logging.getLogger(__name__)
 
 
-class AutopilotLink:
+class AutopilotLink(Closing):
     def __init__(self, connection: str, sysid: int, compid: int, target_sysid: int) -> None:
         # MAVLink 2 from the first frame (pymavlink otherwise starts in 1.0 and switches when it
         # first hears a MAVLink 2 frame)
@@ -108,14 +108,3 @@ class AutopilotLink:
 
     def close(self) -> None:
         self.conn.close()
-
-    def __enter__(self) -> AutopilotLink:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
