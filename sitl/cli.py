@@ -121,22 +121,45 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _fleet(args: argparse.Namespace) -> int:
+    import subprocess
+
     from sitl.fleet import run_fleet
 
-    if not args.headless:
-        print("sitl fleet: the live dashboard is not built yet; running headless", file=sys.stderr)
     scenario = load_scenario(args.config)
     out = run_directory(args.out, scenario.name)
-    with stop_on_signals() as should_stop:
-        summary = run_fleet(
-            scenario,
-            Path(args.config),
-            out,
-            args.duration,
-            args.speedup,
-            should_stop,
-            on_started=lambda sim: print("\n".join(sim.endpoints()), flush=True),
+    dashboard: subprocess.Popen[bytes] | None = None
+    if not args.headless:
+        # the dashboard owns the terminal; it is a process of its own (Zenoh and fork don't mix)
+        dashboard = subprocess.Popen(
+            [sys.executable, "-m", "usvlink", "dashboard", str(args.config)]
         )
+    show = args.headless and sys.stderr.isatty()
+    with stop_on_signals() as signalled, progress_bar(show, scenario.name) as update:
+
+        def should_stop() -> bool:
+            return signalled() or (dashboard is not None and dashboard.poll() is not None)
+
+        try:
+            summary = run_fleet(
+                scenario,
+                Path(args.config),
+                out,
+                args.duration,
+                args.speedup,
+                should_stop,
+                on_started=None
+                if dashboard is not None or show
+                else lambda sim: print("\n".join(sim.endpoints()), flush=True),
+                progress=update,  # type: ignore[arg-type]
+            )
+        finally:
+            if dashboard is not None:
+                if dashboard.poll() is None:
+                    dashboard.terminate()
+                try:
+                    dashboard.wait(timeout=3)
+                except subprocess.TimeoutExpired:
+                    dashboard.kill()
     return _finish(summary, out)
 
 

@@ -41,6 +41,7 @@ def run_fleet(
     speedup: float,
     should_stop: Callable[[], bool],
     on_started: Callable[[FleetSim], None] | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> dict[str, object] | None:
     start_s = scenario.companion.start_s
     duration = scenario.duration_s if duration_s is None else duration_s
@@ -71,7 +72,7 @@ def run_fleet(
                 time.sleep(0.05)
             if on_started is not None:
                 on_started(sim)
-            sim.run(start_s + duration, should_stop)
+            sim.run(start_s + duration, should_stop, progress)
         finally:
             stop_companions(procs)
             summary = sim.close()

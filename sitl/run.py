@@ -60,9 +60,23 @@ from usvlink.scenario import ROLE_LEADER, Endpoint, Scenario, VesselConfig
 log = logging.getLogger(__name__)
 
 SERIES_COLUMNS = [
-    "t_s", "x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps", "xbar_m", "ybar_m",
-    "tau_u_n", "tau_r_nm", "saturated", "l_ob_true_m", "mode", "armed", "failsafe",
-]  # fmt: skip
+    "t_s",
+    "x_m",
+    "y_m",
+    "psi_rad",
+    "u_mps",
+    "v_mps",
+    "r_radps",
+    "xbar_m",
+    "ybar_m",
+    "tau_u_n",
+    "tau_r_nm",
+    "saturated",
+    "l_ob_true_m",
+    "mode",
+    "armed",
+    "failsafe",
+]
 FOLLOWER_SERIES_COLUMNS = ["l_true_m", "theta_true_rad"]
 MAX_LAG_S = 0.25  # simulated time the loop may fall behind before it stops catching up
 
@@ -250,8 +264,15 @@ class FleetSim:
         return summary
 
     # ---- the loop -------------------------------------------------------------------------
-    def run(self, duration_s: float | None, should_stop: Callable[[], bool]) -> None:
-        """Run until ``duration_s`` of simulated time has passed or ``should_stop()``."""
+    def run(
+        self,
+        duration_s: float | None,
+        should_stop: Callable[[], bool],
+        progress: Callable[[float, float], None] | None = None,
+    ) -> None:
+        """Run until ``duration_s`` of simulated time has passed or ``should_stop()``;
+        ``progress(t_s, duration_s)`` about four times a second."""
+        next_progress = 0.0
         wall0 = time.monotonic()
         self.unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
         self._emit_and_record()
@@ -278,6 +299,9 @@ class FleetSim:
                     v.tlog.flush()
             if self._unflushed * self.log_dt >= 1.0:
                 self._flush_records()
+            if progress is not None and time.monotonic() >= next_progress:
+                next_progress = time.monotonic() + 0.25
+                progress(self.t_s, duration_s if duration_s is not None else math.inf)
             now = time.monotonic()
             self._busy_s += now - busy0
             wake = wall0 + (self.t_s + self.dt) / self.speedup
@@ -445,11 +469,22 @@ class FleetSim:
         ap = v.autopilot
         errors = v.parser.stats.bad_frames + v.parser.stats.unknown_ids
         return VehicleSnapshot(
-            self.t_s, row[0], row[1], row[2], row[3], row[4], row[5], v.home[0], v.home[1],
+            self.t_s,
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            row[4],
+            row[5],
+            v.home[0],
+            v.home[1],
             ap.throttle if ap.actuator_commands() != (0.0, 0.0) else 0.0,
-            ap.base_mode(), int(ap.mode), ap.system_status(), errors,
+            ap.base_mode(),
+            int(ap.mode),
+            ap.system_status(),
+            errors,
             min(1000, round(1000 * self._busy_s / self._wall_s)),
-        )  # fmt: skip
+        )
 
     def _emit_and_record(self) -> None:
         t = self.t_s

@@ -31,13 +31,31 @@ f32 = st.floats(-1e3, 1e3, allow_nan=False, width=32)
 
 
 @given(
-    vid=st.integers(0, 65535), seq=st.integers(0, 2**32 - 1), t=finite, n=finite, e=finite,
-    lat=st.floats(-90, 90), lon=st.floats(-180, 180), psi=finite, u=f32, v=f32, r=f32,
-)  # fmt: skip
+    vid=st.integers(0, 65535),
+    seq=st.integers(0, 2**32 - 1),
+    t=finite,
+    n=finite,
+    e=finite,
+    lat=st.floats(-90, 90),
+    lon=st.floats(-180, 180),
+    psi=finite,
+    u=f32,
+    v=f32,
+    r=f32,
+)
 def test_state_round_trip(
-    vid: int, seq: int, t: float, n: float, e: float, lat: float, lon: float, psi: float,
-    u: float, v: float, r: float,
-) -> None:  # fmt: skip
+    vid: int,
+    seq: int,
+    t: float,
+    n: float,
+    e: float,
+    lat: float,
+    lon: float,
+    psi: float,
+    u: float,
+    v: float,
+    r: float,
+) -> None:
     msg = VesselState(vid, seq, t, n, e, lat, lon, psi, u, v, r)
     assert decode_state(encode_state(msg)) == msg
 

@@ -182,11 +182,16 @@ def test_controller_killed_and_restarted_resumes(pair: dict[str, Any]) -> None:
         assert len(w.states[1]) == n_states  # nobody publishes vessel 1 any more
     pair["procs"][1] = companion(pair["config"], 1, pair["tmp"] / "companion-1b.log")
     w.until(
-        lambda: (d := w.latest(1)) is not None and d["t_s"] > killed_at + 1.0 and d["link"] == "OK"
-        and d["autopilot"]["mode"] == 0 and d["samples"] > 50,
+        lambda: (
+            (d := w.latest(1)) is not None
+            and d["t_s"] > killed_at + 1.0
+            and d["link"] == "OK"
+            and d["autopilot"]["mode"] == 0
+            and d["samples"] > 50
+        ),
         60.0,
         "the restarted controller commanding again in MANUAL",
-    )  # fmt: skip
+    )
     with w.lock:
         restarted = [s for s in w.states[1] if s.stamp_s > killed_at + 1.0]
     assert restarted and restarted[0].seq < 50  # a new process: its sequence starts again

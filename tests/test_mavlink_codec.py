@@ -30,18 +30,34 @@ DATUM = Datum(63.4305, 10.3951, 0.0)
 
 def snapshot(**kw: float) -> VehicleSnapshot:
     base = dict(
-        t_s=12.345678, x_m=3.5, y_m=-7.25, psi_rad=2.9, u_mps=0.4, v_mps=-0.05, r_radps=0.12,
-        home_x_m=0.0, home_y_m=0.0, throttle=0.3, base_mode=129, custom_mode=0,
-        system_status=4, errors_comm=0, load_permille=10,
-    )  # fmt: skip
+        t_s=12.345678,
+        x_m=3.5,
+        y_m=-7.25,
+        psi_rad=2.9,
+        u_mps=0.4,
+        v_mps=-0.05,
+        r_radps=0.12,
+        home_x_m=0.0,
+        home_y_m=0.0,
+        throttle=0.3,
+        base_mode=129,
+        custom_mode=0,
+        system_status=4,
+        errors_comm=0,
+        load_permille=10,
+    )
     base.update(kw)
     return VehicleSnapshot(**base)  # type: ignore[arg-type]
 
 
 @given(
-    t=st.floats(0, 1e5), x=st.floats(-1e4, 1e4), y=st.floats(-1e4, 1e4),
-    psi=st.floats(-10, 10), u=st.floats(-5, 5), r=st.floats(-2, 2),
-)  # fmt: skip
+    t=st.floats(0, 1e5),
+    x=st.floats(-1e4, 1e4),
+    y=st.floats(-1e4, 1e4),
+    psi=st.floats(-10, 10),
+    u=st.floats(-5, 5),
+    r=st.floats(-2, 2),
+)
 def test_fast_odometry_frame_equals_pymavlink(
     t: float, x: float, y: float, psi: float, u: float, r: float
 ) -> None:
@@ -59,8 +75,11 @@ def test_frames_parse_back_with_sequence_numbers() -> None:
     parser = DatagramParser()
     seqs = []
     for name in ("HEARTBEAT", "ODOMETRY", "GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"):
-        data = frame(mav, encode(name, mav, snapshot(), DATUM, 1.7e9)) if name != "ODOMETRY" \
-            else odometry_frame(mav, snapshot())  # fmt: skip
+        data = (
+            frame(mav, encode(name, mav, snapshot(), DATUM, 1.7e9))
+            if name != "ODOMETRY"
+            else odometry_frame(mav, snapshot())
+        )
         (msg,) = parser.parse(data)
         assert msg.get_type() == name
         assert msg.get_srcSystem() == 3

@@ -46,22 +46,50 @@ def _control(args: argparse.Namespace) -> int:
     def on_signal(signum: int, _frame: object) -> None:
         stop.append(signum)
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    # Until the links are up nothing has been commanded: a signal simply ends the process (a
+    # Python handler would wait for a blocking Zenoh open to return).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     with (
         AutopilotLink(
             connection,
             vessel.sysid,
             mv.companion_compid or MAV_COMP_ID_ONBOARD_COMPUTER,
             vessel.sysid,
-        ) as link,  # fmt: skip
+        ) as link,
         open_session(BusConfig(mode="client", connect=connect)) as session,
     ):
         companion = Companion(scenario, vessel.id, link, session, prefix)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
         try:
             companion.run(lambda: bool(stop))
         finally:
             companion.shutdown()
+    return 0
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    import signal
+
+    from usvlink.bus.session import BusConfig, open_session
+    from usvlink.dashboard.live import run_dashboard
+    from usvlink.scenario import load_scenario
+
+    scenario = load_scenario(args.config)
+    connect = tuple(args.connect) if args.connect else scenario.zenoh.connect
+    gcs = scenario.mavlink.gcs_output
+    if args.mavlink is not None:
+        mavlink_url = None if args.mavlink == "none" else args.mavlink
+    else:
+        mavlink_url = f"udpin:{gcs.host}:{gcs.port}" if gcs is not None else None
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with open_session(BusConfig(mode="client", connect=connect)) as session:
+        signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+        signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+        run_dashboard(scenario, session, mavlink_url, lambda: bool(stop))
     return 0
 
 
@@ -79,6 +107,14 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
     ctl.add_argument("--prefix", help="Zenoh receive prefix ('' = direct keys)")
     ctl.set_defaults(func=_control)
+    dash = sub.add_parser("dashboard", help="live terminal view of the fleet (q quits)")
+    dash.add_argument("config", help="scenario TOML file")
+    dash.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
+    dash.add_argument(
+        "--mavlink",
+        help="MAVLink stream to listen on (default udpin:<the scenario's gcs_output>; 'none')",
+    )
+    dash.set_defaults(func=_dashboard)
     return parser
 
 

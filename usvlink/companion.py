@@ -238,8 +238,14 @@ class Companion:
             if report is not None and t - report.stamp_s <= self.cc.obstacle_max_age_s:
                 table = np.array([(d.north_m, d.east_m, d.radius_m) for d in report.detections])
                 table = table.reshape(-1, 3)
-            lead = VesselPose(leader.north_m, leader.east_m, leader.psi_rad, leader.u_mps,
-                              leader.v_mps, leader.r_radps)  # fmt: skip
+            lead = VesselPose(
+                leader.north_m,
+                leader.east_m,
+                leader.psi_rad,
+                leader.u_mps,
+                leader.v_mps,
+                leader.r_radps,
+            )
             self.state, self.output = follower_step(self.params, self.state, own, lead, table, t)
             tau_u = self.output.surge_force_n
             tau_r = self.output.yaw_moment_nm
@@ -249,8 +255,11 @@ class Companion:
             self.last_command_s = t
         else:
             if self.link_status != LINK_LOST and leader is not None:
-                log.warning("vessel %d: leader state is %.2f s old: LINK_LOST",
-                            self.vessel.id, t - leader.stamp_s)  # fmt: skip
+                log.warning(
+                    "vessel %d: leader state is %.2f s old: LINK_LOST",
+                    self.vessel.id,
+                    t - leader.stamp_s,
+                )
             self.link_status = LINK_LOST if leader is not None else LINK_WAITING
             holding = (
                 self.last_command_s is not None and t - self.last_command_s <= self.cc.hold_last_s

@@ -68,10 +68,28 @@ def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
     """ODOMETRY, the controller's high-rate message, framed without a message object."""
     qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
     payload = _ODOMETRY.unpacker.pack(
-        int(snap.t_s * 1e6), snap.x_m, snap.y_m, 0.0, qw, qx, qy, qz, snap.u_mps, snap.v_mps,
-        0.0, 0.0, 0.0, snap.r_radps, *NAN21, *NAN21, MAV.MAV_FRAME_LOCAL_NED,
-        MAV.MAV_FRAME_BODY_FRD, 0, MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
-    )  # fmt: skip
+        int(snap.t_s * 1e6),
+        snap.x_m,
+        snap.y_m,
+        0.0,
+        qw,
+        qx,
+        qy,
+        qz,
+        snap.u_mps,
+        snap.v_mps,
+        0.0,
+        0.0,
+        0.0,
+        snap.r_radps,
+        *NAN21,
+        *NAN21,
+        MAV.MAV_FRAME_LOCAL_NED,
+        MAV.MAV_FRAME_BODY_FRD,
+        0,
+        MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        100,
+    )
     return frame_payload(mav, _ODOMETRY.id, _ODOMETRY.crc_extra, payload)
 
 
@@ -100,38 +118,84 @@ def encode(
         )
     if name == "SYS_STATUS":
         return mav.sys_status_encode(
-            SENSORS, SENSORS, HEALTH, snap.load_permille, 12600, -1, -1, 0,
-            min(snap.errors_comm, 65535), 0, 0, 0, 0,
-        )  # fmt: skip
+            SENSORS,
+            SENSORS,
+            HEALTH,
+            snap.load_permille,
+            12600,
+            -1,
+            -1,
+            0,
+            min(snap.errors_comm, 65535),
+            0,
+            0,
+            0,
+            0,
+        )
     vn, ve = ground_velocity(snap.psi_rad, snap.u_mps, snap.v_mps)
     if name == "GLOBAL_POSITION_INT":
         lat, lon = ned_to_geodetic(snap.x_m, snap.y_m, datum)
         return mav.global_position_int_encode(
-            boot_ms, deg_e7(lat), deg_e7(lon), round(datum.alt_m * 1000.0), 0,
-            round(vn * 100.0), round(ve * 100.0), 0, heading_cdeg(snap.psi_rad),
-        )  # fmt: skip
+            boot_ms,
+            deg_e7(lat),
+            deg_e7(lon),
+            round(datum.alt_m * 1000.0),
+            0,
+            round(vn * 100.0),
+            round(ve * 100.0),
+            0,
+            heading_cdeg(snap.psi_rad),
+        )
     if name == "LOCAL_POSITION_NED":
         return mav.local_position_ned_encode(boot_ms, snap.x_m, snap.y_m, 0.0, vn, ve, 0.0)
     if name == "ATTITUDE":
         return mav.attitude_encode(boot_ms, 0.0, 0.0, wrap(snap.psi_rad), 0.0, 0.0, snap.r_radps)
     if name == "ODOMETRY":
         return mav.odometry_encode(
-            usec, MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_FRAME_BODY_FRD, snap.x_m, snap.y_m, 0.0,
-            yaw_quaternion(snap.psi_rad), snap.u_mps, snap.v_mps, 0.0, 0.0, 0.0, snap.r_radps,
-            NAN21, NAN21, 0, MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
-        )  # fmt: skip
+            usec,
+            MAV.MAV_FRAME_LOCAL_NED,
+            MAV.MAV_FRAME_BODY_FRD,
+            snap.x_m,
+            snap.y_m,
+            0.0,
+            yaw_quaternion(snap.psi_rad),
+            snap.u_mps,
+            snap.v_mps,
+            0.0,
+            0.0,
+            0.0,
+            snap.r_radps,
+            NAN21,
+            NAN21,
+            0,
+            MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT,
+            100,
+        )
     if name == "VFR_HUD":
         speed = math.hypot(vn, ve)
         return mav.vfr_hud_encode(
-            speed, speed, heading_cdeg(snap.psi_rad) // 100, round(abs(snap.throttle) * 100),
-            datum.alt_m, 0.0,
-        )  # fmt: skip
+            speed,
+            speed,
+            heading_cdeg(snap.psi_rad) // 100,
+            round(abs(snap.throttle) * 100),
+            datum.alt_m,
+            0.0,
+        )
     if name == "HOME_POSITION":
         lat, lon = ned_to_geodetic(snap.home_x_m, snap.home_y_m, datum)
         return mav.home_position_encode(
-            deg_e7(lat), deg_e7(lon), round(datum.alt_m * 1000.0), snap.home_x_m, snap.home_y_m,
-            0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, usec,
-        )  # fmt: skip
+            deg_e7(lat),
+            deg_e7(lon),
+            round(datum.alt_m * 1000.0),
+            snap.home_x_m,
+            snap.home_y_m,
+            0.0,
+            (1.0, 0.0, 0.0, 0.0),
+            0.0,
+            0.0,
+            0.0,
+            usec,
+        )
     if name == "GPS_GLOBAL_ORIGIN":
         return mav.gps_global_origin_encode(
             deg_e7(datum.lat_deg), deg_e7(datum.lon_deg), round(datum.alt_m * 1000.0), usec

@@ -72,9 +72,21 @@ class ObstacleReport(NamedTuple):
 
 def encode_state(s: VesselState) -> bytes:
     return _STATE.pack(
-        MAGIC, VERSION, KIND_STATE, s.vessel_id, s.seq & 0xFFFFFFFF, s.stamp_s, s.north_m,
-        s.east_m, s.lat_deg, s.lon_deg, s.psi_rad, s.u_mps, s.v_mps, s.r_radps,
-    )  # fmt: skip
+        MAGIC,
+        VERSION,
+        KIND_STATE,
+        s.vessel_id,
+        s.seq & 0xFFFFFFFF,
+        s.stamp_s,
+        s.north_m,
+        s.east_m,
+        s.lat_deg,
+        s.lon_deg,
+        s.psi_rad,
+        s.u_mps,
+        s.v_mps,
+        s.r_radps,
+    )
 
 
 def _check_header(data: bytes, kind: int) -> None:
@@ -104,8 +116,17 @@ def decode_state(data: bytes) -> VesselState:
 
 
 def encode_obstacles(r: ObstacleReport) -> bytes:
-    parts = [_OBS_HEAD.pack(MAGIC, VERSION, KIND_OBSTACLES, r.vessel_id, r.seq & 0xFFFFFFFF,
-                            r.stamp_s, len(r.detections))]  # fmt: skip
+    parts = [
+        _OBS_HEAD.pack(
+            MAGIC,
+            VERSION,
+            KIND_OBSTACLES,
+            r.vessel_id,
+            r.seq & 0xFFFFFFFF,
+            r.stamp_s,
+            len(r.detections),
+        )
+    ]
     parts.extend(_OBS_ITEM.pack(*d) for d in r.detections)
     return b"".join(parts)
 

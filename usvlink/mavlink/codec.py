@@ -179,9 +179,15 @@ def decode_manual_control(datagram: bytes) -> ManualControl | None:
     values = _MANUAL_CONTROL.unpacker.unpack(datagram[10 : 10 + plen].ljust(_MC_SIZE, b"\0"))
     i = _MC_INDEX
     return ManualControl(
-        datagram[5], datagram[6], values[i["target"]], values[i["x"]], values[i["y"]],
-        values[i["z"]], values[i["r"]], values[i["aux1"]],
-    )  # fmt: skip
+        datagram[5],
+        datagram[6],
+        values[i["target"]],
+        values[i["x"]],
+        values[i["y"]],
+        values[i["z"]],
+        values[i["r"]],
+        values[i["aux1"]],
+    )
 
 
 @dataclass

@@ -102,9 +102,18 @@ class AutopilotLink(Closing):
     def manual_control(self, throttle: float, steering: float, tag: int = 0) -> None:
         """Throttle and steering in [-1, 1] (z and y axes); ``tag`` goes in aux1 (ignored)."""
         self.conn.mav.manual_control_send(
-            self.target, 0, axis_from_unit(steering), axis_from_unit(throttle), 0, 0,
-            0, 0, 0, 0, tag,
-        )  # fmt: skip
+            self.target,
+            0,
+            axis_from_unit(steering),
+            axis_from_unit(throttle),
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            tag,
+        )
 
     def close(self) -> None:
         self.conn.close()

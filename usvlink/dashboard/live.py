@@ -1,0 +1,310 @@
+"""The dashboard's I/O: what it hears (Zenoh, the MAVLink GCS stream) and the live screen.
+
+``Collector`` gathers, from Zenoh and MAVLink threads, the latest of everything; ``snapshot``
+turns that into an immutable ``FleetSnapshot``; ``run_dashboard`` refreshes a rich ``Live``
+layout built once, at 5 Hz, until stopped or ``q`` is pressed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import select
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+from rich.console import Console
+from rich.live import Live
+
+from usvlink.bus import keys
+from usvlink.bus.codec import PayloadError, VesselState, decode_diag, decode_state
+from usvlink.control.geometry import control_point
+from usvlink.dashboard.model import (
+    FleetSnapshot,
+    MavlinkView,
+    VesselView,
+    alarms,
+    events_between,
+)
+from usvlink.dashboard.render import build_layout, update_layout
+from usvlink.hull import control_point_offset_m
+from usvlink.mavlink.codec import MAV, mode_name
+from usvlink.scenario import ROLE_LEADER, Scenario
+
+log = logging.getLogger(__name__)
+REFRESH_HZ = 5.0
+
+
+@dataclass
+class _MavStats:
+    last_heartbeat: float | None = None
+    mode: str = "?"
+    armed: bool = False
+    failsafe: bool = False
+    stamps: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+    last_seq: int | None = None
+    received: int = 0
+    lost: int = 0
+
+
+class Collector:
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.lock = threading.Lock()
+        self.states: dict[int, VesselState] = {}
+        self.state_wall: dict[int, deque[float]] = {
+            v.id: deque(maxlen=400) for v in scenario.vessels
+        }
+        self.diag: dict[int, dict[str, Any]] = {}
+        self.alive: set[int] = set()
+        self.mav: dict[int, _MavStats] = {v.sysid: _MavStats() for v in scenario.vessels}
+        self.bad_payloads = 0
+        self.fleet_time: deque[tuple[float, float]] = deque(maxlen=50)
+        self.notes: list[str] = []
+
+    # Zenoh threads ---------------------------------------------------------------------------
+    def on_state(self, sample: zenoh.Sample) -> None:
+        try:
+            s = decode_state(sample.payload.to_bytes())
+        except PayloadError:
+            with self.lock:
+                self.bad_payloads += 1
+            return
+        with self.lock:
+            self.states[s.vessel_id] = s
+            if s.vessel_id in self.state_wall:
+                self.state_wall[s.vessel_id].append(time.monotonic())
+
+    def on_diag(self, sample: zenoh.Sample) -> None:
+        try:
+            d = decode_diag(sample.payload.to_bytes())
+        except PayloadError:
+            with self.lock:
+                self.bad_payloads += 1
+            return
+        vid = d.get("vessel")
+        if isinstance(vid, int):
+            with self.lock:
+                self.diag[vid] = d
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        vid = keys.vessel_of(str(sample.key_expr))
+        if vid is None:
+            return
+        with self.lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(vid)
+            else:
+                self.alive.discard(vid)
+
+    # MAVLink thread --------------------------------------------------------------------------
+    def on_mavlink(self, msg: Any) -> None:
+        st = self.mav.get(msg.get_srcSystem())
+        if st is None or msg.get_srcComponent() != 1:
+            return
+        now = time.monotonic()
+        with self.lock:
+            st.stamps.append(now)
+            st.received += 1
+            seq = msg.get_seq()
+            if st.last_seq is not None:
+                st.lost += (seq - st.last_seq - 1) % 256
+            st.last_seq = seq
+            if msg.get_type() == "HEARTBEAT":
+                st.last_heartbeat = now
+                st.mode = mode_name(msg.custom_mode)
+                st.armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+                st.failsafe = msg.system_status == MAV.MAV_STATE_CRITICAL
+
+    # snapshot -------------------------------------------------------------------------------
+    def snapshot(self, events: tuple[str, ...] = ()) -> FleetSnapshot:
+        sc = self.scenario
+        now = time.monotonic()
+        with self.lock:
+            states = dict(self.states)
+            diag = {k: dict(v) for k, v in self.diag.items()}
+            alive = set(self.alive)
+            mav = {
+                k: (v.last_heartbeat, v.mode, v.armed, v.failsafe, _rate(v.stamps, now), _loss(v))
+                for k, v in self.mav.items()
+            }
+            state_rates = {k: _rate(w, now) for k, w in self.state_wall.items()}
+        fleet_t = max((s.stamp_s for s in states.values()), default=None)
+        if fleet_t is not None:
+            self.fleet_time.append((now, fleet_t))
+        speed = None
+        if len(self.fleet_time) >= 2:
+            (w0, t0), (w1, t1) = self.fleet_time[0], self.fleet_time[-1]
+            speed = (t1 - t0) / (w1 - w0) if w1 - w0 > 0.5 else None
+        recent = self.fleet_time and now - self.fleet_time[-1][0] < 2.0
+        moving = speed is not None and speed > 0.01
+        run_state = "WAITING" if fleet_t is None else "RUNNING" if recent and moving else "STOPPED"
+        views = []
+        radio = sc.radio_range_m()
+        for v in sc.vessels:
+            hb, mode, armed, fs, rate, loss = mav[v.sysid]
+            state = states.get(v.id)
+            d = diag.get(v.id, {})
+            leader_id = v.follower.leader_id if v.follower else None
+            distance = in_range = None
+            if v.follower is not None and state is not None and leader_id in states:
+                lead = states[leader_id]
+                xi, yi = control_point(
+                    state.north_m, state.east_m, state.psi_rad, control_point_offset_m(v.hull)
+                )
+                lh = sc.vessel(leader_id).hull
+                xj, yj = control_point(
+                    lead.north_m, lead.east_m, lead.psi_rad, control_point_offset_m(lh)
+                )
+                distance = math.hypot(xj - xi, yj - yi)
+                in_range = (
+                    math.hypot(lead.north_m - state.north_m, lead.east_m - state.east_m) < radio
+                )
+            obstacle = None
+            if state is not None and sc.obstacles:
+                xb, yb = control_point(
+                    state.north_m, state.east_m, state.psi_rad, control_point_offset_m(v.hull)
+                )
+                obstacle = min(
+                    math.hypot(o.x_m - xb, o.y_m - yb) - o.radius_m for o in sc.obstacles
+                )
+            z = d.get("z")
+            views.append(
+                VesselView(
+                    vessel_id=v.id,
+                    role=v.role,
+                    leader_id=leader_id,
+                    mavlink=MavlinkView(
+                        None if hb is None else now - hb, rate, loss, mode, armed, fs
+                    ),
+                    alive=v.id in alive,
+                    state_age_s=None
+                    if state is None or fleet_t is None
+                    else fleet_t - state.stamp_s,
+                    state_rate_hz=state_rates.get(v.id, 0.0),
+                    link=str(d.get("link", "WAITING")) if v.role != ROLE_LEADER else "OK",
+                    leader_age_s=d.get("leader_age_s"),
+                    in_radio_range=in_range,
+                    distance_m=distance,
+                    min_separation_m=v.follower.min_separation_m if v.follower else None,
+                    comm_range_m=v.follower.comm_range_m if v.follower else None,
+                    funnel_margin=None if not z else 1.0 - max(abs(x) for x in z[:3]),
+                    obstacle_distance_m=obstacle,
+                    tau_u_n=d.get("tau_u_n"),
+                    tau_r_nm=d.get("tau_r_nm"),
+                    saturated=bool(d.get("saturated", False)),
+                    loop_rate_hz=d.get("telemetry_rate_hz"),
+                    latency_ms_p99=d.get("latency_ms_p99"),
+                    outside=int(d.get("outside", 0)),
+                )
+            )
+        snap = FleetSnapshot(
+            sc.name, fleet_t, speed, run_state, tuple(views), events, 0, tuple(self.notes)
+        )
+        return FleetSnapshot(**{**snap.__dict__, "alarm_count": alarms(snap)})
+
+
+def _rate(stamps: deque[float], now: float, window_s: float = 2.0) -> float:
+    recent = [s for s in stamps if now - s <= window_s]
+    return len(recent) / window_s
+
+
+def _loss(st: _MavStats) -> float | None:
+    total = st.received + st.lost
+    return None if total < 20 else 100.0 * st.lost / total
+
+
+@contextlib.contextmanager
+def _cbreak() -> Iterator[bool]:
+    """Single-key input on a terminal; yields whether keys can be read."""
+    if not sys.stdin.isatty():
+        yield False
+        return
+    import termios
+    import tty
+
+    fd = sys.stdin.fileno()
+    old = termios.tcgetattr(fd)
+    try:
+        tty.setcbreak(fd)
+        yield True
+    finally:
+        termios.tcsetattr(fd, termios.TCSADRAIN, old)
+
+
+def _mavlink_reader(url: str, collector: Collector, stop: threading.Event) -> None:
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    try:
+        conn = mavutil.mavlink_connection(url, source_system=250, dialect="ardupilotmega")
+    except OSError as exc:
+        collector.notes.append(f"MAVLink {url}: {exc.strerror}")
+        return
+    try:
+        while not stop.is_set():
+            msg = conn.recv_match(blocking=True, timeout=0.2)
+            if msg is not None and msg.get_type() != "BAD_DATA":
+                collector.on_mavlink(msg)
+    finally:
+        conn.close()
+
+
+def run_dashboard(
+    scenario: Scenario,
+    session: zenoh.Session,
+    mavlink_url: str | None,
+    should_stop: Callable[[], bool],
+    console: Console | None = None,
+) -> None:
+    collector = Collector(scenario)
+    subs = [
+        session.declare_subscriber(keys.ALL_STATES, collector.on_state),
+        session.declare_subscriber(keys.ALL_DIAG, collector.on_diag),
+        session.liveliness().declare_subscriber(keys.ALL_ALIVE, collector.on_alive, history=True),
+    ]
+    stop = threading.Event()
+    reader = None
+    if mavlink_url:
+        reader = threading.Thread(
+            target=_mavlink_reader, args=(mavlink_url, collector, stop), daemon=True
+        )
+        reader.start()
+    console = console or Console()
+    layout = build_layout()
+    events: deque[str] = deque(maxlen=200)
+    previous: FleetSnapshot | None = None
+    try:
+        with (
+            _cbreak() as keys_ok,
+            Live(layout, console=console, screen=True, auto_refresh=False) as live,
+        ):
+            while not should_stop():
+                snap = collector.snapshot(tuple(events))
+                new_events = events_between(previous, snap)
+                if new_events:
+                    events.extend(new_events)
+                    snap = collector.snapshot(tuple(events))
+                previous = snap
+                update_layout(layout, snap, console.width)
+                live.refresh()
+                if keys_ok:
+                    ready, _, _ = select.select([sys.stdin], [], [], 1.0 / REFRESH_HZ)
+                    if ready and sys.stdin.read(1).lower() == "q":
+                        break
+                else:
+                    time.sleep(1.0 / REFRESH_HZ)
+    finally:
+        stop.set()
+        if reader is not None:
+            reader.join(timeout=1.0)
+        for s in subs:
+            s.undeclare()
