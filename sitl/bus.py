@@ -26,6 +26,32 @@ from usvlink.scenario import Scenario
 log = logging.getLogger(__name__)
 
 
+#: Columns of DIR/diag-<id>.csv: the companions' diagnostics as the simulator heard them.
+DIAG_COLUMNS = [
+    "t_s",
+    "link_ok",
+    "leader_age_s",
+    "obstacle_age_s",
+    "telemetry_rate_hz",
+    "latency_ms_p50",
+    "latency_ms_p99",
+    "bad_payloads",
+    "tau_u_n",
+    "tau_r_nm",
+    "distance_m",
+]
+_LINK_CODES = {"OK": 1.0, "LINK_LOST": 0.0}
+
+
+def diag_row(d: dict[str, Any]) -> tuple[float, ...]:
+    def num(key: str) -> float:
+        value = d.get(key)
+        return float(value) if isinstance(value, int | float) else float("nan")
+
+    link = _LINK_CODES.get(str(d.get("link")), float("nan"))
+    return (num("t_s"), link, *(num(k) for k in DIAG_COLUMNS[2:]))
+
+
 class SimBus:
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
@@ -35,6 +61,7 @@ class SimBus:
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._alive: set[int] = set()
         self.diag: dict[int, dict[str, Any]] = {}
+        self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
         self._sensor_dt = 1.0 / scenario.sensors.obstacle_rate_hz
         self._next_sensor_s = 0.0
         self._sensor_seq = 0
@@ -63,10 +90,13 @@ class SimBus:
 
         vid = keys.vessel_of(str(sample.key_expr))
         try:
-            if vid is not None:
-                self.diag[vid] = decode_diag(sample.payload.to_bytes())
+            if vid is None:
+                return
+            d = decode_diag(sample.payload.to_bytes())
         except PayloadError:
-            pass
+            return
+        self.diag[vid] = d
+        self.diag_rows.setdefault(vid, []).append(diag_row(d))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         vid = keys.vessel_of(str(sample.key_expr))

@@ -36,7 +36,7 @@ from sitl.autopilot.vehicle import (
     StatusText,
     StreamRequest,
 )
-from sitl.bus import SimBus
+from sitl.bus import DIAG_COLUMNS, SimBus
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
 from sitl.offline import build_fleet_model
@@ -54,6 +54,7 @@ from usvlink.rundir import (
     tlog_path,
     write_scenario,
     write_summary,
+    write_timeseries,
 )
 from usvlink.scenario import ROLE_LEADER, Endpoint, Scenario, VesselConfig
 
@@ -600,6 +601,9 @@ class FleetSim:
             "loop_latency": self.latency_stats(),
         }
         if self.bus is not None:
+            for vid, rows in sorted(self.bus.diag_rows.items()):
+                if rows:
+                    write_timeseries(self.out_dir / f"diag-{vid}.csv", DIAG_COLUMNS, np.array(rows))
             extra["radio"] = self.bus.stats()
             extra["controllers"] = {str(k): d for k, d in sorted(self.bus.diag.items())}
         summary = summarise(self.scenario, "sitl", t, truth, None, extra)

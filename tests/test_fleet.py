@@ -10,6 +10,8 @@ from pathlib import Path
 from mavhelpers import ROOT, free_port_block
 from pymavlink import mavutil
 
+from usvlink.report.figures import write_report
+
 
 def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
     base = free_port_block(6)
@@ -61,3 +63,6 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
             assert "MANUAL_CONTROL" in kinds
             assert s["controllers"][str(vid)]["link"] == "OK"
     assert s["loop_latency"]["1"]["samples"] > 5000
+    # the report works on a networked run and adds the link figure
+    written = {p.name for p in write_report(out)}
+    assert {"trajectories.png", "pair_distances.png", "link_ages.png"} <= written

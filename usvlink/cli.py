@@ -84,12 +84,14 @@ def _dashboard(args: argparse.Namespace) -> int:
     else:
         mavlink_url = f"udpin:{gcs.host}:{gcs.port}" if gcs is not None else None
     stop: list[int] = []
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    with open_session(BusConfig(mode="client", connect=connect)) as session:
-        signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-        signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-        run_dashboard(scenario, session, mavlink_url, lambda: bool(stop))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    run_dashboard(
+        scenario,
+        lambda: open_session(BusConfig(mode="client", connect=connect)),
+        mavlink_url,
+        lambda: bool(stop),
+    )
     return 0
 
 

@@ -247,7 +247,8 @@ def _mavlink_reader(url: str, collector: Collector, stop: threading.Event) -> No
     try:
         conn = mavutil.mavlink_connection(url, source_system=250, dialect="ardupilotmega")
     except OSError as exc:
-        collector.notes.append(f"MAVLink {url}: {exc.strerror}")
+        with collector.lock:
+            collector.notes.append(f"MAVLink {url}: {exc.strerror}")
         return
     try:
         while not stop.is_set():
@@ -258,19 +259,45 @@ def _mavlink_reader(url: str, collector: Collector, stop: threading.Event) -> No
         conn.close()
 
 
+class _Bus:
+    """Opens the Zenoh session in a thread (a client waits for its router) and subscribes."""
+
+    def __init__(self, open_session: Callable[[], zenoh.Session], collector: Collector) -> None:
+        self.session: zenoh.Session | None = None
+        self.subs: list[Any] = []
+        self.collector = collector
+        collector.notes.append("connecting to Zenoh")
+        self._thread = threading.Thread(target=self._open, args=(open_session,), daemon=True)
+        self._thread.start()
+
+    def _open(self, open_session: Callable[[], zenoh.Session]) -> None:
+        session = open_session()
+        c = self.collector
+        self.subs = [
+            session.declare_subscriber(keys.ALL_STATES, c.on_state),
+            session.declare_subscriber(keys.ALL_DIAG, c.on_diag),
+            session.liveliness().declare_subscriber(keys.ALL_ALIVE, c.on_alive, history=True),
+        ]
+        self.session = session
+        with c.lock:
+            c.notes.remove("connecting to Zenoh")
+
+    def close(self) -> None:
+        for sub in self.subs:
+            sub.undeclare()
+        if self.session is not None:
+            self.session.close()
+
+
 def run_dashboard(
     scenario: Scenario,
-    session: zenoh.Session,
+    open_session: Callable[[], zenoh.Session],
     mavlink_url: str | None,
     should_stop: Callable[[], bool],
     console: Console | None = None,
 ) -> None:
     collector = Collector(scenario)
-    subs = [
-        session.declare_subscriber(keys.ALL_STATES, collector.on_state),
-        session.declare_subscriber(keys.ALL_DIAG, collector.on_diag),
-        session.liveliness().declare_subscriber(keys.ALL_ALIVE, collector.on_alive, history=True),
-    ]
+    bus = _Bus(open_session, collector)
     stop = threading.Event()
     reader = None
     if mavlink_url:
@@ -306,5 +333,4 @@ def run_dashboard(
         stop.set()
         if reader is not None:
             reader.join(timeout=1.0)
-        for s in subs:
-            s.undeclare()
+        bus.close()

@@ -154,7 +154,7 @@ def vessel_table(snap: FleetSnapshot, width: int = 120) -> Table:
     return table
 
 
-def events_panel(snap: FleetSnapshot, rows: int = 8) -> Panel:
+def events_panel(snap: FleetSnapshot, rows: int = 24) -> Panel:
     lines = [
         Text(
             e,
@@ -170,14 +170,15 @@ def build_layout() -> Layout:
     layout = Layout(name="root")
     layout.split_column(
         Layout(name="header", size=3),
-        Layout(name="vessels", ratio=2),
-        Layout(name="events", ratio=1, minimum_size=5),
+        Layout(name="vessels", size=9),
+        Layout(name="events", minimum_size=5),
     )
     return layout
 
 
 def update_layout(layout: Layout, snap: FleetSnapshot, width: int) -> None:
     note = f"  {' | '.join(snap.notes)}" if snap.notes else ""
+    layout["vessels"].size = len(snap.vessels) + 5  # the table's height; events take the rest
     layout["header"].update(Panel(Text.assemble(header(snap), (note, DIM)), border_style="blue"))
     layout["vessels"].update(Panel(vessel_table(snap, width), title="fleet", border_style="blue"))
     layout["events"].update(events_panel(snap))

@@ -5,6 +5,7 @@ obstacle_distance.png l_ib over time with R_m (Fig. 3b/4b)
 pair_distances.png    each l_ij with R_m and L (Fig. 3c-d/4c-d)
 formation_errors.png  e_ij,1 inside (-rhoL, rhoU) and e_ij,2 inside +-rho_2 (Fig. 5)
 control_inputs.png    tau_u and tau_r per follower (Fig. 6)
+link_ages.png         networked runs: leader state age and companion latency per follower
 """
 
 from __future__ import annotations
@@ -138,6 +139,31 @@ def control_inputs(scenario: Scenario, data: dict[int, Series]) -> Figure:
     return fig
 
 
+def link_ages(run_dir: Path, scenario: Scenario) -> Figure | None:
+    """Age of the leader state each follower's controller used (networked runs)."""
+    series = {v.id: run_dir / f"diag-{v.id}.csv" for v in scenario.followers}
+    series = {k: p for k, p in series.items() if p.exists()}
+    if not series:
+        return None
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for vid, path in series.items():
+        d = read_timeseries(path)
+        ax.plot(d["t_s"], d["leader_age_s"] * 1e3, label=f"vessel {vid}")
+        bx.plot(d["t_s"], d["latency_ms_p99"], label=f"vessel {vid} p99")
+        bx.plot(d["t_s"], d["latency_ms_p50"], ls=":", color=bx.lines[-1].get_color())
+    ax.axhline(scenario.companion.leader_max_age_s * 1e3, color="r", ls="--", label="max age")
+    ax.set_ylabel("leader state age [ms]")
+    ax.set_ylim(bottom=0.0)
+    ax.legend(fontsize="small")
+    ax.grid(True, alpha=0.3)
+    bx.set_ylabel("telemetry -> setpoint [ms]")
+    bx.set_xlabel("t [s] (telemetry clock)")
+    bx.legend(fontsize="small")
+    bx.grid(True, alpha=0.3)
+    fig.suptitle("links: leader state age and companion latency (p50 dotted)")
+    return fig
+
+
 #: Columns a figure needs in every follower's time series (offline runs carry the controller's
 #: diagnostics; a networked run's simulator records truth only).
 NEEDS = {"formation_errors": ("e1", "e2", "rho_upper_m", "rho_lower_m", "rho2")}
@@ -175,4 +201,10 @@ def write_report(run_dir: Path, dpi: int = 110) -> list[Path]:
         plt.close(fig)
         written.append(path)
         log.info("wrote %s", path)
+    links = link_ages(run_dir, scenario)
+    if links is not None:
+        path = out / "link_ages.png"
+        links.savefig(path, dpi=dpi)
+        plt.close(links)
+        written.append(path)
     return written
