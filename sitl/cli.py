@@ -17,7 +17,7 @@ from usvlink.scenario import load_scenario
 
 @contextmanager
 def progress_bar(enabled: bool, label: str) -> Iterator[object]:
-    """A rich progress bar over simulated time on a terminal; nothing otherwise."""
+    """A rich progress bar of simulated time and speed on a terminal; nothing otherwise."""
     if not enabled:
         yield None
         return
@@ -26,14 +26,20 @@ def progress_bar(enabled: bool, label: str) -> Iterator[object]:
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated, {task.fields[speed]}"),
         TimeElapsedColumn(),
         transient=True,
     ) as bar:
-        task = bar.add_task(label, total=1.0)
+        task = bar.add_task(label, total=1.0, speed="--")
+        last: list[float] = []
 
         def update(t_s: float, total_s: float) -> None:
-            bar.update(task, completed=t_s, total=total_s)
+            now = time.monotonic()
+            speed = "--"
+            if last and now > last[0]:
+                speed = f"{(t_s - last[1]) / (now - last[0]):.2f}x"
+            last[:] = [now, t_s]
+            bar.update(task, completed=t_s, total=total_s, speed=speed)
 
         yield update
 
