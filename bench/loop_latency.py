@@ -77,11 +77,10 @@ def echo(port: int, sysid: int) -> None:
 
 
 def ports_config(path: Path, base: int) -> str:
-    return (
-        path.read_text()
-        + f'\n[mavlink]\nport_base = {base}\ngcs_output = ""\n'
-        + f'[zenoh]\nrouter_listen = ["tcp/127.0.0.1:{base + 5}"]\n'
-        + f'connect = ["tcp/127.0.0.1:{base + 5}"]\n'
+    from sitl.synthetic import with_ports
+
+    return with_ports(path.read_text(), base).replace(
+        f'gcs_output = "127.0.0.1:{base + 4}"', 'gcs_output = ""'
     )
 
 

@@ -268,7 +268,8 @@ BASE_COLUMNS = [
     "saturated",
     "l_ob_true_m",
 ]
-FOLLOWER_COLUMNS = ["l_true_m", "theta_true_rad", *DIAGNOSTIC_COLUMNS]
+PAIR_COLUMNS = ["l_true_m", "theta_true_rad"]
+FOLLOWER_COLUMNS = [*PAIR_COLUMNS, *DIAGNOSTIC_COLUMNS]
 
 
 def outside_masks(scenario: Scenario, record: OfflineRecord) -> dict[int, npt.NDArray[np.int64]]:

@@ -39,7 +39,7 @@ from sitl.autopilot.vehicle import (
 from sitl.bus import DIAG_COLUMNS, SimBus
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
-from sitl.offline import build_fleet_model
+from sitl.offline import BASE_COLUMNS, PAIR_COLUMNS, build_fleet_model
 from sitl.summary import control_points, obstacle_distances, summarise
 from usvlink.mavlink.codec import (
     MAV,
@@ -60,25 +60,8 @@ from usvlink.scenario import ROLE_LEADER, Endpoint, Scenario, VesselConfig
 
 log = logging.getLogger(__name__)
 
-SERIES_COLUMNS = [
-    "t_s",
-    "x_m",
-    "y_m",
-    "psi_rad",
-    "u_mps",
-    "v_mps",
-    "r_radps",
-    "xbar_m",
-    "ybar_m",
-    "tau_u_n",
-    "tau_r_nm",
-    "saturated",
-    "l_ob_true_m",
-    "mode",
-    "armed",
-    "failsafe",
-]
-FOLLOWER_SERIES_COLUMNS = ["l_true_m", "theta_true_rad"]
+SERIES_COLUMNS = [*BASE_COLUMNS, "mode", "armed", "failsafe"]
+FOLLOWER_SERIES_COLUMNS = PAIR_COLUMNS
 MAX_LAG_S = 0.25  # simulated time the loop may fall behind before it stops catching up
 
 

@@ -153,3 +153,14 @@ def pair_toml(
             _FOLLOWER.format(),
         ]
     )
+
+
+def with_ports(scenario_toml: str, base: int) -> str:
+    """A scenario (without [mavlink] or [zenoh] tables) moved to ports base..base+5:
+    vessel endpoints from ``base``, the GCS stream on base+4, the Zenoh router on base+5."""
+    return (
+        scenario_toml
+        + f'\n[mavlink]\nport_base = {base}\ngcs_output = "127.0.0.1:{base + 4}"\n'
+        + f'[zenoh]\nrouter_listen = ["tcp/127.0.0.1:{base + 5}"]\n'
+        + f'connect = ["tcp/127.0.0.1:{base + 5}"]\n'
+    )

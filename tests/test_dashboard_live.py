@@ -13,6 +13,8 @@ import pexpect
 from mavhelpers import ROOT, free_port_block
 from pymavlink import mavutil
 
+from sitl.synthetic import with_ports
+
 TIME = re.compile(rb"t = (\d+\.\d) s")
 
 
@@ -30,12 +32,7 @@ def spawn(args: list[str]) -> pexpect.spawn:
 def paper_fleet_config(tmp_path: Path, case2_path: Path) -> tuple[Path, int]:
     base = free_port_block(6)
     config = tmp_path / "case2.toml"
-    config.write_text(
-        case2_path.read_text()
-        + f'\n[mavlink]\nport_base = {base}\ngcs_output = "127.0.0.1:{base + 4}"\n'
-        + f'[zenoh]\nrouter_listen = ["tcp/127.0.0.1:{base + 5}"]\n'
-        + f'connect = ["tcp/127.0.0.1:{base + 5}"]\n'
-    )
+    config.write_text(with_ports(case2_path.read_text(), base))
     return config, base
 
 

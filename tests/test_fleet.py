@@ -10,18 +10,14 @@ from pathlib import Path
 from mavhelpers import ROOT, free_port_block
 from pymavlink import mavutil
 
+from sitl.synthetic import with_ports
 from usvlink.report.figures import write_report
 
 
 def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
     base = free_port_block(6)
     config = tmp_path / "case2.toml"
-    config.write_text(
-        case2_path.read_text()
-        + f'\n[mavlink]\nport_base = {base}\ngcs_output = "127.0.0.1:{base + 4}"\n'
-        + f'[zenoh]\nrouter_listen = ["tcp/127.0.0.1:{base + 5}"]\n'
-        + f'connect = ["tcp/127.0.0.1:{base + 5}"]\n'
-    )
+    config.write_text(with_ports(case2_path.read_text(), base))
     out = tmp_path / "run"
     proc = subprocess.run(
         [
