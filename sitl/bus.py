@@ -18,7 +18,7 @@ import zenoh
 from sitl.radio import Radio
 from sitl.sensors import detections, positions_of
 from usvlink.bus import keys
-from usvlink.bus.codec import ObstacleReport, encode_obstacles
+from usvlink.bus.codec import ObstacleReport, PayloadError, decode_diag, encode_obstacles
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.errors import EndpointError
 from usvlink.scenario import Scenario
@@ -86,8 +86,6 @@ class SimBus:
         self._inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
 
     def _on_diag(self, sample: zenoh.Sample) -> None:
-        from usvlink.bus.codec import PayloadError, decode_diag
-
         vid = keys.vessel_of(str(sample.key_expr))
         try:
             if vid is None:
