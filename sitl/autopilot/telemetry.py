@@ -65,7 +65,12 @@ _ODOMETRY = MAV.MAVLink_odometry_message
 
 
 def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
-    """ODOMETRY, the controller's high-rate message, framed without a message object."""
+    """ODOMETRY, the controller's high-rate message, framed without a message object.
+
+    The same fields as ``encode("ODOMETRY", ...)`` in wire order, spelled out because this runs
+    200 times a second per vessel (a generic walk over the fields costs twice as much); a
+    property test checks that the two give the same bytes.
+    """
     qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
     payload = _ODOMETRY.unpacker.pack(
         int(snap.t_s * 1e6),
