@@ -163,13 +163,21 @@ class SimBus:
             self.session.put(keys.heard(keys.radio_prefix(vid), keys.obstacles(vid)), payload)
             self.session.put(keys.obstacles(vid), payload)
 
-    def stats(self) -> dict[str, int]:
+    def stats(self) -> dict[str, object]:
+        """The radio's totals, per sender and per link (ids, ``"<sender>-><receiver>"``), and
+        the sensor reports each vessel's companion was sent."""
         r = self.radio
+        links: dict[str, dict[str, int]] = {}
+        for (tx, rx, outcome), n in sorted(r.links.items()):
+            links.setdefault(f"{self.ids[tx]}->{self.ids[rx]}", {})[outcome] = n
         return {
             "offered": r.offered,
             "delivered": r.delivered,
             "out_of_range": r.out_of_range,
             "lost": r.lost,
+            "offered_by": {str(self.ids[k]): n for k, n in sorted(r.offered_by.items())},
+            "links": links,
+            "sensor_reports": self._sensor_seq if self.world.obstacles else 0,
         }
 
     def close(self) -> None:

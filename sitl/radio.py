@@ -3,6 +3,7 @@
 Pure: ``offer`` takes the sender, the payload, the simulated time and the vessels' true
 positions; a copy is scheduled for every other vessel closer than the radio range and not lost
 (seeded Bernoulli loss), ``latency_s`` later. ``due(t)`` hands out what arrives by then.
+Every link (sender, receiver) counts what it delivered, lost and could not reach (``links``).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import heapq
 import math
 import random
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +22,7 @@ import numpy.typing as npt
 class Delivery:
     at_s: float
     order: int
+    sender: int = field(compare=False)
     receiver: int = field(compare=False)
     key: str = field(compare=False)
     payload: bytes = field(compare=False)
@@ -39,6 +42,10 @@ class Radio:
         self.delivered = 0
         self.out_of_range = 0
         self.lost = 0
+        #: (sender, receiver, outcome) -> count; outcome delivered, lost or out_of_range
+        self.links: Counter[tuple[int, int, str]] = Counter()
+        #: sender -> messages offered
+        self.offered_by: Counter[int] = Counter()
 
     def offer(
         self,
@@ -50,19 +57,22 @@ class Radio:
     ) -> None:
         """``positions`` is (n, 2) north/east of every vessel (rows are radio indices)."""
         self.offered += 1
+        self.offered_by[sender] += 1
         sx, sy = positions[sender]
         for rx in range(positions.shape[0]):
             if rx == sender:
                 continue
             if math.hypot(positions[rx, 0] - sx, positions[rx, 1] - sy) >= self.range_m:
                 self.out_of_range += 1
+                self.links[sender, rx, "out_of_range"] += 1
                 continue
             if self.loss_probability > 0.0 and self._rng.random() < self.loss_probability:
                 self.lost += 1
+                self.links[sender, rx, "lost"] += 1
                 continue
             self._order += 1
             heapq.heappush(
-                self._queue, Delivery(t_s + self.latency_s, self._order, rx, key, payload)
+                self._queue, Delivery(t_s + self.latency_s, self._order, sender, rx, key, payload)
             )
 
     def due(self, t_s: float) -> list[Delivery]:
@@ -70,4 +80,6 @@ class Radio:
         while self._queue and self._queue[0].at_s <= t_s + 1e-12:
             out.append(heapq.heappop(self._queue))
         self.delivered += len(out)
+        for d in out:
+            self.links[d.sender, d.receiver, "delivered"] += 1
         return out

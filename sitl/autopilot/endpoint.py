@@ -36,7 +36,7 @@ from sitl.autopilot.vehicle import (
 from sitl.scenario import World
 from usvlink.geodesy import Datum
 from usvlink.mavlink.codec import MAV, DatagramParser, decode_manual_control, frame, latency_tag
-from usvlink.mavlink.signing import sign_outgoing
+from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.resources import Closing
 
 log = logging.getLogger(__name__)
@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 MAX_PENDING_TAGS = 4096
 #: Loop-latency samples kept per vessel.
 MAX_LATENCY_SAMPLES = 1_000_000
+#: The signing timestamps follow the clock at this period (ArduPilot: on GPS time).
+SIGNING_SYNC_PERIOD_S = 1.0
 #: STATUSTEXT carries at most 50 characters.
 STATUSTEXT_CHARS = 50
 
@@ -112,6 +114,11 @@ class AutopilotEndpoint(Closing):
         self.unix_start_s = time.time()
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
+        self.companion = (self.sysid, world.fleet.mavlink.companion_compid)
+        #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
+        #: measured against)
+        self.companion_setpoints = 0
+        self._next_signing_sync_s = 0.0
 
     # ---- inbound ----------------------------------------------------------------------------
     def receive(self, t_s: float, truth: npt.NDArray[np.float64], load_permille: int) -> None:
@@ -123,16 +130,34 @@ class AutopilotEndpoint(Closing):
             mc = decode_manual_control(data) if self.signing_key is None else None
             if mc is not None:
                 channel.trust(addr)
+                channel.tally(addr).taken += 1
                 self.parser.stats.messages += 1
-                sent = self._odom_sent.get(mc.tag)
-                if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
-                    self.latency_s.append(time.monotonic() - sent)
+                if (mc.src_system, mc.src_component) == self.companion:
+                    self._companion_setpoint(mc.tag)
                 self._log(data)
                 self.act(self.own, self.autopilot.handle_manual_control(mc, t_s), truth, t_s)
                 continue
+            taken = False
             for msg in self.parser.parse(data):
                 channel.trust(addr)
+                taken = True
+                source = (msg.get_srcSystem(), msg.get_srcComponent())
+                if (
+                    msg.get_msgId() == MAV.MAVLINK_MSG_ID_MANUAL_CONTROL
+                    and source == self.companion
+                ):
+                    self._companion_setpoint(msg.aux1)
                 self.handle(msg, self.own, t_s, truth, load_permille)
+            if taken:
+                channel.tally(addr).taken += 1
+
+    def _companion_setpoint(self, tag: int) -> None:
+        """A setpoint of the vessel's own companion arrived: count it, and time the loop from
+        the ODOMETRY it answers."""
+        self.companion_setpoints += 1
+        sent = self._odom_sent.get(tag)
+        if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
+            self.latency_s.append(time.monotonic() - sent)
 
     def handle_datagram(
         self, data: bytes, link: VehicleLink, t_s: float, truth: npt.NDArray[np.float64], load: int
@@ -157,8 +182,12 @@ class AutopilotEndpoint(Closing):
         self.act(link, self.autopilot.handle(msg, t_s), truth, t_s, load_permille)
 
     def update(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
-        """Advance the autopilot's timers (the setpoint failsafe)."""
+        """Advance the autopilot's timers (the setpoint failsafe, the signing clock)."""
         self.act(None, self.autopilot.update(t_s), truth, t_s)
+        if self.signing_key is not None and t_s >= self._next_signing_sync_s:
+            self._next_signing_sync_s = t_s + SIGNING_SYNC_PERIOD_S
+            for link in self.links:
+                advance_signing_clock(link.mav)
 
     def act(
         self,
@@ -294,6 +323,11 @@ class AutopilotEndpoint(Closing):
             "unknown_ids": self.parser.stats.unknown_ids,
             "messages_in": self.parser.stats.messages,
             "tlog_records": self.tlog.records if self.tlog else 0,
+            "companion_setpoints": self.companion_setpoints,
+            "datagrams_by_host": {
+                host: tally.as_dict() for host, tally in self.own.channel.hosts.items()
+            },
+            "kernel_drops": self.own.channel.kernel_drops(),
             "signing": None
             if self.signing_key is None
             else {

@@ -12,16 +12,23 @@ starve the simulation: past ``parse_budget`` datagrams on the shared socket the 
 drained unparsed (up to ``drain_budget``) and counted as dropped. SO_REUSEPORT would also let a
 second simulator share the port, so the bind is preceded by a plain probe bind that fails, as
 ever, when the port is in use.
+
+Every datagram is accounted for by its sender's host (``HostTally``: read, drained unparsed,
+taken by the autopilot), and what the kernel dropped before it could be read, when the socket
+buffer overflowed, is read back from ``/proc/net/udp`` (``kernel_drops``).
 """
 
 from __future__ import annotations
 
 import errno
 import logging
+import os
 import selectors
 import socket
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
 
 from usvlink.errors import EndpointError
 from usvlink.resources import Closing
@@ -37,6 +44,38 @@ MAX_PEERS = 16
 RECEIVE_BUFFER_BYTES = 1 << 20
 #: Peers are pruned and the send list rebuilt at most this often.
 PRUNE_PERIOD_S = 1.0
+#: Sender hosts tallied one by one; the rest share ``OTHER_HOSTS``.
+MAX_HOSTS = 64
+OTHER_HOSTS = "other"
+PROC_NET_UDP = Path("/proc/net/udp")
+
+
+@dataclass
+class HostTally:
+    """What one sender host's datagrams became."""
+
+    received: int = 0  # read and handed to the parser
+    drained: int = 0  # read past the parse budget and dropped unparsed
+    taken: int = 0  # gave the autopilot at least one message
+
+    def as_dict(self) -> dict[str, int]:
+        return {"received": self.received, "drained": self.drained, "taken": self.taken}
+
+
+def kernel_drops(socks: list[socket.socket], table: Path = PROC_NET_UDP) -> int | None:
+    """Datagrams the kernel dropped on these sockets (a full receive buffer), from the drops
+    column of ``/proc/net/udp``; None where the table cannot be read (not Linux)."""
+    inodes = {os.fstat(s.fileno()).st_ino for s in socks if s.fileno() >= 0}
+    try:
+        lines = table.read_text().splitlines()[1:]
+    except OSError:
+        return None
+    total = 0
+    for line in lines:
+        fields = line.split()
+        if len(fields) >= 13 and fields[9].isdigit() and int(fields[9]) in inodes:
+            total += int(fields[12])
+    return total
 
 
 def _udp_socket(reuse: bool) -> socket.socket:
@@ -91,6 +130,8 @@ class UdpChannel(Closing):
         self.send_errors = 0
         self.sent = 0
         self.received = 0
+        self.hosts: dict[str, HostTally] = {}
+        self._dropped_own = 0  # kernel drops of peers' sockets closed since
 
     @property
     def address(self) -> Address:
@@ -110,6 +151,7 @@ class UdpChannel(Closing):
                     break
                 if data:
                     self.received += 1
+                    self.tally(addr).received += 1
                     yield addr, data
         for _ in range(self.parse_budget):
             got = self._recv()
@@ -117,12 +159,29 @@ class UdpChannel(Closing):
                 return
             if got[1]:
                 self.received += 1
+                self.tally(got[0]).received += 1
                 yield got
         for _ in range(self.drain_budget):
             got = self._recv()
             if got is None:
                 return
             self.dropped_flood += 1
+            self.tally(got[0]).drained += 1
+
+    def tally(self, addr: Address) -> HostTally:
+        """The tally of ``addr``'s host."""
+        host = addr[0]
+        found = self.hosts.get(host)
+        if found is None:
+            if len(self.hosts) >= MAX_HOSTS:
+                host = OTHER_HOSTS
+            found = self.hosts.setdefault(host, HostTally())
+        return found
+
+    def kernel_drops(self) -> int | None:
+        """What the kernel dropped on this channel's sockets so far."""
+        now = kernel_drops([self.sock, *self._own.values()])
+        return None if now is None else now + self._dropped_own
 
     def _recv(self) -> tuple[Address, bytes] | None:
         """One datagram of the shared socket; None when none waits; no bytes after an error."""
@@ -176,6 +235,7 @@ class UdpChannel(Closing):
         self.peers.pop(addr, None)
         sock = self._own.pop(addr, None)
         if sock is not None:
+            self._dropped_own += kernel_drops([sock]) or 0
             if self._selector is not None:
                 self._selector.unregister(sock)
             sock.close()

@@ -151,3 +151,45 @@ def test_mavproxy_signing(tmp_path: Path, with_key: bool) -> None:
     else:
         assert "arm_changes" not in auto["counters"]
         assert auto["signing"]["unsigned_refused"] >= 1
+
+
+def test_signing_timestamps_follow_the_clock_so_a_fresh_receiver_takes_them() -> None:
+    """pymavlink adds one tick (10 us) per frame: a link that sends 300 frames a second falls
+    a minute behind within about a minute, and a receiver that starts afresh (a restarted
+    companion) refuses it as a new stream over a minute old. Found by bench/adversary.py: the
+    restarted companion of a signed fleet never took its telemetry again."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    from usvlink.mavlink.codec import DatagramParser
+    from usvlink.mavlink.signing import (
+        TICKS_PER_S,
+        advance_signing_clock,
+        sign_outgoing,
+        signing_timestamp,
+    )
+
+    key = bytes(range(32))
+    sender = mavlink2.MAVLink(None, srcSystem=2, srcComponent=1)
+    sign_outgoing(sender, key, 0)
+    sender.signing.timestamp -= 90 * TICKS_PER_S  # ninety seconds of one tick per frame
+
+    def fresh_receiver() -> Any:
+        receiver = mavlink2.MAVLink(None, srcSystem=2, srcComponent=191)
+        sign_outgoing(receiver, key, 0)  # its own timestamp: now
+        receiver.robust_parsing = True
+        return receiver
+
+    def heartbeat() -> bytes:
+        return bytes(sender.heartbeat_encode(10, 3, 0, 0, 0).pack(sender))
+
+    def types(messages: list[Any] | None) -> list[str]:
+        return [m.get_type() for m in messages or []]
+
+    assert "HEARTBEAT" not in types(fresh_receiver().parse_buffer(heartbeat()))
+    advance_signing_clock(sender)
+    assert abs(sender.signing.timestamp - signing_timestamp()) < TICKS_PER_S
+    assert types(fresh_receiver().parse_buffer(heartbeat())) == ["HEARTBEAT"]
+    # the simulated autopilot keeps its links' timestamps on the clock (as ArduPilot on GPS
+    # time); a verifying parser with the key agrees
+    parser = DatagramParser(key)
+    assert [m.get_type() for m in parser.parse(heartbeat())] == ["HEARTBEAT"]

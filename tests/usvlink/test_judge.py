@@ -52,6 +52,19 @@ def test_replays_and_duplicates_are_not_newer() -> None:
     assert judge_state(LIMITS, state(stamp_s=0.5, seq=1), 0, last, 0.5) == Verdict.OK
 
 
+def test_a_state_already_too_old_to_use_is_refused_on_arrival() -> None:
+    limits = Limits(max_state_age_s=0.25, max_report_age_s=0.5)
+    last = state(stamp_s=50.0, seq=10)
+    # a replay of a state from 2 s ago once passed as "the sender's clock restarted"
+    assert judge_state(limits, state(stamp_s=48.0, seq=5), 0, last, 50.01) == Verdict.TOO_OLD
+    assert judge_state(limits, state(stamp_s=49.8, seq=11), 0, None, 50.01) == Verdict.OK
+    report = ObstacleReport(1, 3, 49.4, ())
+    assert judge_report(limits, report, 1, None, 50.0) == Verdict.TOO_OLD
+    assert judge_report(limits, report._replace(stamp_s=49.6), 1, None, 50.0) == Verdict.OK
+    # the sender and the receiver restarted together (one simulator): recent, taken again
+    assert judge_state(limits, state(stamp_s=0.5, seq=1), 0, last, 0.55) == Verdict.OK
+
+
 def test_before_the_receivers_clock_is_known_stamps_are_not_judged_for_the_future() -> None:
     assert judge_state(LIMITS, state(stamp_s=1e9), 0, None, None) == Verdict.OK
 

@@ -2,9 +2,11 @@
 
 A value is refused, with its reason, when it is not finite, not physically plausible (beyond the
 configured position, speed and yaw-rate limits), stamped in the future of the receiver's clock
-beyond a small tolerance, or not newer than what was already taken from the same sender (a
-replay or a duplicate). A stamp far older than the last one (a restarted sender clock) is taken
-again. Nothing here raises on bad input.
+beyond a small tolerance, already older than the receiver will use (``max_age_s``: a replay of
+an old state, which would only put the link in LINK_LOST), or not newer than what was already
+taken from the same sender (a replay or a duplicate). A stamp far older than the last one but
+recent on the receiver's clock (a restarted sender clock) is taken again. Nothing here raises on
+bad input.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ class Verdict(StrEnum):
     IMPLAUSIBLE = "implausible"
     FUTURE = "future_stamp"
     STALE = "not_newer"  # a replay, a duplicate, or a rewound sequence at an old stamp
+    TOO_OLD = "too_old"  # older on arrival than the receiver would use it
     WRONG_SENDER = "wrong_sender"
 
 
@@ -41,6 +44,9 @@ class Limits:
     max_speed_mps: float = MAX_SPEED_MPS
     max_yaw_rate_radps: float = MAX_YAW_RATE_RADPS
     future_tolerance_s: float = FUTURE_TOLERANCE_S
+    #: A state, a report, already this old on the receiver's clock is refused on arrival.
+    max_state_age_s: float = math.inf
+    max_report_age_s: float = math.inf
 
 
 def _finite(values: Iterable[float]) -> bool:
@@ -60,12 +66,28 @@ def judge_pose(
     return Verdict.OK
 
 
-def judge_stamp(limits: Limits, stamp_s: float, now_s: float | None) -> Verdict:
+def judge_own_pose(limits: Limits, north_m: float, east_m: float, *rest: float) -> Verdict:
+    """The vessel's own pose from its autopilot (an authenticated, connected link): finite and
+    inside the operating area. Its speeds are measurements, believed even beyond the limits
+    put on neighbours: a vessel really spinning must still be controlled."""
+    if not _finite((north_m, east_m, *rest)):
+        return Verdict.NON_FINITE
+    if max(abs(north_m), abs(east_m)) > limits.max_position_m:
+        return Verdict.IMPLAUSIBLE
+    return Verdict.OK
+
+
+def judge_stamp(
+    limits: Limits, stamp_s: float, now_s: float | None, max_age_s: float = math.inf
+) -> Verdict:
     """A stamp against the receiver's clock (None: not known yet)."""
     if not math.isfinite(stamp_s) or stamp_s < 0.0:
         return Verdict.NON_FINITE
-    if now_s is not None and stamp_s > now_s + limits.future_tolerance_s:
-        return Verdict.FUTURE
+    if now_s is not None:
+        if stamp_s > now_s + limits.future_tolerance_s:
+            return Verdict.FUTURE
+        if stamp_s < now_s - max_age_s:
+            return Verdict.TOO_OLD
     return Verdict.OK
 
 
@@ -79,7 +101,7 @@ def judge_state(
     """A neighbour's state, against the last one taken from it and the receiver's clock."""
     if state.vessel_id != expected_sender:
         return Verdict.WRONG_SENDER
-    verdict = judge_stamp(limits, state.stamp_s, now_s)
+    verdict = judge_stamp(limits, state.stamp_s, now_s, limits.max_state_age_s)
     if verdict != Verdict.OK:
         return verdict
     s = state
@@ -106,7 +128,7 @@ def judge_report(
     """An obstacle report of the vessel's own sensors."""
     if report.vessel_id != expected_sender:
         return Verdict.WRONG_SENDER
-    verdict = judge_stamp(limits, report.stamp_s, now_s)
+    verdict = judge_stamp(limits, report.stamp_s, now_s, limits.max_report_age_s)
     if verdict != Verdict.OK:
         return verdict
     for d in report.detections:
@@ -117,4 +139,3 @@ def judge_report(
         if not 0.0 <= d.radius_m <= MAX_OBSTACLE_RADIUS_M:
             return Verdict.IMPLAUSIBLE
     return _newer(report.stamp_s, last.stamp_s if last is not None else None)
-

@@ -28,7 +28,7 @@ import zenoh
 from usvlink.bus import keys
 from usvlink.bus.codec import ObstacleReport, VesselState, encode_diag, encode_state
 from usvlink.companion.inputs import NeighbourInputs
-from usvlink.companion.judge import Limits, Verdict, judge_pose
+from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
     Action,
     LinkPolicy,
@@ -109,6 +109,8 @@ class Companion(Closing):
             self.cc.max_speed_mps,
             self.cc.max_yaw_rate_radps,
             self.cc.future_tolerance_s,
+            self.cc.leader_max_age_s,
+            self.cc.obstacle_max_age_s,
         )
         self.state = initial_state()
         self.seq = 0
@@ -123,7 +125,8 @@ class Companion(Closing):
         self._jump_run = 0
         self.started = False
         self._rate_window: deque[float] = deque(maxlen=RATE_WINDOW)
-        self._last_telemetry_wall: float | None = None
+        self._last_telemetry_wall: float | None = None  # any ODOMETRY arrived
+        self._taken_wall: float | None = None  # the one last_sample_s was taken from
         self.silent = False
         self._latency_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._next_diag_s = 0.0
@@ -136,7 +139,7 @@ class Companion(Closing):
         """The receiver's clock for judging arrivals: the latest telemetry time taken, advanced
         by the wall time since it arrived (at most ``leader_max_age_s``: a silent autopilot
         does not let the clock run on). None before any telemetry."""
-        last, wall = self.last_sample_s, self._last_telemetry_wall
+        last, wall = self.last_sample_s, self._taken_wall
         if last is None or wall is None:
             return last
         return last + min(max(time.monotonic() - wall, 0.0), self.cc.leader_max_age_s)
@@ -161,9 +164,18 @@ class Companion(Closing):
             )
 
     def close(self) -> None:
-        """Leave the vessel safe, then undeclare everything this companion declared."""
+        """Leave the vessel safe, say its last diagnostics (``final``: the counters of this
+        process's whole life), then undeclare everything this companion declared."""
         try:
             self.shutdown()
+            self._publish_diag(self.last_sample_s or 0.0, final=True)
+            log.info(
+                "vessel %d: stopping after %d setpoints; refused: %s; telemetry refused: %s",
+                self.vessel.id,
+                self.samples,
+                self.inputs.rejected() if self.inputs is not None else {},
+                dict(self.telemetry_rejected),
+            )
         finally:
             if self.inputs is not None:
                 self.inputs.close()
@@ -247,13 +259,15 @@ class Companion(Closing):
         if msg.frame_id != MAV.MAV_FRAME_LOCAL_NED:
             self.telemetry_rejected["frame"] += 1
             return
-        last_wall = self._last_telemetry_wall
         if self.silent:
             log.warning("vessel %d: telemetry is back", self.vessel.id)
             self.silent = False
         self._last_telemetry_wall = wall_s
         t = msg.time_usec * 1e-6
-        elapsed = None if last_wall is None else wall_s - last_wall
+        # against the wall time of the last sample taken, not of the last one that arrived:
+        # samples refused meanwhile must not make the next good one look like a jump
+        taken_wall = self._taken_wall
+        elapsed = None if taken_wall is None else wall_s - taken_wall
         verdict = judge_sample(t, self.last_sample_s, elapsed)
         if verdict == Sample.JUMP:
             # one forged or corrupt stamp is dropped; a clock that really jumped keeps going
@@ -273,11 +287,12 @@ class Companion(Closing):
         north = msg.x + self.origin_offset[0]
         east = msg.y + self.origin_offset[1]
         own = VesselPose(north, east, quaternion_yaw(msg.q), msg.vx, msg.vy, msg.yawspeed)
-        judged = judge_pose(self.limits, *own)
+        judged = judge_own_pose(self.limits, *own)
         if judged != Verdict.OK:
             self.telemetry_rejected[judged] += 1
             return
         self.last_sample_s = t
+        self._taken_wall = wall_s
         self._rate_window.append(t)
         self._publish_state(own, t)
         if not self.started and t >= self.cc.start_s:
@@ -355,7 +370,7 @@ class Companion(Closing):
         self.state, self.output = state, out
         return (max(-1.0, min(1.0, throttle)), max(-1.0, min(1.0, steering)))
 
-    def _publish_diag(self, t: float) -> None:
+    def _publish_diag(self, t: float, final: bool = False) -> None:
         out = self.output
         inputs = self.inputs
         leader = inputs.leader.peek() if inputs is not None else None
@@ -378,6 +393,9 @@ class Companion(Closing):
             "bad_payloads": inputs.undecodable if inputs is not None else 0,
             "leader_messages": inputs.leader.received if inputs is not None else 0,
             "samples": self.samples,
+            "states_published": self.seq,
+            "obstacle_messages": inputs.obstacles.received if inputs is not None else 0,
+            "final": final,
             "clock_restarts": self.clock_restarts,
             "rejected": inputs.rejected() if inputs is not None else {},
             "telemetry_rejected": dict(self.telemetry_rejected),

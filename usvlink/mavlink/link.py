@@ -14,7 +14,7 @@ from pymavlink import mavutil
 
 from usvlink.errors import EndpointError
 from usvlink.mavlink.codec import MAV, MAVLink, RoverMode, axis_from_unit
-from usvlink.mavlink.signing import sign_outgoing
+from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.resources import Closing
 
 log = logging.getLogger(__name__)
@@ -118,6 +118,8 @@ class AutopilotLink(Closing):
         return out
 
     def heartbeat(self) -> None:
+        """Our HEARTBEAT (about once a second), the signing clock brought up to date first."""
+        advance_signing_clock(self.conn.mav)
         self.conn.mav.heartbeat_send(
             MAV.MAV_TYPE_ONBOARD_CONTROLLER, MAV.MAV_AUTOPILOT_INVALID, 0, 0, MAV.MAV_STATE_ACTIVE
         )

@@ -71,6 +71,17 @@ def key_path(key_dir: Path, vessel_id: int) -> Path:
     return key_dir / f"vessel-{vessel_id}.key"
 
 
+def advance_signing_clock(mav: Any, unix_s: float | None = None) -> None:
+    """Bring a packer's signing timestamp up to the clock. pymavlink, like the MAVLink C
+    library, only adds one tick per frame, so a link sending 300 frames a second falls a
+    minute behind in about a minute, and a receiver that starts afresh (a restarted
+    companion) then refuses it as a new stream more than a minute old. ArduPilot moves the
+    timestamp up to GPS time (``GCS_MAVLINK::update_signing_timestamp``); senders here call
+    this about once a second."""
+    if mav.signing.sign_outgoing:
+        mav.signing.timestamp = max(mav.signing.timestamp, signing_timestamp(unix_s))
+
+
 def sign_outgoing(mav: Any, key: bytes, link_id: int) -> None:
     """Make a pymavlink packer sign everything it packs."""
     mav.signing.secret_key = key

@@ -1,0 +1,93 @@
+"""How a companion judges its own telemetry, sample by sample, on a real link and bus session.
+
+Samples are handed to the companion as its loop hands them (``_on_odometry`` with the wall time
+of arrival), so that the wall time is the test's to choose. A vessel that really spins faster
+than the limits put on neighbours is still the vessel's own measurement, and a run of refused
+samples must not make the next good one look like a jumped clock: either once set off a false
+"clock restarted", which reset the controller in the middle of a manoeuvre (seen under load in
+bench/adversary.py: four false restarts, a vessel 0.07 m from an obstacle).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mavhelpers import free_port_block
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from usvlink.bus.session import BusConfig, open_session
+from usvlink.companion.loop import Companion
+from usvlink.mavlink.link import AutopilotLink
+from usvlink.scenario import load_scenario
+
+RATE_HZ = 200.0
+_MAV = mavlink2.MAVLink(None, srcSystem=2, srcComponent=1)
+
+
+def odometry(t_s: float, x_m: float = 0.0, yaw_rate: float = 0.0) -> Any:
+    q = [1.0, 0.0, 0.0, 0.0]
+    msg = _MAV.odometry_encode(
+        round(t_s * 1e6), mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD,
+        x_m, 0.0, 0.0, q, 0.3, 0.0, 0.0, 0.0, 0.0, yaw_rate,
+        [math.nan] * 21, [math.nan] * 21, 0, 0, 100,
+    )  # fmt: skip
+    return msg
+
+
+@pytest.fixture
+def companion(case2_path: Path) -> Iterator[Companion]:
+    scenario = load_scenario(case2_path)
+    mav_port = free_port_block(2)
+    zenoh_port = mav_port + 1
+    bus = BusConfig(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{zenoh_port}",))
+    with (
+        AutopilotLink(f"udpout:127.0.0.1:{mav_port}", 2, 191, 2) as link,
+        open_session(bus) as session,
+        Companion(scenario, 1, link, session, "") as c,
+    ):
+        c._on_origin(_MAV.gps_global_origin_encode(634305000, 103951000, 0))
+        yield c
+
+
+def feed(c: Companion, t0_s: float, seconds: float, **kw: float) -> float:
+    """Samples at the telemetry rate from ``t0_s``, arriving on time; the next sample time."""
+    n = round(seconds * RATE_HZ)
+    for k in range(n):
+        t = t0_s + k / RATE_HZ
+        c._on_odometry(odometry(t, **kw), 1000.0 + t)
+    return t0_s + n / RATE_HZ
+
+
+def test_a_vessel_spinning_beyond_the_neighbour_limits_is_still_believed(
+    companion: Companion,
+) -> None:
+    limit = companion.cc.max_yaw_rate_radps
+    t = feed(companion, 1.0, 0.5)
+    t = feed(companion, t, 1.5, yaw_rate=2.6 * limit)
+    assert companion.last_sample_s == pytest.approx(t - 1 / RATE_HZ)
+    assert companion.clock_restarts == 0
+    assert sum(companion.telemetry_rejected.values()) == 0
+
+
+def test_refused_samples_do_not_make_the_next_good_one_a_clock_jump(
+    companion: Companion,
+) -> None:
+    t = feed(companion, 1.0, 0.5)
+    t = feed(companion, t, 1.5, x_m=math.nan)  # 1.5 s of refused samples
+    assert companion.telemetry_rejected["non_finite"] == 300
+    t = feed(companion, t, 0.5)
+    assert companion.clock_restarts == 0
+    assert companion.telemetry_rejected["jump"] == 0
+    assert companion.last_sample_s == pytest.approx(t - 1 / RATE_HZ)
+
+
+def test_a_real_restart_is_still_detected(companion: Companion) -> None:
+    feed(companion, 30.0, 0.5)
+    # the autopilot rebooted: its clock starts again near zero, at the same wall time
+    for k in range(5):
+        companion._on_odometry(odometry(0.5 + k / RATE_HZ), 1000.0 + 30.5 + k / RATE_HZ)
+    assert companion.clock_restarts == 1
