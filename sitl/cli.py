@@ -119,6 +119,15 @@ def _finish(summary: dict[str, Any] | None, out: Path) -> int:
     return 0
 
 
+def security_of(args: argparse.Namespace, world: World) -> tuple[bool, bool]:
+    """(sign, secure bus) from ``[sim] security``, raised by ``--sign`` or ``--secure``."""
+    from sitl.scenario import Security
+
+    level = world.sim.security
+    secure = args.secure or level == Security.SECURE
+    return (secure or args.sign or level == Security.SIGNED, secure)
+
+
 def _run(args: argparse.Namespace) -> int:
     from sitl.keys import bus_plan, plan_signing
     from sitl.run import FleetSim
@@ -126,8 +135,9 @@ def _run(args: argparse.Namespace) -> int:
     world = load_checked(args.config)
     duration = args.duration if args.duration is not None else world.duration_s
     out = run_directory(args.out, world.name)
-    signing = plan_signing(world, out, args.sign or args.secure)
-    secure = bus_plan(world, out) if args.secure else None
+    sign, secure_bus = security_of(args, world)
+    signing = plan_signing(world, out, sign)
+    secure = bus_plan(world, out) if secure_bus else None
     with (
         stop_on_signals() as should_stop,
         FleetSim(world, out, args.speedup, signing=signing, bus_plan=secure) as sim,
@@ -148,7 +158,8 @@ def _fleet(args: argparse.Namespace) -> int:
 
     world = load_checked(args.config)
     out = run_directory(args.out, world.name)
-    secure = bus_plan(world, out) if args.secure else None
+    sign, secure_bus = security_of(args, world)
+    secure = bus_plan(world, out) if secure_bus else None
     dashboard: subprocess.Popen[bytes] | None = None
     if not args.headless:
         # the dashboard owns the terminal; it is a process of its own (Zenoh and fork don't mix)
@@ -170,7 +181,7 @@ def _fleet(args: argparse.Namespace) -> int:
                 args.duration,
                 args.speedup,
                 should_stop,
-                sign=args.sign or args.secure,
+                sign=sign,
                 secure=secure,
                 on_started=None
                 if dashboard is not None or show
@@ -189,14 +200,14 @@ def _fleet(args: argparse.Namespace) -> int:
 
 
 SIGN_HELP = (
-    "MAVLink 2 signing with new keys in DIR/keys (a scenario's [mavlink] signing_key_dir "
-    "turns it on by itself)"
+    "MAVLink 2 signing with new keys in DIR/keys (as [sim] security = \"signed\"; a "
+    "scenario's [mavlink] signing_key_dir turns it on by itself)"
 )
 
 
 SECURE_HELP = (
     "signing, and an authenticated bus: credentials made in DIR/credentials, each companion "
-    "may publish only its own keys"
+    "may publish only its own keys (as [sim] security = \"secure\")"
 )
 
 

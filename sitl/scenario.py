@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -208,12 +209,23 @@ class RouterSection(Model):
     listen: Strings = ("tcp/127.0.0.1:7447",)
 
 
+
+class Security(StrEnum):
+    """How a simulated run protects its links (``[sim] security``)."""
+
+    OPEN = "open"
+    SIGNED = "signed"  # MAVLink 2 signing, keys made for the run
+    SECURE = "secure"  # signing and the authenticated bus with its access control
+
 class SimSection(Model):
     """``[sim]``."""
 
     physics_rate_hz: Positive
     log_rate_hz: Positive | None = None  # default: the control rate
     restart_companions: bool = False  # sitl fleet restarts a companion that exits
+    #: "open"; "signed": MAVLink 2 signing with keys made for the run; "secure": signing and
+    #: the authenticated bus (the same as ``--sign`` and ``--secure``)
+    security: Annotated[Security, Field(strict=False)] = Security.OPEN
     router: RouterSection = RouterSection()
     setup: Annotated[AutopilotSection, Field(alias="autopilot")] = AutopilotSection()
     radio: RadioSection = RadioSection()

@@ -95,6 +95,12 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str, str]] = [
         "m23/m22 is 0.0323905325443787",
     ),
     (
+        "unknown security level",
+        lambda d: d["sim"].update(security="signed-ish"),
+        "sim.security",
+        "'open', 'signed' or 'secure'",
+    ),
+    (
         "disturbance without a period",
         lambda d: d["vessel"][1]["sim"].update(disturbance={"amplitude": [0.1, 0.0, 0.0]}),
         "vessel[1].sim.disturbance.period_s",

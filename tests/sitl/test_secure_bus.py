@@ -97,3 +97,20 @@ def test_a_secure_fleet_keeps_its_formation(tmp_path: Path) -> None:
     assert s["controllers"]["1"]["link"] == "OK"
     assert s["radio"]["delivered"] > 1000  # states flowed through the authorised bus
     assert s["autopilots"]["1"]["signing"]["good"] > 1000
+
+
+def test_the_scenario_switch_secures_a_run(tmp_path: Path) -> None:
+    base = free_port_block(3)
+    config = tmp_path / "pair.toml"
+    text = pair_toml(base, base + 2)
+    assert "[sim]\n" in text
+    config.write_text(text.replace("[sim]\n", '[sim]\nsecurity = "secure"\n', 1))
+    out = tmp_path / "run"
+    sim = SitlProcess(config, out)  # no flag: the scenario says it
+    try:
+        until(lambda: (out / "credentials" / "usv1.cred").exists(), 60.0, "the run's credentials")
+        until(lambda: (out / "keys" / "vessel-1.key").exists(), 10.0, "the run's signing keys")
+        with pytest.raises(EndpointError, match="took this session"):
+            open_session(BusConfig(connect=(f"tcp/127.0.0.1:{base + 2}",), connect_timeout_s=3.0))
+    finally:
+        sim.stop()

@@ -240,6 +240,9 @@ def test_autopilot_reboot_is_detected_and_the_pair_reforms(pair: dict[str, Any])
     pair["sim"] = SitlProcess(pair["config"], pair["tmp"] / "run2")
 
     def reformed() -> bool:
+        sim = pair["sim"].proc
+        if sim.poll() is not None:
+            raise AssertionError(f"the new simulator exited {sim.returncode}: {sim.stderr.read()}")
         d, lead = w.latest(1), w.latest(0)
         return (
             d is not None
