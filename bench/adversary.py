@@ -754,7 +754,9 @@ def account(flood: dict[str, Any], reboot: dict[str, Any] | None) -> dict[str, A
     }
     rows["intruder_sessions"] = flood.get("intruders")
     comp = s.get("companions") or {}
-    exits = comp.get("exits") or []
+    exits = [
+        {"vessel": vid, **e} for vid, c in sorted(comp.items()) for e in (c.get("exits") or [])
+    ]
     killed = len(flood.get("killed") or [])
     sent_setpoints = int(ctl.get("samples", 0))
     got_setpoints = int(ap.get("companion_setpoints", 0))
@@ -860,6 +862,8 @@ def run_campaign(o: Options) -> dict[str, Any]:
     reboot = reboot_run(o) if o.reboot_run_s is not None else None
     result = account(flood, reboot)
     (o.out / "campaign.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
+    raw = {"flood": flood, "reboot": reboot}
+    (o.out / "reports.json").write_text(json.dumps(raw, indent=2, default=str) + "\n")
     return result
 
 

@@ -130,6 +130,8 @@ def test_every_bad_payload_is_counted_and_no_forgery_gets_through(
 def test_no_crash_no_setpoint_loss_and_the_formation_holds(campaign: dict[str, Any]) -> None:
     assert campaign["crashes"]["simulator_exit"] == 0
     assert campaign["crashes"]["companion_exits_not_caused_by_us"] == 0
+    # the one the campaign killed, and no other
+    assert [e["returncode"] for e in campaign["crashes"]["companion_exits"]] == [-9]
     sp = campaign["setpoints"]
     assert sp["sent"] > 2_000 and sp["loss_fraction"] < 0.01
     assert campaign["constraints_held"] is True
