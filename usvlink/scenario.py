@@ -262,6 +262,9 @@ class CompanionConfig(Model):
 
     start_s: NonNegative = 1.0  # telemetry time at which companions arm and the run starts
     leader_max_age_s: Positive = 0.25  # leader state older than this is LINK_LOST
+    #: bring the leader's state to this vessel's sample time over its age, at the leader's
+    #: own velocities (usvlink.control.prediction); false: use it as it arrived
+    predict_leader: bool = True
     hold_last_s: NonNegative = 0.25  # then the last command is held this long, then zero
     obstacle_max_age_s: Positive = 1.0
     diag_rate_hz: Positive = Field(10.0, le=200.0)

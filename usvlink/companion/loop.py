@@ -47,6 +47,7 @@ from usvlink.control.formation import (
     initial_state,
     no_obstacles,
 )
+from usvlink.control.prediction import predict_pose
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
 from usvlink.mavlink.link import AutopilotLink
@@ -129,6 +130,8 @@ class Companion(Closing):
         self._taken_wall: float | None = None  # the one last_sample_s was taken from
         self.silent = False
         self._latency_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        #: the age of the leader state at each sample that used it
+        self._leader_age_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._next_diag_s = 0.0
         self._next_beat = 0.0
         self._next_setup = 0.0
@@ -344,6 +347,10 @@ class Companion(Closing):
                 leader.v_mps,
                 leader.r_radps,
             )
+            age = t - leader.stamp_s
+            self._leader_age_ms.append(age * 1e3)
+            if self.cc.predict_leader:
+                lead = predict_pose(lead, age)
             command = self._step(own, lead, table, t)
         self.policy_state = after(self.policy_state, decision, t, command)
         self.samples += 1
@@ -402,6 +409,7 @@ class Companion(Closing):
             "controller_errors": self.controller_errors,
             "samples_skipped": self.samples_skipped,
             "telemetry_silent": self.silent,
+            "leader_age_used_ms": _percentiles(self._leader_age_ms),
             "latency_ms_p50": lat[len(lat) // 2] if lat else None,
             "latency_ms_p99": lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None,
             "breaches": list(self.state.breaches),
@@ -459,6 +467,14 @@ def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:
         return no_obstacles()
     table = np.array([(d.north_m, d.east_m, d.radius_m) for d in report.detections])
     return table.reshape(-1, 3)
+
+
+def _percentiles(window: deque[float]) -> dict[str, float] | None:
+    """p50, p99 and max of a window of samples (None when empty)."""
+    if not window:
+        return None
+    v = sorted(window)
+    return {"p50": v[len(v) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}
 
 
 def _finite_or_none(x: float) -> float | None:
