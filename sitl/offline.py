@@ -3,6 +3,12 @@
 The controller samples at ``control_rate_hz`` with a zero-order hold on its commands; the
 physics integrates with RK4 at ``physics_rate_hz`` in between. The loop is one compiled kernel
 (numba, when installed) run in chunks so that a progress bar can follow it.
+
+``[sim.offline]`` reproduces a networked loop's timing, deterministically: the leader's state a
+follower uses is ``leader_age_s`` old (whole control samples; brought to the sample time over
+that age when ``[companion] predict_leader``, as the companion does), and a command takes
+effect ``actuation_delay_s`` after its sample (whole physics steps), the previous one held
+until then. Both zero by default: the paper's ideal loop.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from usvlink.control.formation import (
     initial_state,
     write_output_row,
 )
+from usvlink.control.prediction import predict_pose
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
 
@@ -76,19 +83,40 @@ def _closed_loop(
     applied: npt.NDArray[np.float64],
     saturated: npt.NDArray[np.float64],
     diag: npt.NDArray[np.float64],
+    history: npt.NDArray[np.float64],
+    lag_samples: int,
+    predict: bool,
+    delay_steps: int,
+    pending: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
+    """``history`` (lag_samples + 1, n, 6) keeps the state at the last samples (a ring);
+    ``pending`` (n, 2) the commands computed at the sample, applied ``delay_steps`` later."""
     dt_physics = dt_control_s / substeps
+    depth = history.shape[0]
     for k in range(k_begin, k_end):
         t = k * dt_control_s
+        slot = k % depth
+        for i in range(x.shape[0]):
+            for c in range(6):
+                history[slot, i, c] = x[i, c]
+        # the leader's state as heard: lag_samples old (until then the first one)
+        lag = lag_samples if k >= lag_samples else k
+        old = history[(k - lag) % depth]
+        age = lag * dt_control_s
         for f in range(follower_rows.shape[0]):
             i = follower_rows[f]
             j = leader_rows[f]
             own = VesselPose(x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5])
-            lead = VesselPose(x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5])
+            lead = VesselPose(old[j, 0], old[j, 1], old[j, 2], old[j, 3], old[j, 4], old[j, 5])
+            if predict and lag > 0:
+                lead = predict_pose(lead, age)
             new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t)
             states[f] = new_state
-            model.commands[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
-            model.commands[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
+            pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
+            pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
+            if delay_steps == 0 or k == 0:
+                model.commands[i, 0] = pending[i, 0]
+                model.commands[i, 1] = pending[i, 1]
             if k % log_every == 0:
                 write_output_row(out, diag[k // log_every, f])
         if k % log_every == 0:
@@ -107,7 +135,17 @@ def _closed_loop(
                     sat = 1.0
                 saturated[row, i] = sat
         if k < k_last:
-            x = advance(t, x, dt_physics, substeps, model)
+            if delay_steps == 0 or k == 0:
+                x = advance(t, x, dt_physics, substeps, model)
+            else:
+                x = advance(t, x, dt_physics, delay_steps, model)  # the previous commands
+                for f in range(follower_rows.shape[0]):
+                    i = follower_rows[f]
+                    model.commands[i, 0] = pending[i, 0]
+                    model.commands[i, 1] = pending[i, 1]
+                x = advance(
+                    t + delay_steps * dt_physics, x, dt_physics, substeps - delay_steps, model
+                )
     return x
 
 
@@ -150,6 +188,13 @@ def run_closed_loop(
     saturated = np.zeros((n_log, n))
     diag = np.zeros((n_log, len(followers), len(DIAGNOSTIC_COLUMNS)))
 
+    timing = world.sim.offline
+    lag_samples = round(timing.leader_age_s * control_rate_hz)
+    delay_steps = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
+    history = np.zeros((lag_samples + 1, n, 6))
+    pending = np.zeros((n, 2))
+    predict = scenario.companion.predict_leader
+
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
     k = 0
@@ -175,6 +220,11 @@ def run_closed_loop(
             applied,
             saturated,
             diag,
+            history,
+            lag_samples,
+            predict,
+            delay_steps,
+            pending,
         )
         k = k_end
         if progress is not None:

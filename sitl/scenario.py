@@ -210,6 +210,13 @@ class RouterSection(Model):
 
 
 
+class OfflineTiming(Model):
+    """``[sim.offline]``: a networked loop's timing for ``sitl offline`` to reproduce."""
+
+    leader_age_s: NonNegative = 0.0  # a whole number of control samples
+    actuation_delay_s: NonNegative = 0.0  # a whole number of physics steps, below one sample
+
+
 class Security(StrEnum):
     """How a simulated run protects its links (``[sim] security``)."""
 
@@ -226,6 +233,7 @@ class SimSection(Model):
     #: "open"; "signed": MAVLink 2 signing with keys made for the run; "secure": signing and
     #: the authenticated bus (the same as ``--sign`` and ``--secure``)
     security: Annotated[Security, Field(strict=False)] = Security.OPEN
+    offline: OfflineTiming = OfflineTiming()
     router: RouterSection = RouterSection()
     setup: Annotated[AutopilotSection, Field(alias="autopilot")] = AutopilotSection()
     radio: RadioSection = RadioSection()
@@ -375,6 +383,16 @@ def _check(world: World) -> None:
         raise ScenarioError(
             "sim.log_rate_hz", f"must divide controller.control_rate_hz ({control}) evenly"
         )
+    timing = sim.offline
+    for key, value, rate, what in (
+        ("leader_age_s", timing.leader_age_s, control, "control samples"),
+        ("actuation_delay_s", timing.actuation_delay_s, sim.physics_rate_hz, "physics steps"),
+    ):
+        steps = value * rate
+        if abs(steps - round(steps)) > 1e-6:
+            raise ScenarioError(f"sim.offline.{key}", f"must be a whole number of {what}")
+    if timing.actuation_delay_s * control >= 1.0:
+        raise ScenarioError("sim.offline.actuation_delay_s", "must be below one control sample")
     if any(v.follower is None for v in fleet.vessels) and not sim.leader_path:
         raise ScenarioError(
             "sim.leader_path", "a scenario with a leader needs at least one segment"

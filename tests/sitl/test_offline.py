@@ -118,3 +118,63 @@ def test_pure_python_path_matches_the_kernel(case2_path: Path) -> None:
         x = advance(k * dt, x, dt / substeps, substeps, model)
     assert np.allclose(record.truth[-1], x, rtol=0, atol=1e-9)
     assert np.abs(record.truth[-1] - record.truth[0]).max() > 0.1
+
+
+def _actuation(world: Any, from_s: float = 5.0) -> dict[int, tuple[float, float]]:
+    """Per follower row: total variation per second of tau_u and tau_r after ``from_s``."""
+    r = run_closed_loop(world)
+    keep = r.t_s >= from_s
+    span = r.t_s[keep][-1] - r.t_s[keep][0]
+    return {
+        int(i): (
+            float(np.abs(np.diff(r.applied[keep, i, 0])).sum() / span),
+            float(np.abs(np.diff(r.applied[keep, i, 1])).sum() / span),
+        )
+        for i in r.follower_rows
+    }
+
+
+def test_the_offline_engine_reproduces_a_networked_loops_timing(case2_path: Path) -> None:
+    """[sim.offline]: a leader state one sample old, and a command applied 2 ms late."""
+    base = load_world(case2_path).variant({"scenario.duration_s": 40.0})
+    ideal = run_closed_loop(base)
+    zero = run_closed_loop(
+        base.variant({"sim.offline.leader_age_s": 0.0, "sim.offline.actuation_delay_s": 0.0})
+    )
+    assert np.array_equal(ideal.truth, zero.truth)  # the defaults are the paper's ideal loop
+    lagged = base.variant({"sim.offline.leader_age_s": 0.005, "companion.predict_leader": False})
+    lagged_run = run_closed_loop(lagged)
+    assert not np.array_equal(ideal.truth, lagged_run.truth)
+    predicted = run_closed_loop(base.variant({"sim.offline.leader_age_s": 0.005}))
+    # brought over its age, the old leader state is nearly the ideal one
+    gap_lagged = np.abs(lagged_run.applied - ideal.applied).max()
+    gap_predicted = np.abs(predicted.applied - ideal.applied).max()
+    assert gap_predicted < 0.2 * gap_lagged
+    # a command applied 2 ms after its sample: over the whole run, the yaw-rate loop of
+    # vessel 2 limit-cycles (docs/controller.md)
+    whole = load_world(case2_path)
+    tv_ideal = _actuation(whole, 30.0)
+    tv_delayed = _actuation(whole.variant({"sim.offline.actuation_delay_s": 0.002}), 30.0)
+    row2 = base.fleet.index_of(2)
+    assert tv_delayed[row2][1] > 20 * tv_ideal[row2][1]
+
+
+def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:
+    from scenario_helpers import assert_refused
+
+    from sitl.scenario import parse_world
+
+    assert_refused(
+        parse_world,
+        case2_doc,
+        lambda d: d["sim"].update(offline={"leader_age_s": 0.0072}),
+        "sim.offline.leader_age_s",
+        "whole number of control samples",
+    )
+    assert_refused(
+        parse_world,
+        case2_doc,
+        lambda d: d["sim"].update(offline={"actuation_delay_s": 0.005}),
+        "sim.offline.actuation_delay_s",
+        "below one control sample",
+    )

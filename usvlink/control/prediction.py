@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import math
 
+from usvlink._jit import jitable
 from usvlink.control.angles import wrap
 from usvlink.control.formation import VesselPose
 
 
+@jitable
 def predict_pose(pose: VesselPose, age_s: float) -> VesselPose:
     """``pose`` as it will be ``age_s`` later (earlier, for a negative age), at constant body
     velocities."""
