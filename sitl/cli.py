@@ -200,14 +200,14 @@ def _fleet(args: argparse.Namespace) -> int:
 
 
 SIGN_HELP = (
-    "MAVLink 2 signing with new keys in DIR/keys (as [sim] security = \"signed\"; a "
+    'MAVLink 2 signing with new keys in DIR/keys (as [sim] security = "signed"; a '
     "scenario's [mavlink] signing_key_dir turns it on by itself)"
 )
 
 
 SECURE_HELP = (
     "signing, and an authenticated bus: credentials made in DIR/credentials, each companion "
-    "may publish only its own keys (as [sim] security = \"secure\")"
+    'may publish only its own keys (as [sim] security = "secure")'
 )
 
 

@@ -209,7 +209,6 @@ class RouterSection(Model):
     listen: Strings = ("tcp/127.0.0.1:7447",)
 
 
-
 class OfflineTiming(Model):
     """``[sim.offline]``: a networked loop's timing for ``sitl offline`` to reproduce."""
 
@@ -223,6 +222,7 @@ class Security(StrEnum):
     OPEN = "open"
     SIGNED = "signed"  # MAVLink 2 signing, keys made for the run
     SECURE = "secure"  # signing and the authenticated bus with its access control
+
 
 class SimSection(Model):
     """``[sim]``."""
