@@ -71,7 +71,7 @@ class SimBus:
         self.ids = [v.id for v in world.fleet.vessels]
         self.index = {vid: k for k, vid in enumerate(self.ids)}
         r = world.sim.radio
-        self.radio = Radio(world.radio_range_m(), r.loss_probability, r.latency_s, r.seed)
+        self.radio = Radio(world.radio_range_m(), r.link_model())
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._alive: set[int] = set()
         self.diag: dict[int, dict[str, Any]] = {}
@@ -175,6 +175,7 @@ class SimBus:
             "delivered": r.delivered,
             "out_of_range": r.out_of_range,
             "lost": r.lost,
+            "not_broadcast": r.not_broadcast,
             "offered_by": {str(self.ids[k]): n for k, n in sorted(r.offered_by.items())},
             "links": links,
             "sensor_reports": self._sensor_seq if self.world.obstacles else 0,

@@ -4,16 +4,20 @@ The controller samples at ``control_rate_hz`` with a zero-order hold on its comm
 physics integrates with RK4 at ``physics_rate_hz`` in between. The loop is one compiled kernel
 (numba, when installed) run in chunks so that a progress bar can follow it.
 
-``[sim.offline]`` reproduces a networked loop's timing, deterministically: the leader's state a
-follower uses is ``leader_age_s`` old (whole control samples; brought to the sample time over
-that age when ``[companion] predict_leader``, as the companion does), and a command takes
-effect ``actuation_delay_s`` after its sample (whole physics steps), the previous one held
-until then. Both zero by default: the paper's ideal loop.
+The leader's state a follower uses comes over the scenario's radio (``[sim.radio]``: broadcast
+rate, latency and jitter, Bernoulli or bursty loss; ``sitl.comms``, the same draws as the
+networked radio), at least ``[sim.offline] leader_age_s`` old (the sender's companion and the
+relay), brought to the sample time over its age when ``[companion] predict_leader``, and refused
+beyond ``[companion] leader_max_age_s`` (the last command held ``hold_last_s``, then zero), as
+the companion does. A command takes effect ``[sim.offline] actuation_delay_s`` after its sample
+(whole physics steps), the previous one held until then. All zero by default: the paper's ideal
+loop.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from sitl.comms import newest_delivered
 from sitl.dynamics.fleet import advance
 from sitl.dynamics.vessel import FleetModel
 from sitl.model import build_fleet_model, initial_fleet_state
@@ -84,13 +89,20 @@ def _closed_loop(
     saturated: npt.NDArray[np.float64],
     diag: npt.NDArray[np.float64],
     history: npt.NDArray[np.float64],
-    lag_samples: int,
+    leader_index: npt.NDArray[np.int64],
+    max_age_samples: int,
+    hold_samples: int,
+    last_good: npt.NDArray[np.int64],
     predict: bool,
     delay_steps: int,
     pending: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """``history`` (lag_samples + 1, n, 6) keeps the state at the last samples (a ring);
-    ``pending`` (n, 2) the commands computed at the sample, applied ``delay_steps`` later."""
+    """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
+    ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
+    none); older than ``max_age_samples`` it is LINK_LOST: the last command is held
+    ``hold_samples``, then zero, as the companion's policy does. ``last_good[f]`` is the last
+    sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample,
+    applied ``delay_steps`` later."""
     dt_physics = dt_control_s / substeps
     depth = history.shape[0]
     for k in range(k_begin, k_end):
@@ -99,19 +111,32 @@ def _closed_loop(
         for i in range(x.shape[0]):
             for c in range(6):
                 history[slot, i, c] = x[i, c]
-        # the leader's state as heard: lag_samples old (until then the first one)
-        lag = lag_samples if k >= lag_samples else k
-        old = history[(k - lag) % depth]
-        age = lag * dt_control_s
         for f in range(follower_rows.shape[0]):
             i = follower_rows[f]
             j = leader_rows[f]
+            idx = leader_index[f, k]
+            if idx < 0 and last_good[f] < 0 and k <= max_age_samples:
+                # nothing heard since the start: the leader's state from before it, at rest at
+                # its initial pose (a networked fleet broadcasts before its companions start)
+                idx = 0
+            lag = k - idx if idx > 0 else 0
+            if idx < 0 or lag > max_age_samples:
+                # no leader state young enough: hold, then zero; the controller waits
+                if last_good[f] < 0 or k - last_good[f] > hold_samples:
+                    pending[i, 0] = 0.0
+                    pending[i, 1] = 0.0
+                if delay_steps == 0 or k == 0:
+                    model.commands[i, 0] = pending[i, 0]
+                    model.commands[i, 1] = pending[i, 1]
+                continue
+            old = history[idx % depth]
             own = VesselPose(x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5])
             lead = VesselPose(old[j, 0], old[j, 1], old[j, 2], old[j, 3], old[j, 4], old[j, 5])
             if predict and lag > 0:
-                lead = predict_pose(lead, age)
+                lead = predict_pose(lead, lag * dt_control_s)
             new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t)
             states[f] = new_state
+            last_good[f] = k
             pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
             pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
             if delay_steps == 0 or k == 0:
@@ -152,6 +177,23 @@ def _closed_loop(
 ProgressCallback = Callable[[float, float], None]
 
 
+def leader_schedule(world: World, k_last: int, pipeline_s: float) -> npt.NDArray[np.int64]:
+    """(n_followers, k_last + 1): the newest sample of its leader each follower has heard at
+    each of its samples, over the scenario's radio (``sitl.comms``; range is not applied
+    offline: a pair beyond it has already left its bounds)."""
+    fleet = world.fleet
+    times = np.arange(k_last + 1) / world.control_rate_hz
+    model = world.sim.radio.link_model()
+    rows = []
+    for f in fleet.followers:
+        rows.append(
+            newest_delivered(
+                model, fleet.index_of(f.leader_id), fleet.index_of(f.id), times, pipeline_s
+            )
+        )
+    return np.array(rows, dtype=np.int64).reshape(len(rows), k_last + 1)
+
+
 def run_closed_loop(
     world: World,
     progress: ProgressCallback | None = None,
@@ -189,11 +231,15 @@ def run_closed_loop(
     diag = np.zeros((n_log, len(followers), len(DIAGNOSTIC_COLUMNS)))
 
     timing = world.sim.offline
-    lag_samples = round(timing.leader_age_s * control_rate_hz)
     delay_steps = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
-    history = np.zeros((lag_samples + 1, n, 6))
+    cc = scenario.companion
+    max_age_samples = math.floor(cc.leader_max_age_s * control_rate_hz + 1e-9)
+    hold_samples = math.floor(cc.hold_last_s * control_rate_hz + 1e-9)
+    history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
-    predict = scenario.companion.predict_leader
+    leader_index = leader_schedule(world, k_last, timing.leader_age_s)
+    last_good = np.full(len(followers), -1, dtype=np.int64)
+    predict = cc.predict_leader
 
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
@@ -221,7 +267,10 @@ def run_closed_loop(
             saturated,
             diag,
             history,
-            lag_samples,
+            leader_index,
+            max_age_samples,
+            hold_samples,
+            last_good,
             predict,
             delay_steps,
             pending,

@@ -22,6 +22,7 @@ import numpy.typing as npt
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from sitl.autopilot.streams import DEFAULT_GCS_RATES_HZ, DEFAULT_RATES_HZ, TELEMETRY_MESSAGES
+from sitl.comms import LinkModel
 from sitl.dynamics.hull import HULL_PRESETS, HullParams, control_point_offset_m
 from usvlink.control.formation import VesselPose
 from usvlink.errors import ScenarioError
@@ -98,8 +99,22 @@ class RadioSection(Model):
 
     range_m: Positive | None = None  # None: the smallest comm_range_m of the followers
     loss_probability: float = Field(0.0, ge=0.0, le=1.0)
+    #: broadcasts lost in a row on average (Gilbert-Elliott, sitl.comms); None: independent
+    mean_burst: float | None = Field(None, ge=1.0)
     latency_s: float = Field(0.0, ge=0.0, le=10.0)
+    jitter_s: float = Field(0.0, ge=0.0, le=10.0)  # standard deviation of the latency
+    state_rate_hz: Positive | None = None  # a sender's broadcast rate; None: every state
     seed: int = Field(1, ge=0)
+
+    def link_model(self) -> LinkModel:
+        return LinkModel(
+            self.latency_s,
+            self.jitter_s,
+            self.loss_probability,
+            self.mean_burst,
+            self.state_rate_hz,
+            self.seed,
+        )
 
 
 class SensorSection(Model):

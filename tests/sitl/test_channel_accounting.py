@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sitl.autopilot.link import MAX_HOSTS, OTHER_HOSTS, UdpChannel
+from sitl.comms import LinkModel
 from sitl.radio import Radio
 from usvlink.scenario import Endpoint
 
@@ -68,7 +69,7 @@ def test_senders_are_tallied_by_host_with_a_bound(channel: UdpChannel) -> None:
 
 
 def test_the_radio_counts_every_link() -> None:
-    radio = Radio(range_m=10.0, loss_probability=0.5, latency_s=0.0, seed=3)
+    radio = Radio(10.0, LinkModel(loss_probability=0.5, seed=3))
     positions = np.array([[0.0, 0.0], [3.0, 0.0], [50.0, 0.0]])
     for k in range(1000):
         radio.offer(0, "usv/0/state", b"s", k * 0.01, positions)

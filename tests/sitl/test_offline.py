@@ -146,9 +146,10 @@ def test_the_offline_engine_reproduces_a_networked_loops_timing(case2_path: Path
     lagged_run = run_closed_loop(lagged)
     assert not np.array_equal(ideal.truth, lagged_run.truth)
     predicted = run_closed_loop(base.variant({"sim.offline.leader_age_s": 0.005}))
-    # brought over its age, the old leader state is nearly the ideal one
-    gap_lagged = np.abs(lagged_run.applied - ideal.applied).max()
-    gap_predicted = np.abs(predicted.applied - ideal.applied).max()
+    # brought over its age, the old leader state is nearly the ideal one (after the first
+    # sample, which has no leader state yet)
+    gap_lagged = np.abs(lagged_run.applied - ideal.applied)[2:].max()
+    gap_predicted = np.abs(predicted.applied - ideal.applied)[2:].max()
     assert gap_predicted < 0.2 * gap_lagged
     # a command applied 2 ms after its sample: over the whole run, the yaw-rate loop of
     # vessel 2 limit-cycles (docs/controller.md)
@@ -178,3 +179,17 @@ def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:
         "sim.offline.actuation_delay_s",
         "below one control sample",
     )
+
+
+def test_offline_followers_without_a_young_enough_leader_state_hold_then_stop(
+    case2_path: Path,
+) -> None:
+    world = load_world(case2_path).variant(
+        {"scenario.duration_s": 3.0, "sim.radio.loss_probability": 1.0}
+    )
+    r = run_closed_loop(world)
+    cc = world.fleet.companion
+    after = r.t_s > cc.leader_max_age_s + cc.hold_last_s + 0.01
+    followers = r.follower_rows
+    assert np.abs(r.applied[:, followers][after]).max() == 0.0
+    assert np.abs(r.applied[:, followers][~after]).max() > 0.0  # held until then

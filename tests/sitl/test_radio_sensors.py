@@ -7,13 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from sitl.comms import LinkModel
 from sitl.radio import Radio
 from sitl.scenario import Obstacle
 from sitl.sensors import detections
 
 
 def test_radio_delivers_only_within_range_after_latency() -> None:
-    radio = Radio(range_m=10.0, loss_probability=0.0, latency_s=0.05, seed=1)
+    radio = Radio(10.0, LinkModel(latency_s=0.05))
     positions = np.array([[0.0, 0.0], [0.0, 9.9], [0.0, 10.0], [5.0, 5.0]])
     radio.offer(0, "usv/0/state", b"p", 1.0, positions)
     assert radio.due(1.049) == []
@@ -24,7 +25,7 @@ def test_radio_delivers_only_within_range_after_latency() -> None:
 
 def test_radio_loss_is_seeded_and_about_right() -> None:
     def run(seed: int) -> list[int]:
-        radio = Radio(10.0, 0.3, 0.0, seed)
+        radio = Radio(10.0, LinkModel(loss_probability=0.3, seed=seed))
         positions = np.array([[0.0, 0.0], [1.0, 0.0]])
         for k in range(2000):
             radio.offer(0, "k", b"", k * 0.01, positions)
