@@ -45,10 +45,15 @@ def progress_bar(enabled: bool, label: str) -> Iterator[object]:
         yield update
 
 
+def with_seed(world: World, seed: int | None) -> World:
+    """The world with ``--seed`` as its radio's seed, when given."""
+    return world if seed is None else world.variant({"sim.radio.seed": seed})
+
+
 def _offline(args: argparse.Namespace) -> int:
     from sitl.offline import run_offline
 
-    world = load_world(args.config)
+    world = with_seed(load_world(args.config), args.seed)
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.quiet
     with progress_bar(show, world.name) as update:
@@ -132,7 +137,7 @@ def _run(args: argparse.Namespace) -> int:
     from sitl.keys import bus_plan, plan_signing
     from sitl.run import FleetSim
 
-    world = load_checked(args.config)
+    world = with_seed(load_checked(args.config), args.seed)
     duration = args.duration if args.duration is not None else world.duration_s
     out = run_directory(args.out, world.name)
     sign, secure_bus = security_of(args, world)
@@ -156,7 +161,7 @@ def _fleet(args: argparse.Namespace) -> int:
     from sitl.fleet import run_fleet
     from sitl.keys import bus_plan
 
-    world = load_checked(args.config)
+    world = with_seed(load_checked(args.config), args.seed)
     out = run_directory(args.out, world.name)
     sign, secure_bus = security_of(args, world)
     secure = bus_plan(world, out) if secure_bus else None
@@ -199,6 +204,8 @@ def _fleet(args: argparse.Namespace) -> int:
     return _finish(summary, out)
 
 
+SEED_HELP = "the radio's seed (default: [sim.radio] seed)"
+
 SIGN_HELP = (
     'MAVLink 2 signing with new keys in DIR/keys (as [sim] security = "signed"; a '
     "scenario's [mavlink] signing_key_dir turns it on by itself)"
@@ -219,12 +226,14 @@ def build_parser() -> argparse.ArgumentParser:
     off.add_argument("config", help="scenario TOML file")
     off.add_argument("--out", required=True, help="run directory to write")
     off.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    off.add_argument("--seed", type=int, help=SEED_HELP)
     off.set_defaults(func=_offline)
     run = sub.add_parser("run", help="the fleet in real time behind MAVLink endpoints")
     run.add_argument("config", help="scenario TOML file")
     run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     run.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")
     run.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
+    run.add_argument("--seed", type=int, help=SEED_HELP)
     run.add_argument("--sign", action="store_true", help=SIGN_HELP)
     run.add_argument("--secure", action="store_true", help=SECURE_HELP)
     run.set_defaults(func=_run)
@@ -234,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--duration", type=float, help="simulated seconds after the start")
     fl.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")
     fl.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
+    fl.add_argument("--seed", type=int, help=SEED_HELP)
     fl.add_argument("--sign", action="store_true", help=SIGN_HELP)
     fl.add_argument("--secure", action="store_true", help=SECURE_HELP)
     fl.set_defaults(func=_fleet)
