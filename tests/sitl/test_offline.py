@@ -193,3 +193,19 @@ def test_offline_followers_without_a_young_enough_leader_state_hold_then_stop(
     followers = r.follower_rows
     assert np.abs(r.applied[:, followers][after]).max() == 0.0
     assert np.abs(r.applied[:, followers][~after]).max() > 0.0  # held until then
+
+
+def test_realistic_case2_holds_offline_for_twenty_seeds_in_a_row() -> None:
+    """50 Hz telemetry, a 10 Hz radio with 100 ms +- 30 ms and 20 % bursty loss: our tuning
+    (docs/controller.md) keeps every claim, every seed."""
+    from sitl.summary import summarise
+
+    world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
+    for seed in range(1, 21):
+        w = world.variant({"sim.radio.seed": seed})
+        r = run_closed_loop(w)
+        s = summarise(w, "offline", r.t_s, r.truth, None)
+        assert s["constraints_held"], (seed, s["violations"])
+        assert max(p["final_distance_error_m"] for p in s["pairs"].values()) < 0.2, seed
+        late = r.t_s >= 30.0
+        assert max(float(r.saturated[late, i].mean()) for i in r.follower_rows) <= 0.05, seed
