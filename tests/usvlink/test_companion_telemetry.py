@@ -91,3 +91,19 @@ def test_a_real_restart_is_still_detected(companion: Companion) -> None:
     for k in range(5):
         companion._on_odometry(odometry(0.5 + k / RATE_HZ), 1000.0 + 30.5 + k / RATE_HZ)
     assert companion.clock_restarts == 1
+
+
+def test_the_age_of_the_leader_state_used_is_kept_over_the_whole_run() -> None:
+    from usvlink.companion.loop import AgeHistogram
+
+    h = AgeHistogram()
+    assert h.summary_ms() is None
+    for k in range(100_000):  # far more than any window
+        h.add(0.160 if k % 1000 else 0.850)  # 0.1 % at 850 ms
+    h.add(1.0)
+    s = h.summary_ms()
+    assert s is not None
+    assert s["p50"] == 160.0 and s["p99"] == 160.0 and s["max"] == pytest.approx(1000.0)
+    assert s["samples"] == 100_001
+    h.add(12.0)  # beyond the last bin: counted there, the maximum exact
+    assert h.summary_ms()["max"] == pytest.approx(12_000.0)  # type: ignore[index]

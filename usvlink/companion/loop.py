@@ -130,8 +130,8 @@ class Companion(Closing):
         self._taken_wall: float | None = None  # the one last_sample_s was taken from
         self.silent = False
         self._latency_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
-        #: the age of the leader state at each sample that used it
-        self._leader_age_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        #: the age of the leader state at every sample that used it, over the whole run
+        self.leader_ages = AgeHistogram()
         self._next_diag_s = 0.0
         self._next_beat = 0.0
         self._next_setup = 0.0
@@ -348,7 +348,7 @@ class Companion(Closing):
                 leader.r_radps,
             )
             age = t - leader.stamp_s
-            self._leader_age_ms.append(age * 1e3)
+            self.leader_ages.add(age)
             if self.cc.predict_leader:
                 lead = predict_pose(lead, age)
             command = self._step(own, lead, table, t)
@@ -409,7 +409,7 @@ class Companion(Closing):
             "controller_errors": self.controller_errors,
             "samples_skipped": self.samples_skipped,
             "telemetry_silent": self.silent,
-            "leader_age_used_ms": _percentiles(self._leader_age_ms),
+            "leader_age_used_ms": self.leader_ages.summary_ms(),
             "latency_ms_p50": lat[len(lat) // 2] if lat else None,
             "latency_ms_p99": lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None,
             "breaches": list(self.state.breaches),
@@ -469,12 +469,36 @@ def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:
     return table.reshape(-1, 3)
 
 
-def _percentiles(window: deque[float]) -> dict[str, float] | None:
-    """p50, p99 and max of a window of samples (None when empty)."""
-    if not window:
-        return None
-    v = sorted(window)
-    return {"p50": v[len(v) // 2], "p99": v[min(len(v) - 1, int(0.99 * len(v)))], "max": v[-1]}
+class AgeHistogram:
+    """Ages in 1 ms bins over a whole run (p50 and p99 to the bin, the maximum exact)."""
+
+    BINS = 10_000  # 10 s; older ones share the last bin
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+        self.n = 0
+        self.max_s = -math.inf
+
+    def add(self, age_s: float) -> None:
+        k = min(self.BINS - 1, max(0, int(age_s * 1e3)))
+        self.counts[k] += 1
+        self.n += 1
+        self.max_s = max(self.max_s, age_s)
+
+    def quantile_ms(self, q: float) -> float:
+        """The bin (ms) in which the q-quantile lies."""
+        cumulative = np.cumsum(self.counts)
+        return float(np.searchsorted(cumulative, q * self.n))
+
+    def summary_ms(self) -> dict[str, float] | None:
+        if not self.n:
+            return None
+        return {
+            "p50": self.quantile_ms(0.5),
+            "p99": self.quantile_ms(0.99),
+            "max": self.max_s * 1e3,
+            "samples": self.n,
+        }
 
 
 def _finite_or_none(x: float) -> float | None:
