@@ -124,3 +124,34 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
     assert s["verdict"] != "held"
     assert any("uncontrolled" in v for v in s["violations"])
     assert "vessel 3: companion exited" in err
+
+
+def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
+    """configs/realistic_case2.toml networked for 40 s: 50 Hz telemetry, the leader's state at
+    10 Hz over 100 ms +- 30 ms with 20 % bursty loss; the radio's counts and the ages of the
+    leader states used say the conditions were there, and the formation holds."""
+    base = free_port_block(6)
+    config = tmp_path / "realistic.toml"
+    config.write_text(with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base))
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "40"]
+    proc = subprocess.run(
+        [*cmd, "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["constraints_held"] is True, s["violations"]
+    link = s["radio"]["links"]["0->1"]
+    sent = link["delivered"] + link["lost"]
+    assert 40 * 10 * 0.9 < sent < 41 * 10 * 1.1  # 10 Hz broadcasts, not 50
+    assert 0.1 < link["lost"] / sent < 0.3  # 20 % (bursts make it wander)
+    assert s["radio"]["not_broadcast"] > 0
+    for vid in ("1", "2", "3"):
+        ages = s["controllers"][vid]["leader_age_used_ms"]
+        assert 100.0 <= ages["p50"] <= 300.0, ages  # latency 100 ms + half a broadcast period
+        assert ages["max"] <= 1000.0 + 1e-6  # never older than the age limit
+        assert 45.0 < s["controllers"][vid]["telemetry_rate_hz"] < 55.0
