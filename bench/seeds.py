@@ -1,0 +1,74 @@
+"""One scenario offline over a range of radio seeds: how many hold, and the spread of the claims.
+
+    python bench/seeds.py configs/realistic_case2.toml --first 1 --last 20
+    python bench/seeds.py configs/realistic_case2.toml --first 1 --last 120
+
+Each seed is ``sitl offline CONFIG --seed S`` (the radio's draws change; everything else is
+the scenario's). Prints, per pair and per follower's obstacle clearance, the range of the
+minimum and maximum distances over the seeds, the worst final distance error and saturated
+fraction after 30 s, and the seeds that broke a bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from sitl.offline import run_closed_loop  # noqa: E402
+from sitl.scenario import load_world  # noqa: E402
+from sitl.summary import summarise  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("config")
+    p.add_argument("--first", type=int, default=1)
+    p.add_argument("--last", type=int, default=20)
+    p.add_argument("--from", dest="from_s", type=float, default=30.0)
+    args = p.parse_args(argv)
+    world = load_world(args.config)
+    spread: dict[str, list[tuple[float, float]]] = {}
+    broken: list[tuple[int, list[str]]] = []
+    worst_error = worst_saturation = 0.0
+    seeds = range(args.first, args.last + 1)
+    for seed in seeds:
+        w = world.variant({"sim.radio.seed": seed})
+        r = run_closed_loop(w)
+        s = summarise(w, "offline", r.t_s, r.truth, None)
+        for key, pair in s["pairs"].items():
+            spread.setdefault(f"pair {key}", []).append(
+                (pair["min_distance_m"], pair["max_distance_m"])
+            )
+            worst_error = max(worst_error, pair["final_distance_error_m"])
+        for vid, o in s["obstacles"].items():
+            spread.setdefault(f"vessel {vid} to obstacle", []).append((o["min_distance_m"], 0.0))
+        late = r.t_s >= args.from_s
+        for i in r.follower_rows:
+            worst_saturation = max(worst_saturation, float(r.saturated[late, i].mean()))
+        if not s["constraints_held"]:
+            broken.append((seed, s["violations"]))
+    n = len(seeds)
+    print(f"machine: {os.cpu_count()} cores; {world.name}, seeds {args.first}..{args.last}")
+    print(f"held {n - len(broken)} of {n}")
+    for name, values in spread.items():
+        lows = [v[0] for v in values]
+        line = f"  {name}: min {min(lows):.3f}..{max(lows):.3f} m"
+        if name.startswith("pair"):
+            highs = [v[1] for v in values]
+            line += f", max {min(highs):.3f}..{max(highs):.3f} m"
+        print(line)
+    print(f"  worst final distance error {worst_error:.3f} m")
+    print(f"  worst saturated fraction after {args.from_s:g} s {worst_saturation:.3f}")
+    for seed, why in broken:
+        print(f"  seed {seed}: {'; '.join(why)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
