@@ -341,5 +341,30 @@ def run_offline(
             str(v.id): follower_params(fleet, v.id).avoid_radius_m for v in fleet.followers
         },
     }
+    extra["leader_age_used_ms"] = leader_ages_used_ms(world)
     log.info("closed loop of %.1f s simulated in %.2f s", world.duration_s, record.wall_time_s)
     return write_run_directory(world, record, out_dir, extra)
+
+
+def leader_ages_used_ms(world: World) -> dict[str, dict[str, float] | None]:
+    """Per follower, the age of the leader state at the samples that used one (not older than
+    ``leader_max_age_s``): p50, p99, max in ms, as the networked companions report it."""
+    rate = world.control_rate_hz
+    k_last = round(world.duration_s * rate)
+    schedule = leader_schedule(world, k_last, world.sim.offline.leader_age_s)
+    max_age = math.floor(world.fleet.companion.leader_max_age_s * rate + 1e-9)
+    out: dict[str, dict[str, float] | None] = {}
+    for f, v in enumerate(world.fleet.followers):
+        lag = np.arange(k_last + 1) - schedule[f]
+        used = lag[(schedule[f] >= 0) & (lag <= max_age)] / rate * 1e3
+        out[str(v.id)] = (
+            None
+            if not len(used)
+            else {
+                "p50": float(np.percentile(used, 50)),
+                "p99": float(np.percentile(used, 99)),
+                "max": float(used.max()),
+                "samples": len(used),
+            }
+        )
+    return out

@@ -374,6 +374,12 @@ class FleetSim(Closing):
                     write_timeseries(self.out_dir / f"diag-{vid}.csv", DIAG_COLUMNS, np.array(rows))
             extra["radio"] = self.bus.stats()
             extra["controllers"] = {str(k): d for k, d in sorted(self.bus.diag.items())}
+            # as the offline summary has it: per follower, from the companions' diagnostics
+            extra["leader_age_used_ms"] = {
+                str(k): d.get("leader_age_used_ms")
+                for k, d in sorted(self.bus.diag.items())
+                if d.get("role") != "leader"
+            }
         if supervision is not None:
             extra.update(supervision)
         summary = summarise(self.world, "sitl", t, truth, None, extra)
