@@ -1,6 +1,6 @@
 """Which conditions keep the paper's Case 2 claims, for the paper's tuning and for ours.
 
-    python bench/conditions.py                 # 2 tunings x 64 conditions x 3 seeds, offline
+    python bench/conditions.py                 # 3 tunings x 64 conditions x 3 seeds, offline
     python bench/conditions.py --seeds 1 --jobs 2
 
 Every cell is ``sitl offline`` of the Case 2 geometry at a control (= telemetry) rate, with the
@@ -30,7 +30,16 @@ if str(REPO) not in sys.path:
 RATES_HZ = (20.0, 50.0, 100.0, 200.0)
 LATENCIES_S = (0.0, 0.05, 0.1, 0.2)
 LOSSES = (0.0, 0.1, 0.2, 0.4)
-TUNINGS = {"paper": "configs/paper_case2.toml", "ours": "configs/realistic_case2.toml"}
+#: name -> (scenario, changes): the paper's tuning with the companion's defaults, the paper's
+#: funnels with our age limits (which of the two breaks it), and ours
+TUNINGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "paper": ("configs/paper_case2.toml", {}),
+    "paper funnels, our age limits": (
+        "configs/paper_case2.toml",
+        {"companion.leader_max_age_s": 1.0, "companion.hold_last_s": 0.5},
+    ),
+    "ours": ("configs/realistic_case2.toml", {}),
+}
 
 
 def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict[str, Any]:
@@ -62,12 +71,13 @@ def one(args: tuple[str, float, float, float, int]) -> dict[str, Any]:
     from sitl.scenario import load_world
     from sitl.summary import summarise
 
-    config, rate, latency, loss, seed = args
-    world = load_world(REPO / config).variant(conditions(rate, latency, loss, seed))
+    name, rate, latency, loss, seed = args
+    config, changes = TUNINGS[name]
+    world = load_world(REPO / config).variant({**changes, **conditions(rate, latency, loss, seed)})
     record = run_closed_loop(world)
     summary = summarise(world, "offline", record.t_s, record.truth, None)
     return {
-        "config": config,
+        "config": name,
         "rate_hz": rate,
         "latency_s": latency,
         "loss": loss,
@@ -106,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="runs/conditions.json")
     args = p.parse_args(argv)
     jobs = [
-        (config, rate, lat, loss, seed)
-        for config in TUNINGS.values()
+        (name, rate, lat, loss, seed)
+        for name in TUNINGS
         for rate, lat, loss in product(RATES_HZ, LATENCIES_S, LOSSES)
         for seed in range(1, args.seeds + 1)
     ]
@@ -120,9 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {os.cpu_count()} cores; {len(rows)} offline runs; "
         "cell: seeds held, worst margin m"
     )
-    for name, config in TUNINGS.items():
-        print(f"\n{name} tuning ({config}):\n")
-        print(table(rows, config))
+    for name, (config, changes) in TUNINGS.items():
+        print(f"\n{name} ({config} {json.dumps(changes) if changes else ''}):\n")
+        print(table(rows, name))
     return 0
 
 
