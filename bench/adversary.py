@@ -44,7 +44,6 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from collections import Counter, deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +57,7 @@ if str(REPO) not in sys.path:
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
+from sitl.scenario import set_key  # noqa: E402
 from usvlink.bus import keys  # noqa: E402
 from usvlink.bus.access import SIM_USER, Credentials, load_credentials, vessel_user  # noqa: E402
 from usvlink.bus.codec import (  # noqa: E402
@@ -72,6 +72,7 @@ from usvlink.bus.codec import (  # noqa: E402
 from usvlink.bus.session import BusConfig, open_session  # noqa: E402
 from usvlink.mavlink.signing import generate_key, sign_outgoing  # noqa: E402
 from usvlink.scenario import load_scenario  # noqa: E402
+from usvlink.validation import read_toml  # noqa: E402
 
 MAV = mavlink2
 ATTACKER_HOST = "127.0.0.2"
@@ -99,6 +100,30 @@ INSIDER_KINDS = (
     "obstacle_non_finite",
     "obstacle_huge",
 )
+
+
+class Paced:
+    """Bounds a sending loop to ``rate`` per second, in bursts of ``burst`` (call ``tick``
+    after every send)."""
+
+    def __init__(self, rate: float, burst: int) -> None:
+        self.burst = burst
+        self.period_s = burst / rate
+        self.start_s = time.monotonic()
+        self._next_s = self.start_s
+        self._n = 0
+
+    def tick(self) -> None:
+        self._n += 1
+        if self._n % self.burst == 0:
+            self._next_s += self.period_s
+            delay = self._next_s - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self.start_s
 
 
 # ---- MAVLink worker ------------------------------------------------------------------------
@@ -209,10 +234,7 @@ def mavlink_worker(args: argparse.Namespace) -> dict[str, Any]:
         socks.append(s)
     sent: Counter[str] = Counter()
     errors = 0
-    burst = 200
-    period = burst / args.rate
-    next_t = time.monotonic()
-    t0 = next_t
+    pace = Paced(args.rate, 200)
     for i in range(args.count):
         kind = kinds[i % len(kinds)]
         pool = pools[kind]
@@ -221,12 +243,8 @@ def mavlink_worker(args: argparse.Namespace) -> dict[str, Any]:
             sent[kind] += 1
         except OSError:
             errors += 1
-        if i % burst == burst - 1:
-            next_t += period
-            delay = next_t - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-    elapsed = time.monotonic() - t0
+        pace.tick()
+    elapsed = pace.elapsed_s
     for s in socks:
         s.close()
     return {
@@ -339,10 +357,7 @@ def zenoh_worker(args: argparse.Namespace) -> dict[str, Any]:
                 keys.heard(rx, keys.obstacles(FLOODED)),
             ]
         pubs = [session.declare_publisher(k, congestion_control=block) for k in targets]
-        burst = 50
-        period = burst / args.rate
-        next_t = time.monotonic()
-        t0 = next_t
+        pace = Paced(args.rate, 50)
         for i in range(args.count):
             s = latest.newest()
             assert s is not None
@@ -356,12 +371,8 @@ def zenoh_worker(args: argparse.Namespace) -> dict[str, Any]:
                 target, payload = forged_payload(i, s)
                 pubs[target].put(payload)
                 sent[targets[target]] += 1
-            if i % burst == burst - 1:
-                next_t += period
-                delay = next_t - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-        elapsed = time.monotonic() - t0
+            pace.tick()
+        elapsed = pace.elapsed_s
         for p in pubs:
             p.undeclare()
         sub.undeclare()
@@ -401,13 +412,10 @@ class Options:
 
 
 def _variant(config: Path, out: Path, changes: dict[str, Any]) -> Path:
-    doc = tomllib.loads(config.read_text(encoding="utf-8"))
+    """The scenario with dotted keys changed, written as TOML for the processes to read."""
+    doc = read_toml(config)
     for dotted, value in changes.items():
-        node = doc
-        *head, last = dotted.split(".")
-        for part in head:
-            node = node.setdefault(part, {})
-        node[last] = value
+        set_key(doc, dotted, value)
     path = out / f"{config.stem}-campaign.toml"
     path.write_text(tomli_w.dumps(doc), encoding="utf-8")
     return path

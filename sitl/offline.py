@@ -63,6 +63,7 @@ class OfflineRecord:
     diagnostics: npt.NDArray[np.float64]  # (m, n_followers, len(DIAGNOSTIC_COLUMNS))
     follower_rows: npt.NDArray[np.int64]  # fleet row of each follower
     leader_rows: npt.NDArray[np.int64]  # fleet row of each follower's leader
+    leader_index: npt.NDArray[np.int64]  # (n_followers, samples): leader_schedule
     final_states: list[ControllerState]
     wall_time_s: float
 
@@ -115,11 +116,7 @@ def _closed_loop(
             i = follower_rows[f]
             j = leader_rows[f]
             idx = leader_index[f, k]
-            if idx < 0 and last_good[f] < 0 and k <= max_age_samples:
-                # nothing heard since the start: the leader's state from before it, at rest at
-                # its initial pose (a networked fleet broadcasts before its companions start)
-                idx = 0
-            lag = k - idx if idx > 0 else 0
+            lag = k - idx
             if idx < 0 or lag > max_age_samples:
                 # no leader state young enough: hold, then zero; the controller waits
                 if last_good[f] < 0 or k - last_good[f] > hold_samples:
@@ -180,7 +177,9 @@ ProgressCallback = Callable[[float, float], None]
 def leader_schedule(world: World, k_last: int, pipeline_s: float) -> npt.NDArray[np.int64]:
     """(n_followers, k_last + 1): the newest sample of its leader each follower has heard at
     each of its samples, over the scenario's radio (``sitl.comms``; range is not applied
-    offline: a pair beyond it has already left its bounds)."""
+    offline: a pair beyond it has already left its bounds). The first sample has the leader's
+    initial state, as a networked follower has the leader's broadcasts from before its start;
+    until the first broadcast arrives it then holds its command."""
     fleet = world.fleet
     times = np.arange(k_last + 1) / world.control_rate_hz
     model = world.sim.radio.link_model()
@@ -191,7 +190,9 @@ def leader_schedule(world: World, k_last: int, pipeline_s: float) -> npt.NDArray
                 model, fleet.index_of(f.leader_id), fleet.index_of(f.id), times, pipeline_s
             )
         )
-    return np.array(rows, dtype=np.int64).reshape(len(rows), k_last + 1)
+    schedule = np.array(rows, dtype=np.int64).reshape(len(rows), k_last + 1)
+    schedule[:, 0] = np.maximum(schedule[:, 0], 0)
+    return schedule
 
 
 def run_closed_loop(
@@ -287,6 +288,7 @@ def run_closed_loop(
         diagnostics=diag,
         follower_rows=follower_rows,
         leader_rows=leader_rows,
+        leader_index=leader_index,
         final_states=list(states),
         wall_time_s=wall,
     )
@@ -341,21 +343,20 @@ def run_offline(
             str(v.id): follower_params(fleet, v.id).avoid_radius_m for v in fleet.followers
         },
     }
-    extra["leader_age_used_ms"] = leader_ages_used_ms(world)
+    extra["leader_age_used_ms"] = leader_ages_used_ms(world, record)
     log.info("closed loop of %.1f s simulated in %.2f s", world.duration_s, record.wall_time_s)
     return write_run_directory(world, record, out_dir, extra)
 
 
-def leader_ages_used_ms(world: World) -> dict[str, dict[str, float] | None]:
+def leader_ages_used_ms(world: World, record: OfflineRecord) -> dict[str, dict[str, float] | None]:
     """Per follower, the age of the leader state at the samples that used one (not older than
     ``leader_max_age_s``): p50, p99, max in ms, as the networked companions report it."""
     rate = world.control_rate_hz
-    k_last = round(world.duration_s * rate)
-    schedule = leader_schedule(world, k_last, world.sim.offline.leader_age_s)
+    schedule = record.leader_index
     max_age = math.floor(world.fleet.companion.leader_max_age_s * rate + 1e-9)
     out: dict[str, dict[str, float] | None] = {}
     for f, v in enumerate(world.fleet.followers):
-        lag = np.arange(k_last + 1) - schedule[f]
+        lag = np.arange(schedule.shape[1]) - schedule[f]
         used = lag[(schedule[f] >= 0) & (lag <= max_age)] / rate * 1e3
         out[str(v.id)] = (
             None

@@ -24,11 +24,8 @@ from usvlink.report.figures import write_report
 pytestmark = pytest.mark.realtime
 
 
-def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
-    base = free_port_block(6)
-    config = tmp_path / "case2.toml"
-    config.write_text(with_ports(case2_path.read_text(), base))
-    out = tmp_path / "run"
+def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
+    """``sitl fleet CONFIG --headless ARGS --out OUT`` to its end; its summary."""
     proc = subprocess.run(
         [
             sys.executable,
@@ -37,10 +34,7 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
             "fleet",
             str(config),
             "--headless",
-            "--duration",
-            "30",
-            "--speedup",
-            "2",
+            *args,
             "--out",
             str(out),
         ],
@@ -50,7 +44,16 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
-    s = json.loads((out / "summary.json").read_text())
+    summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    return summary
+
+
+def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
+    base = free_port_block(6)
+    config = tmp_path / "case2.toml"
+    config.write_text(with_ports(case2_path.read_text(), base))
+    out = tmp_path / "run"
+    s = headless_fleet(config, out, "--duration", "30", "--speedup", "2")
     assert s["mode"] == "sitl"
     assert s["duration_s"] >= 29.9
     assert s["constraints_held"] is True, s["violations"]
@@ -133,17 +136,7 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
     base = free_port_block(6)
     config = tmp_path / "realistic.toml"
     config.write_text(with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base))
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "40"]
-    proc = subprocess.run(
-        [*cmd, "--out", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
-    s = json.loads((out / "summary.json").read_text())
+    s = headless_fleet(config, tmp_path / "run", "--duration", "40")
     assert s["constraints_held"] is True, s["violations"]
     link = s["radio"]["links"]["0->1"]
     sent = link["delivered"] + link["lost"]

@@ -56,11 +56,11 @@ def _finite(values: Iterable[float]) -> bool:
 def judge_pose(
     limits: Limits, north_m: float, east_m: float, psi_rad: float, u: float, v: float, r: float
 ) -> Verdict:
-    """A pose and body velocities in the fleet frame."""
-    if not _finite((north_m, east_m, psi_rad, u, v, r)):
-        return Verdict.NON_FINITE
-    if max(abs(north_m), abs(east_m)) > limits.max_position_m:
-        return Verdict.IMPLAUSIBLE
+    """A neighbour's pose and body velocities in the fleet frame: as ``judge_own_pose``, and
+    within the speed and yaw-rate limits."""
+    verdict = judge_own_pose(limits, north_m, east_m, psi_rad, u, v, r)
+    if verdict != Verdict.OK:
+        return verdict
     if math.hypot(u, v) > limits.max_speed_mps or abs(r) > limits.max_yaw_rate_radps:
         return Verdict.IMPLAUSIBLE
     return Verdict.OK
@@ -99,9 +99,9 @@ def judge_state(
     now_s: float | None,
 ) -> Verdict:
     """A neighbour's state, against the last one taken from it and the receiver's clock."""
-    if state.vessel_id != expected_sender:
-        return Verdict.WRONG_SENDER
-    verdict = judge_stamp(limits, state.stamp_s, now_s, limits.max_state_age_s)
+    verdict = _sender_and_stamp(
+        limits, state.vessel_id, expected_sender, state.stamp_s, now_s, limits.max_state_age_s
+    )
     if verdict != Verdict.OK:
         return verdict
     s = state
@@ -109,6 +109,19 @@ def judge_state(
     if verdict != Verdict.OK:
         return verdict
     return _newer(s.stamp_s, last.stamp_s if last is not None else None)
+
+
+def _sender_and_stamp(
+    limits: Limits,
+    sender: int,
+    expected_sender: int,
+    stamp_s: float,
+    now_s: float | None,
+    max_age_s: float,
+) -> Verdict:
+    if sender != expected_sender:
+        return Verdict.WRONG_SENDER
+    return judge_stamp(limits, stamp_s, now_s, max_age_s)
 
 
 def _newer(stamp_s: float, last_s: float | None) -> Verdict:
@@ -126,9 +139,9 @@ def judge_report(
     now_s: float | None,
 ) -> Verdict:
     """An obstacle report of the vessel's own sensors."""
-    if report.vessel_id != expected_sender:
-        return Verdict.WRONG_SENDER
-    verdict = judge_stamp(limits, report.stamp_s, now_s, limits.max_report_age_s)
+    verdict = _sender_and_stamp(
+        limits, report.vessel_id, expected_sender, report.stamp_s, now_s, limits.max_report_age_s
+    )
     if verdict != Verdict.OK:
         return verdict
     for d in report.detections:
