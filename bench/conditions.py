@@ -1,15 +1,16 @@
 """Which conditions keep the paper's Case 2 claims, for the paper's tuning and for ours.
 
-    python bench/conditions.py                 # 3 tunings x 64 conditions x 3 seeds, offline
+    python bench/conditions.py                 # 4 tunings x 64 conditions x 3 seeds, offline
     python bench/conditions.py --seeds 1 --jobs 2
 
 Every cell is ``sitl offline`` of the Case 2 geometry at a control (= telemetry) rate, with the
 leader's state over the radio at 10 Hz with a latency (jitter 30 % of it) and a loss
-probability (in bursts of mean 3), one telemetry sample of pipeline and 2 ms of actuation
-delay, as ``configs/realistic_case2.toml`` models a real fleet. A cell says how many seeds held
-(distances inside (R_m, L) and obstacle clearances above R_m over the whole run, from truth)
-and the worst margin over them: the smallest of l - R_m, L - l and l_ob - R_m, in metres,
-negative when a bound was crossed.
+probability (in bursts of mean 3), one telemetry sample of pipeline, and the networked command
+path as ``configs/realistic_case2.toml`` models it: commands in MANUAL_CONTROL steps, float32
+states, and actuation delays drawn from those the networked fleet showed. A cell says how
+many seeds held (distances inside (R_m, L) and obstacle clearances above R_m over the whole
+run, from truth) and the worst margin over them: the smallest of l - R_m, L - l and
+l_ob - R_m, in metres, negative when a bound was crossed.
 """
 
 from __future__ import annotations
@@ -27,19 +28,30 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from sitl.scenario import load_world  # noqa: E402
+
 RATES_HZ = (20.0, 50.0, 100.0, 200.0)
 LATENCIES_S = (0.0, 0.05, 0.1, 0.2)
 LOSSES = (0.0, 0.1, 0.2, 0.4)
-#: name -> (scenario, changes): the paper's tuning with the companion's defaults, the paper's
-#: funnels with our age limits (which of the two breaks it), and ours
+#: the paper's law as published: no sampled-data authority limit
+UNCAPPED = {f"vessel[*].{key}": None for key in ("surge_inertia_kg", "yaw_inertia_kgm2")}
+#: name -> (scenario, changes): the paper's law as published with the companion's defaults; the
+#: paper's tuning with the sampled-data authority limit (configs/paper_case2.toml as shipped);
+#: the same with our age limits (which change holds what); and ours
 TUNINGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "paper, uncapped": ("configs/paper_case2.toml", UNCAPPED),
     "paper": ("configs/paper_case2.toml", {}),
     "paper funnels, our age limits": (
         "configs/paper_case2.toml",
-        {"companion.leader_max_age_s": 1.0, "companion.hold_last_s": 0.5},
+        {"companion.leader_max_age_s": 3.0, "companion.hold_last_s": 0.5},
     ),
     "ours": ("configs/realistic_case2.toml", {}),
 }
+
+
+NETWORKED_DELAY_WEIGHTS = load_world(
+    REPO / "configs" / "realistic_case2.toml"
+).sim.offline.actuation_delay_weights
 
 
 def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict[str, Any]:
@@ -53,7 +65,11 @@ def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict
         "sim.radio.mean_burst": 3.0,
         "sim.radio.seed": seed,
         "sim.offline.leader_age_s": 1.0 / rate_hz,
-        "sim.offline.actuation_delay_s": 0.002,
+        # the networked command path, as configs/realistic_case2.toml measured it
+        "sim.offline.actuation_delay_s": 0.0,
+        "sim.offline.actuation_delay_weights": NETWORKED_DELAY_WEIGHTS,
+        "sim.offline.quantise_commands": True,
+        "sim.offline.float32_telemetry": True,
     }
 
 

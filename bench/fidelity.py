@@ -3,15 +3,21 @@
     python bench/fidelity.py                          # the paper's Case 2, about 4 minutes
     python bench/fidelity.py --config configs/paper_case2.toml --from 30
 
-Runs ``sitl offline`` and ``sitl fleet --headless`` of one scenario in one invocation (never
-while another fleet runs: the networked loop's timing is what is measured), then prints, per
-follower over the window (from ``--from`` seconds after the start to the end): the rms of the
-applied surge force and yaw moment, their total variation per second (sum of |change| over the
-window's length, N/s and N m/s), the fraction of samples with a command at its limit, and the
-minimum distances to the leader and to the obstacles, side by side, with the targets of the
-fidelity criterion (rms and total variation within 25 % of offline, or within 2 N / 2 N m where
-offline is below 5; saturated fraction within 2 percentage points; minimum distances within
-1 cm).
+Runs ``sitl fleet --headless`` once and ``sitl offline`` twice, of one scenario, in one
+invocation (never while another fleet runs: the networked loop's timing is what is measured).
+The first offline run is the ideal loop: exact states, commands as computed, acting at their
+sample. The second reproduces the networked loop's command path (``--set`` keys of
+``[sim.offline]``, from the networked run just made): commands in the MANUAL_CONTROL steps the
+companion sends (1/1000 of full scale), states rounded to float32 as ODOMETRY carries them,
+each command acting after a delay drawn from the networked run's own distribution
+(``summary.json`` ``actuation_delay_ms``), and the leader state as old as the networked
+median. Prints, per follower over the window (from ``--from`` seconds after the start to the
+end): the rms of the applied surge force and yaw moment, their total variation per second (sum
+of |change| over the window's length, N/s and N m/s), the fraction of samples with a command at
+its limit, and the minimum distances to the leader and to the obstacles, side by side, with the
+targets of the fidelity criterion (rms and total variation within 25 % of offline, or within
+2 N / 2 N m where offline is below 5; saturated fraction within 2 percentage points; minimum
+distances within 1 cm) against each offline run.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from sitl.scenario import load_world  # noqa: E402
 from usvlink.rundir import read_timeseries  # noqa: E402
 from usvlink.scenario import load_scenario  # noqa: E402
 
@@ -74,14 +81,23 @@ def within(key: str, offline: float, networked: float) -> bool:
     return abs(networked - offline) <= DISTANCE_TOLERANCE_M
 
 
-def compare(offline_dir: Path, networked_dir: Path, config: Path, from_s: float) -> dict[str, Any]:
+def compare(
+    offline_dir: Path, path_dir: Path, networked_dir: Path, config: Path, from_s: float
+) -> dict[str, Any]:
     scenario = load_scenario(config)
     result: dict[str, Any] = {}
     for f in scenario.followers:
         off = metrics(offline_dir, f.id, from_s)
+        pth = metrics(path_dir, f.id, from_s)
         net = metrics(networked_dir, f.id, from_s)
         result[str(f.id)] = {
-            k: {"offline": off[k], "networked": net[k], "within": within(k, off[k], net[k])}
+            k: {
+                "offline": off[k],
+                "offline_networked_path": pth[k],
+                "networked": net[k],
+                "within": within(k, off[k], net[k]),
+                "within_networked_path": within(k, pth[k], net[k]),
+            }
             for k in off
         }
     return result
@@ -89,16 +105,52 @@ def compare(offline_dir: Path, networked_dir: Path, config: Path, from_s: float)
 
 def table(result: dict[str, Any]) -> str:
     lines = [
-        "| vessel | quantity | offline | networked | within target |",
-        "| --- | --- | ---: | ---: | --- |",
+        "| vessel | quantity | offline, ideal | offline, networked path | networked "
+        "| within target of ideal | of networked path |",
+        "| --- | --- | ---: | ---: | ---: | --- | --- |",
     ]
     for vid, rows in result.items():
         for key, r in rows.items():
             lines.append(
-                f"| {vid} | {key} | {r['offline']:.4g} | {r['networked']:.4g} | "
-                f"{'yes' if r['within'] else 'NO'} |"
+                f"| {vid} | {key} | {r['offline']:.4g} | {r['offline_networked_path']:.4g} | "
+                f"{r['networked']:.4g} | {'yes' if r['within'] else 'NO'} | "
+                f"{'yes' if r['within_networked_path'] else 'NO'} |"
             )
+    within_path = sum(r["within_networked_path"] for rows in result.values() for r in rows.values())
+    within_ideal = sum(r["within"] for rows in result.values() for r in rows.values())
+    total = sum(len(rows) for rows in result.values())
+    lines.append("")
+    lines.append(
+        f"within target: {within_ideal} of {total} against the ideal loop, "
+        f"{within_path} of {total} against the networked path"
+    )
     return "\n".join(lines)
+
+
+def networked_path(networked_dir: Path, config: Path) -> list[str]:
+    """``--set`` arguments for ``sitl offline`` that reproduce a networked run's command path:
+    MAVLink command steps, float32 states, its actuation delays and its leader state's age."""
+    summary = json.loads((networked_dir / "summary.json").read_text())
+    world = load_world(config)
+    physics_hz = world.sim.physics_rate_hz
+    weights: dict[int, int] = {}
+    for per_vessel in summary["actuation_delay_ms"].values():
+        for ms, count in per_vessel["count_by_ms"].items():
+            step = round(float(ms) * physics_hz / 1000.0)
+            weights[step] = weights.get(step, 0) + int(count)
+    substeps = round(physics_hz / world.control_rate_hz)
+    dense = [0] * substeps  # delays reaching the next sample act on the sample's last step
+    for step, count in weights.items():
+        dense[min(step, substeps - 1)] += count
+    ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
+    period_ms = 1000.0 / world.control_rate_hz
+    age_s = round(float(np.median(ages)) / period_ms) * period_ms / 1000.0 if ages else 0.0
+    return [
+        "--set", "sim.offline.quantise_commands=true",
+        "--set", "sim.offline.float32_telemetry=true",
+        "--set", f"sim.offline.actuation_delay_weights={dense}",
+        "--set", f"sim.offline.leader_age_s={age_s!r}",
+    ]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,18 +161,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reuse", action="store_true", help="compare the runs already in --out")
     args = p.parse_args(argv)
     out = Path(args.out)
-    offline, networked = out / "offline", out / "networked"
+    offline, path, networked = out / "offline", out / "offline-networked-path", out / "networked"
     if not args.reuse:
         out.mkdir(parents=True, exist_ok=True)
-        for d in (offline, networked):
+        for d in (offline, path, networked):
             if d.exists():
                 raise SystemExit(f"{d} exists: choose another --out, or --reuse it")
         py = sys.executable
-        subprocess.run(
-            [py, "-m", "sitl", "offline", args.config, "--out", str(offline), "-q"],
-            check=True,
-            stdout=subprocess.DEVNULL,
-        )
         start = time.monotonic()
         subprocess.run(
             [py, "-m", "sitl", "fleet", args.config, "--headless", "--out", str(networked)],
@@ -128,7 +175,15 @@ def main(argv: list[str] | None = None) -> int:
             stdout=subprocess.DEVNULL,
         )
         print(f"networked run: {time.monotonic() - start:.0f} s wall", file=sys.stderr)
-    result = compare(offline, networked, Path(args.config), args.from_s)
+        settings = networked_path(networked, Path(args.config))
+        print("offline, networked path: " + " ".join(settings), file=sys.stderr)
+        for d, extra in ((offline, []), (path, settings)):
+            subprocess.run(
+                [py, "-m", "sitl", "offline", args.config, "--out", str(d), "-q", *extra],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
+    result = compare(offline, path, networked, Path(args.config), args.from_s)
     print(f"machine: {os.cpu_count()} cores; window from {args.from_s:g} s after the start")
     print(table(result))
     (out / "fidelity.json").write_text(json.dumps(result, indent=2) + "\n")

@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 import time
+import tomllib
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -50,10 +51,29 @@ def with_seed(world: World, seed: int | None) -> World:
     return world if seed is None else world.variant({"sim.radio.seed": seed})
 
 
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set``: a dotted scenario key and a TOML value (``true``, ``0.002``,
+    ``"signed"``); a bare word that is no TOML value is taken as a string."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return key.strip(), parsed
+
+
+def with_settings(world: World, settings: list[tuple[str, Any]] | None) -> World:
+    """The world with ``--set`` keys changed and validated again (a key the scenario does not
+    accept is an error naming it)."""
+    return world.variant(dict(settings)) if settings else world
+
+
 def _offline(args: argparse.Namespace) -> int:
     from sitl.offline import run_offline
 
-    world = with_seed(load_world(args.config), args.seed)
+    world = with_settings(with_seed(load_world(args.config), args.seed), args.set)
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.quiet
     with progress_bar(show, world.name) as update:
@@ -227,6 +247,13 @@ def build_parser() -> argparse.ArgumentParser:
     off.add_argument("--out", required=True, help="run directory to write")
     off.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     off.add_argument("--seed", type=int, help=SEED_HELP)
+    off.add_argument(
+        "--set",
+        action="append",
+        type=parse_setting,
+        metavar="KEY=VALUE",
+        help="change a scenario key for this run (repeatable), e.g. scenario.duration_s=20",
+    )
     off.set_defaults(func=_offline)
     run = sub.add_parser("run", help="the fleet in real time behind MAVLink endpoints")
     run.add_argument("config", help="scenario TOML file")

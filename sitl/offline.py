@@ -10,8 +10,10 @@ networked radio), at least ``[sim.offline] leader_age_s`` old (the sender's comp
 relay), brought to the sample time over its age when ``[companion] predict_leader``, and refused
 beyond ``[companion] leader_max_age_s`` (the last command held ``hold_last_s``, then zero), as
 the companion does. A command takes effect ``[sim.offline] actuation_delay_s`` after its sample
-(whole physics steps), the previous one held until then. All zero by default: the paper's ideal
-loop.
+(whole physics steps), plus a delay drawn per follower and sample from
+``actuation_delay_weights``, the previous one held until then. ``quantise_commands`` sends the
+commands in the MANUAL_CONTROL steps the companion uses and ``float32_telemetry`` rounds the
+states to what ODOMETRY carries. All off by default: the paper's ideal loop.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import Recorder
 from sitl.scenario import World
 from sitl.summary import summarise
-from usvlink._jit import HAVE_NUMBA, kernel
+from usvlink._jit import HAVE_NUMBA, jitable, kernel
 from usvlink.control.build import follower_params
 from usvlink.control.conditions import check_funnel_conditions
 from usvlink.control.formation import (
@@ -46,6 +48,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.control.prediction import predict_pose
+from usvlink.mavlink.codec import AXIS_FULL_SCALE
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
 
@@ -66,6 +69,13 @@ class OfflineRecord:
     leader_index: npt.NDArray[np.int64]  # (n_followers, samples): leader_schedule
     final_states: list[ControllerState]
     wall_time_s: float
+
+
+@jitable
+def quantised(value: float, limit: float, quantum: float) -> float:
+    """``value`` (within +-limit) to the nearest multiple of ``quantum * limit``: a command as
+    the MAVLink setpoint carries it (MANUAL_CONTROL axes in steps of 1/1000 of full scale)."""
+    return round(value / (quantum * limit)) * quantum * limit
 
 
 @kernel
@@ -95,15 +105,20 @@ def _closed_loop(
     hold_samples: int,
     last_good: npt.NDArray[np.int64],
     predict: bool,
-    delay_steps: int,
+    delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
+    quantum: float,
+    float32: bool,
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
     none); older than ``max_age_samples`` it is LINK_LOST: the last command is held
     ``hold_samples``, then zero, as the companion's policy does. ``last_good[f]`` is the last
-    sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample,
-    applied ``delay_steps`` later."""
+    sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample;
+    follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once).
+    ``quantum`` > 0 rounds the commands to that fraction of their limits; ``float32`` rounds
+    the states the controllers see."""
+    delayed = delays.shape[1] > 0
     dt_physics = dt_control_s / substeps
     depth = history.shape[0]
     for k in range(k_begin, k_end):
@@ -122,13 +137,13 @@ def _closed_loop(
                 if last_good[f] < 0 or k - last_good[f] > hold_samples:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
-                if delay_steps == 0 or k == 0:
+                if not delayed or k == 0:
                     model.commands[i, 0] = pending[i, 0]
                     model.commands[i, 1] = pending[i, 1]
                 continue
             old = history[idx % depth]
-            own = VesselPose(x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5])
-            lead = VesselPose(old[j, 0], old[j, 1], old[j, 2], old[j, 3], old[j, 4], old[j, 5])
+            own = _seen(x[i], float32)
+            lead = _seen(old[j], float32)
             if predict and lag > 0:
                 lead = predict_pose(lead, lag * dt_control_s)
             new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t)
@@ -136,7 +151,10 @@ def _closed_loop(
             last_good[f] = k
             pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
             pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
-            if delay_steps == 0 or k == 0:
+            if quantum > 0.0:
+                pending[i, 0] = quantised(pending[i, 0], limits[i, 0], quantum)
+                pending[i, 1] = quantised(pending[i, 1], limits[i, 1], quantum)
+            if not delayed or k == 0:
                 model.commands[i, 0] = pending[i, 0]
                 model.commands[i, 1] = pending[i, 1]
             if k % log_every == 0:
@@ -157,18 +175,56 @@ def _closed_loop(
                     sat = 1.0
                 saturated[row, i] = sat
         if k < k_last:
-            if delay_steps == 0 or k == 0:
+            if not delayed or k == 0:
                 x = advance(t, x, dt_physics, substeps, model)
             else:
-                x = advance(t, x, dt_physics, delay_steps, model)  # the previous commands
-                for f in range(follower_rows.shape[0]):
-                    i = follower_rows[f]
-                    model.commands[i, 0] = pending[i, 0]
-                    model.commands[i, 1] = pending[i, 1]
-                x = advance(
-                    t + delay_steps * dt_physics, x, dt_physics, substeps - delay_steps, model
-                )
+                # each follower's new command from its own delay on, the previous one before
+                for step in range(substeps):
+                    for f in range(follower_rows.shape[0]):
+                        if delays[f, k] == step:
+                            i = follower_rows[f]
+                            model.commands[i, 0] = pending[i, 0]
+                            model.commands[i, 1] = pending[i, 1]
+                    x = advance(t + step * dt_physics, x, dt_physics, 1, model)
     return x
+
+
+@jitable
+def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
+    """A truth row (x, y, psi, u, v, r) as a controller sees it."""
+    if float32:
+        return VesselPose(
+            np.float64(np.float32(row[0])),
+            np.float64(np.float32(row[1])),
+            np.float64(np.float32(row[2])),
+            np.float64(np.float32(row[3])),
+            np.float64(np.float32(row[4])),
+            np.float64(np.float32(row[5])),
+        )
+    return VesselPose(row[0], row[1], row[2], row[3], row[4], row[5])
+
+
+def actuation_delays(world: World, k_last: int) -> npt.NDArray[np.int64]:
+    """(n_followers, k_last + 1) physics steps from each sample to its command's action, or
+    (n_followers, 0) when every command acts at its sample (the ideal loop). Drawn from
+    ``[sim.offline] actuation_delay_weights`` (seeded by the radio's seed) on top of
+    ``actuation_delay_s``, each below one sample."""
+    timing = world.sim.offline
+    n = len(world.fleet.followers)
+    base = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
+    if base == 0 and not timing.actuation_delay_weights:
+        return np.zeros((n, 0), dtype=np.int64)
+    substeps = round(world.sim.physics_rate_hz / world.control_rate_hz)
+    delays = np.full((n, k_last + 1), base, dtype=np.int64)
+    weights = np.array(timing.actuation_delay_weights, dtype=float)
+    if weights.size:
+        rng = np.random.default_rng([world.sim.radio.seed, ACTUATION_STREAM])
+        delays += rng.choice(weights.size, size=delays.shape, p=weights / weights.sum())
+    return np.minimum(delays, substeps - 1)
+
+
+#: the actuation delays' random stream, apart from the radio's
+ACTUATION_STREAM = 0xAC7
 
 
 ProgressCallback = Callable[[float, float], None]
@@ -232,7 +288,7 @@ def run_closed_loop(
     diag = np.zeros((n_log, len(followers), len(DIAGNOSTIC_COLUMNS)))
 
     timing = world.sim.offline
-    delay_steps = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
+    delays = actuation_delays(world, k_last)
     cc = scenario.companion
     max_age_samples = math.floor(cc.leader_max_age_s * control_rate_hz + 1e-9)
     hold_samples = math.floor(cc.hold_last_s * control_rate_hz + 1e-9)
@@ -241,6 +297,7 @@ def run_closed_loop(
     leader_index = leader_schedule(world, k_last, timing.leader_age_s)
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
+    quantum = 1.0 / AXIS_FULL_SCALE if timing.quantise_commands else 0.0
 
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
@@ -273,8 +330,10 @@ def run_closed_loop(
             hold_samples,
             last_good,
             predict,
-            delay_steps,
+            delays,
             pending,
+            quantum,
+            timing.float32_telemetry,
         )
         k = k_end
         if progress is not None:

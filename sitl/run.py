@@ -367,6 +367,11 @@ class FleetSim(Closing):
             "flood_dropped_datagrams": sum(ch.dropped_flood for ch in channels),
             "summary_from_s": self.summary_from_s,
             "loop_latency": self.latency_stats(),
+            "actuation_delay_ms": {
+                str(ep.vessel_id): stats
+                for ep in self.endpoints
+                if (stats := ep.actuation_delay_stats()) is not None
+            },
         }
         if self.bus is not None:
             for vid, rows in sorted(self.bus.diag_rows.items()):

@@ -33,6 +33,7 @@ from usvlink.validation import (
     Positive,
     Strings,
     Triple,
+    Weights,
     angle_from_degrees,
     read_toml,
     validate,
@@ -229,6 +230,19 @@ class OfflineTiming(Model):
 
     leader_age_s: NonNegative = 0.0  # a whole number of control samples
     actuation_delay_s: NonNegative = 0.0  # a whole number of physics steps, below one sample
+    # Drawn delays on top, per follower and sample: the weight of 0, 1, 2, ... more physics
+    # steps (a networked summary's actuation_delay_ms count_by_ms, at 1 kHz physics); a delay
+    # reaching the next sample acts on that sample's last step
+    actuation_delay_weights: Weights = ()
+    quantise_commands: bool = False  # in the MANUAL_CONTROL axis steps the companion sends
+    float32_telemetry: bool = False  # the states rounded to float32, as ODOMETRY carries them
+
+    @field_validator("actuation_delay_weights")
+    @classmethod
+    def _some_weight(cls, weights: tuple[float, ...]) -> tuple[float, ...]:
+        if weights and sum(weights) <= 0.0:
+            raise ValueError("needs a positive weight")
+        return weights
 
 
 class Security(StrEnum):

@@ -67,6 +67,16 @@ def wait_for(
     raise AssertionError(f"no {what} within {timeout_s} s")
 
 
+def drain(conn: Any, max_messages: int = 100_000) -> int:
+    """Read what has piled up on ``conn`` (without waiting); how many messages. A connection
+    left unread fills its socket's receive buffer, and the kernel then drops what comes next,
+    replies included."""
+    for n in range(max_messages):
+        if conn.recv_match(blocking=False) is None:
+            return n
+    return max_messages
+
+
 def heartbeat_from(
     conn: Any, sysid: int, timeout_s: float = 5.0, when: Callable[[Any], bool] = lambda m: True
 ) -> Any:

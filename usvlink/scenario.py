@@ -148,6 +148,10 @@ class _VesselBase(Model):
     max_surge_force_n: Positive
     max_yaw_moment_nm: Positive
     control_point_offset_m: float  # zeta = m23 / m22 of this hull
+    # the hull's m11 = m - X_udot and m33 = Iz - N_rdot for the controller's sampled-data
+    # authority limit (docs/controller.md); unset: the paper's law, uncapped
+    surge_inertia_kg: Positive | None = None
+    yaw_inertia_kgm2: Positive | None = None
     mavlink_port: Port | None = None
 
     @property

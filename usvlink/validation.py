@@ -43,6 +43,7 @@ NonNegative = Annotated[float, Field(ge=0.0)]
 Port = Annotated[int, Field(ge=1, le=65535)]
 Triple = Annotated[tuple[float, float, float], BeforeValidator(_as_tuple)]
 Strings = Annotated[tuple[str, ...], BeforeValidator(_as_tuple)]
+Weights = Annotated[tuple[NonNegative, ...], BeforeValidator(_as_tuple)]
 
 
 def angle_from_degrees(data: Any, name: str) -> Any:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +36,14 @@ from sitl.autopilot.vehicle import (
 )
 from sitl.scenario import World
 from usvlink.geodesy import Datum
-from usvlink.mavlink.codec import MAV, DatagramParser, decode_manual_control, frame, latency_tag
+from usvlink.mavlink.codec import (
+    LATENCY_TAG_MODULUS,
+    MAV,
+    DatagramParser,
+    decode_manual_control,
+    frame,
+    latency_tag,
+)
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.resources import Closing
 
@@ -114,6 +122,8 @@ class AutopilotEndpoint(Closing):
         self.unix_start_s = time.time()
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
+        # simulated ms from the ODOMETRY sample to the physics step its setpoint first acts on
+        self.actuation_delay_ms: Counter[int] = Counter()
         self.companion = (self.sysid, world.fleet.mavlink.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
         #: measured against)
@@ -133,7 +143,7 @@ class AutopilotEndpoint(Closing):
                 channel.tally(addr).taken += 1
                 self.parser.stats.messages += 1
                 if (mc.src_system, mc.src_component) == self.companion:
-                    self._companion_setpoint(mc.tag)
+                    self._companion_setpoint(mc.tag, t_s)
                 self._log(data)
                 self.act(self.own, self.autopilot.handle_manual_control(mc, t_s), truth, t_s)
                 continue
@@ -146,15 +156,18 @@ class AutopilotEndpoint(Closing):
                     msg.get_msgId() == MAV.MAVLINK_MSG_ID_MANUAL_CONTROL
                     and source == self.companion
                 ):
-                    self._companion_setpoint(msg.aux1)
+                    self._companion_setpoint(msg.aux1, t_s)
                 self.handle(msg, self.own, t_s, truth, load_permille)
             if taken:
                 channel.tally(addr).taken += 1
 
-    def _companion_setpoint(self, tag: int) -> None:
-        """A setpoint of the vessel's own companion arrived: count it, and time the loop from
-        the ODOMETRY it answers."""
+    def _companion_setpoint(self, tag: int, t_s: float) -> None:
+        """A setpoint of the vessel's own companion arrived at simulated ``t_s``: count it, and
+        time the loop from the ODOMETRY it answers (wall time, and simulated time to the physics
+        step it first acts on: what ``[sim.offline] actuation_delay_s`` models)."""
         self.companion_setpoints += 1
+        if 0 <= tag < LATENCY_TAG_MODULUS:
+            self.actuation_delay_ms[(round(t_s * 1000.0) - tag) % LATENCY_TAG_MODULUS] += 1
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
@@ -310,6 +323,20 @@ class AutopilotEndpoint(Closing):
             "p99_ms": float(np.percentile(ms, 99)),
             "max_ms": float(ms.max()),
             "samples": len(ms),
+        }
+
+    def actuation_delay_stats(self) -> dict[str, object] | None:
+        """The simulated delay from sample to action: p50, p99, max and the count per ms."""
+        if not self.actuation_delay_ms:
+            return None
+        values = np.repeat(
+            np.array(list(self.actuation_delay_ms)), list(self.actuation_delay_ms.values())
+        )
+        return {
+            "p50_ms": float(np.percentile(values, 50)),
+            "p99_ms": float(np.percentile(values, 99)),
+            "max_ms": float(values.max()),
+            "count_by_ms": {str(k): v for k, v in sorted(self.actuation_delay_ms.items())},
         }
 
     def stats(self) -> dict[str, object]:

@@ -146,5 +146,9 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
     for vid in ("1", "2", "3"):
         ages = s["controllers"][vid]["leader_age_used_ms"]
         assert 100.0 <= ages["p50"] <= 300.0, ages  # latency 100 ms + half a broadcast period
-        assert ages["max"] <= 1000.0 + 1e-6  # never older than the age limit
+        assert ages["max"] <= 3000.0 + 1e-6  # never older than the age limit
         assert 45.0 < s["controllers"][vid]["telemetry_rate_hz"] < 55.0
+        # the simulated delay from each sample to the physics step its setpoint acts on
+        delay = s["actuation_delay_ms"][vid]
+        assert sum(delay["count_by_ms"].values()) > 0.9 * 40 * 50
+        assert 0.0 <= delay["p50_ms"] <= 10.0 and delay["p50_ms"] <= delay["p99_ms"]

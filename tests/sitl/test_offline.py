@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -151,13 +152,48 @@ def test_the_offline_engine_reproduces_a_networked_loops_timing(case2_path: Path
     gap_lagged = np.abs(lagged_run.applied - ideal.applied)[2:].max()
     gap_predicted = np.abs(predicted.applied - ideal.applied)[2:].max()
     assert gap_predicted < 0.2 * gap_lagged
-    # a command applied 2 ms after its sample: over the whole run, the yaw-rate loop of
-    # vessel 2 limit-cycles (docs/controller.md)
+
+
+UNCAPPED = {
+    f"vessel[{i}].{k}": None for i in (1, 2, 3) for k in ("surge_inertia_kg", "yaw_inertia_kgm2")
+}
+
+
+def test_the_sampled_data_authority_limit_ends_the_delayed_yaw_limit_cycle(
+    case2_path: Path,
+) -> None:
+    """A command applied 2 ms after its sample: the paper's uncapped yaw-rate law of vessel 2
+    limit-cycles near its eps saturation for the rest of the run; capped at m33 |e6| / T it
+    stays within a few times the ideal loop's total variation (docs/controller.md)."""
     whole = load_world(case2_path)
-    tv_ideal = _actuation(whole, 30.0)
-    tv_delayed = _actuation(whole.variant({"sim.offline.actuation_delay_s": 0.002}), 30.0)
-    row2 = base.fleet.index_of(2)
-    assert tv_delayed[row2][1] > 20 * tv_ideal[row2][1]
+    delayed = {"sim.offline.actuation_delay_s": 0.002}
+    row2 = whole.fleet.index_of(2)
+    uncapped = whole.variant(UNCAPPED)
+    tv_ideal = _actuation(uncapped, 30.0)[row2][1]
+    tv_uncapped_delayed = _actuation(uncapped.variant(delayed), 30.0)[row2][1]
+    assert tv_uncapped_delayed > 100 * tv_ideal
+    tv_capped_ideal = _actuation(whole, 30.0)[row2][1]
+    tv_capped_delayed = _actuation(whole.variant(delayed), 30.0)[row2][1]
+    assert tv_capped_delayed < 5 * tv_capped_ideal
+    assert tv_capped_delayed < 0.001 * tv_uncapped_delayed
+
+
+def test_offline_commands_in_mavlink_steps(case2_path: Path) -> None:
+    """``quantise_commands``: every applied command is a whole number of MANUAL_CONTROL steps
+    (1/1000 of its limit), as the networked loop sends it; without it they are not."""
+    world = load_world(case2_path).variant({"scenario.duration_s": 5.0})
+    rows = world.fleet.followers
+    limits = np.array([(v.max_surge_force_n, v.max_yaw_moment_nm) for v in rows])
+
+    def steps(w: Any) -> Any:
+        r = run_closed_loop(w)
+        return r.applied[:, r.follower_rows] / (limits / 1000.0)
+
+    q = steps(world.variant({"sim.offline.quantise_commands": True}))
+    assert np.abs(q - np.round(q)).max() < 1e-6
+    assert np.abs(q).max() > 10  # not all zero
+    raw = steps(world)
+    assert np.abs(raw - np.round(raw)).max() > 0.1
 
 
 def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:
@@ -209,3 +245,61 @@ def test_realistic_case2_holds_offline_for_twenty_seeds_in_a_row() -> None:
         assert max(p["final_distance_error_m"] for p in s["pairs"].values()) < 0.2, seed
         late = r.t_s >= 30.0
         assert max(float(r.saturated[late, i].mean()) for i in r.follower_rows) <= 0.05, seed
+
+
+def test_drawn_actuation_delays_follow_their_weights(case2_path: Path) -> None:
+    """``actuation_delay_weights``: per follower and sample, the share of each delay matches its
+    weight within sampling error, the draw is the same for the same seed and another for
+    another, and a delay reaching the next sample acts on the sample's last step."""
+    from sitl.offline import actuation_delays
+
+    world = load_world(case2_path)
+    assert actuation_delays(world, 100).shape == (3, 0)  # the ideal loop: no delays at all
+    weighted = world.variant({"sim.offline.actuation_delay_weights": [1.0, 2.0, 1.0]})
+    k_last = 20_000
+    d = actuation_delays(weighted, k_last)
+    assert d.shape == (3, k_last + 1)
+    n = d.size
+    for steps, p in ((0, 0.25), (1, 0.5), (2, 0.25)):
+        share = float((d == steps).mean())
+        assert abs(share - p) < 4 * math.sqrt(p * (1 - p) / n), (steps, share)
+    assert np.array_equal(d, actuation_delays(weighted, k_last))
+    other = weighted.variant({"sim.radio.seed": 7})
+    assert not np.array_equal(d, actuation_delays(other, k_last))
+    late = world.variant(
+        {"sim.offline.actuation_delay_s": 0.003, "sim.offline.actuation_delay_weights": [0, 0, 1]}
+    )
+    assert (actuation_delays(late, 10) == 4).all()  # 3 + 2 steps, at most the 5th of 5
+
+
+def test_one_drawn_step_is_the_fixed_delay_of_one_step(case2_path: Path) -> None:
+    """Each follower switching at its own physics step (the drawn path) and all of them after a
+    fixed delay (the fixed path) give the same run when every draw is one step."""
+    world = load_world(case2_path).variant({"scenario.duration_s": 10.0})
+    fixed = run_closed_loop(world.variant({"sim.offline.actuation_delay_s": 0.001}))
+    drawn = run_closed_loop(world.variant({"sim.offline.actuation_delay_weights": [0, 1]}))
+    assert np.array_equal(fixed.truth, drawn.truth)
+    ideal = run_closed_loop(world)
+    assert not np.array_equal(ideal.truth, drawn.truth)
+
+
+def test_float32_telemetry_rounds_what_the_controllers_see(case2_path: Path) -> None:
+    """The controllers see the states as ODOMETRY's float32 carries them: their distance to the
+    leader differs from the truth by float32 rounding, never more, and not at all without it."""
+    from usvlink.control.formation import DIAGNOSTIC_COLUMNS
+
+    world = load_world(case2_path).variant({"scenario.duration_s": 5.0})
+    col = DIAGNOSTIC_COLUMNS.index("l_m")
+
+    def seen_minus_true(w: Any) -> Any:
+        from sitl.summary import control_points
+
+        r = run_closed_loop(w)
+        xb, yb = control_points(w, r.truth)
+        i, j = r.follower_rows[0], r.leader_rows[0]
+        true = np.hypot(xb[:, i] - xb[:, j], yb[:, i] - yb[:, j])
+        return r.diagnostics[1:, 0, col] - true[1:]
+
+    assert np.abs(seen_minus_true(world)).max() < 1e-9
+    rounded = np.abs(seen_minus_true(world.variant({"sim.offline.float32_telemetry": True})))
+    assert 1e-8 < rounded.max() < 1e-5

@@ -3,6 +3,7 @@ two sides checked against each other, and the paper's start conditions as an exp
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -161,6 +162,40 @@ def test_cli_reports_the_key_and_exits_2(tmp_path: Path, case2_path: Path) -> No
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["sitl: error: sim.physics_hz: unknown key"]
     assert not (tmp_path / "run").exists()
+
+
+def test_cli_set_changes_a_key_and_names_a_wrong_one(tmp_path: Path, case2_path: Path) -> None:
+    """``sitl offline --set KEY=VALUE``: the key is changed for the run (its resolved scenario
+    says so) and a key the scenario does not have is refused by name before anything runs."""
+    out = tmp_path / "run"
+    base = [sys.executable, "-m", "sitl", "offline", str(case2_path), "-q"]
+    proc = subprocess.run(
+        [
+            *base,
+            "--out",
+            str(out),
+            "--set",
+            "scenario.duration_s=1",
+            "--set",
+            "sim.offline.quantise_commands=true",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    resolved = json.loads((out / "scenario.json").read_text())
+    assert resolved["scenario"]["duration_s"] == 1.0
+    assert resolved["sim"]["offline"]["quantise_commands"] is True
+    proc = subprocess.run(
+        [*base, "--out", str(tmp_path / "bad"), "--set", "sim.offline.quantize=true"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["sitl: error: sim.offline.quantize: unknown key"]
+    assert not (tmp_path / "bad").exists()
 
 
 def test_variant_changes_dotted_keys_and_validates_again(case2_path: Path) -> None:

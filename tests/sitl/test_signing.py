@@ -16,7 +16,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from mavhelpers import SitlProcess, free_port_block, heartbeat_from, pair_fleet_run, until, wait_for
+from mavhelpers import (
+    SitlProcess,
+    drain,
+    free_port_block,
+    heartbeat_from,
+    pair_fleet_run,
+    until,
+    wait_for,
+)
 from pymavlink import mavutil
 
 from sitl.synthetic import line_fleet_toml
@@ -70,7 +78,9 @@ def test_signed_commands_only(tmp_path: Path) -> None:
         with pytest.raises(AssertionError):
             arm_ack(impostor, 2)
 
-        # a replay: the GCS's own signed DISARM, captured and sent again later
+        # a replay: the GCS's own signed DISARM, captured and sent again later; first what
+        # piled up on the GCS while the others tried (a full buffer would drop the ACK)
+        drain(gcs)
         msg = gcs.mav.command_long_encode(
             2, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0
         )

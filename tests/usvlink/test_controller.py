@@ -13,6 +13,7 @@ from usvlink.control.formation import (
     ControlOutput,
     FollowerParams,
     VesselPose,
+    authority_limited,
     follower_step,
     initial_state,
     no_obstacles,
@@ -132,3 +133,30 @@ def test_virtual_controls_drive_distance_and_bearing_errors_down(params: Followe
     assert l_dot == pytest.approx(-params.k_distance * out.eps[0])
     assert l_th_dot == pytest.approx(-params.k_bearing * out.eps[1])
     assert out.eps[0] > 0.0  # follower 1 starts 1 m too far
+
+
+def test_authority_limit_caps_at_the_dead_beat_command() -> None:
+    """m |e| / T: 2.76 kg m^2 x 0.2 rad/s / 5 ms = 110.4 N m, whatever the funnel law asks."""
+    assert authority_limited(-400.0, 2.76, 0.2, 0.005) == pytest.approx(-110.4)
+    assert authority_limited(400.0, 2.76, -0.2, 0.005) == pytest.approx(110.4)
+    assert authority_limited(50.0, 2.76, 0.2, 0.005) == 50.0  # below the cap: unchanged
+    assert authority_limited(-400.0, 0.0, 0.2, 0.005) == -400.0  # inertia 0: the paper's law
+
+
+def test_authority_limit_leaves_the_law_alone_near_the_funnel_centre(
+    params: FollowerParams,
+) -> None:
+    """The paper's yaw-rate law is k6 * 2 atanh(z6); the cap m33 rho6 z6 / T lies above it for
+    |z6| below about 0.8, so inside there the commands are the paper's, and beyond it they are
+    the cap."""
+    assert params.yaw_inertia_kgm2 > 0.0
+    rho6 = params.funnel_yaw_rate.final
+    for z, capped in ((0.3, False), (0.7, False), (0.85, True), (0.95, True)):
+        e6 = z * rho6
+        law = -params.k_yaw_rate * 2.0 * math.atanh(z)
+        got = authority_limited(law, params.yaw_inertia_kgm2, e6, params.sample_period_s)
+        cap = params.yaw_inertia_kgm2 * e6 / params.sample_period_s
+        if capped:
+            assert got == pytest.approx(-cap) and abs(law) > cap
+        else:
+            assert got == law

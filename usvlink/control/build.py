@@ -63,4 +63,7 @@ def follower_params(scenario: Scenario, vessel_id: int) -> FollowerParams:
         zeta_m=f.control_point_offset_m,
         leader_zeta_m=leader.control_point_offset_m,
         z_limit=scenario.controller.z_limit,
+        surge_inertia_kg=f.surge_inertia_kg or 0.0,
+        yaw_inertia_kgm2=f.yaw_inertia_kgm2 or 0.0,
+        sample_period_s=1.0 / scenario.controller.control_rate_hz,
     )

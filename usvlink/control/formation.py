@@ -62,6 +62,12 @@ class FollowerParams(NamedTuple):
     zeta_m: float  # own control-point offset m23/m22
     leader_zeta_m: float  # the leader's
     z_limit: float  # |z| saturation just inside 1
+    # Sampled-data authority limit (0: off, the paper's law): the hull's surge mass m11 and yaw
+    # inertia m33 (rigid body and added mass) and the sample period T. A command is capped at
+    # m |e| / T, what removes the velocity error in one held sample and no more.
+    surge_inertia_kg: float
+    yaw_inertia_kgm2: float
+    sample_period_s: float
 
 
 class VesselPose(NamedTuple):
@@ -137,6 +143,23 @@ def _nearest_obstacle(
             best = d
             best_bearing = bearing
     return best, best_bearing
+
+
+@jitable
+def authority_limited(command: float, inertia: float, error: float, period_s: float) -> float:
+    """A force or moment capped at ``inertia * |error| / period_s``: the sampled-data limit.
+
+    Held over a sample of length T, a command tau changes the velocity by about tau T / m. The
+    funnel law's gain grows without bound as its error nears the funnel, so in sampled data it
+    overshoots: near its final width the paper's yaw-rate law at 200 Hz corrects 0.74 of its error
+    per sample at the funnel centre and several times it at z = 0.9, which turns one jump of its
+    reference into a bang-bang limit cycle (docs/controller.md). Capped at the dead-beat command
+    m |e| / T, no sample corrects more than its error; below the cap (|z| < 0.8 for the paper's
+    yaw-rate law) the paper's law is unchanged. ``inertia`` 0 turns the limit off.
+    """
+    if inertia <= 0.0:
+        return command
+    return clip_symmetric(command, inertia * abs(error) / period_s)
 
 
 @jitable
@@ -245,8 +268,8 @@ def follower_step(
     eps4 = transformed_error(clip_symmetric(z4, p.z_limit))
     eps5 = transformed_error(clip_symmetric(z5, p.z_limit))
     eps6 = transformed_error(clip_symmetric(z6, p.z_limit))
-    tau_u = -p.k_surge * eps4
-    tau_r = -p.k_yaw_rate * eps6
+    tau_u = authority_limited(-p.k_surge * eps4, p.surge_inertia_kg, e4, p.sample_period_s)
+    tau_r = authority_limited(-p.k_yaw_rate * eps6, p.yaw_inertia_kgm2, e6, p.sample_period_s)
 
     # --- funnel breaches ---
     outside = 0

@@ -148,11 +148,15 @@ class ManualControl(NamedTuple):
     tag: int = 0  # aux1: which telemetry sample this answers (see latency_tag)
 
 
+#: latency tags count milliseconds modulo this (below INT16_MAX, the "unused" aux value)
+LATENCY_TAG_MODULUS = 30000
+
+
 def latency_tag(telemetry_t_s: float) -> int:
     """A companion puts this in MANUAL_CONTROL.aux1 (its extension bit left clear, so
     autopilots ignore the axis) to say which telemetry sample the setpoint answers: the
     sample's time in ms modulo 30000. The simulator uses it to measure loop latency."""
-    return round(telemetry_t_s * 1000.0) % 30000
+    return round(telemetry_t_s * 1000.0) % LATENCY_TAG_MODULUS
 
 
 def decode_manual_control(datagram: bytes) -> ManualControl | None:
