@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -274,7 +275,96 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--sign", action="store_true", help=SIGN_HELP)
     fl.add_argument("--secure", action="store_true", help=SECURE_HELP)
     fl.set_defaults(func=_fleet)
+    sw = sub.add_parser("sweep", help="a campaign of offline runs, on local processes or Dask")
+    sw.add_argument("campaign", help="campaign TOML file (docs/campaigns.md)")
+    sw.add_argument("--out", required=True, help="sweep directory (an existing one resumes)")
+    sw.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes")
+    sw.add_argument("--scheduler", help="a Dask scheduler's address, e.g. tcp://10.0.0.2:8786")
+    sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_sweep)
     return parser
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from sitl.campaign import load_campaign
+    from sitl.sweep import run_campaign
+
+    campaign = load_campaign(args.campaign)
+    out = Path(args.out)
+    base = str(campaign.base_path)
+    show = sys.stderr.isatty() and not args.quiet
+    with (
+        stop_on_signals() as should_stop,
+        sweep_executor(args.workers, args.scheduler, base) as executor,
+        sweep_progress(show, campaign.name) as update,
+    ):
+        counts = run_campaign(campaign, out, executor, should_stop, update)
+    print(
+        f"{campaign.name}: {counts['total']} runs, {counts['skipped']} already done, "
+        f"{counts['done']} run now ({counts['failed']} failed), {counts['remaining']} left"
+    )
+    print(f"sweep directory: {out}")
+    if counts["remaining"]:
+        print("stopped early: the same command resumes it")
+        return 130
+    return 0
+
+
+@contextmanager
+def sweep_executor(workers: int, scheduler: str | None, base_path: str) -> Iterator[Any]:
+    """A local process pool, or a Dask cluster's executor when ``scheduler`` is given; the
+    kernel warmed once per worker either way."""
+    from sitl.sweep import local_executor, warm
+
+    if scheduler is None:
+        pool = local_executor(max(1, workers), base_path)
+        try:
+            yield pool
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        return
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise SystemExit(
+            "sitl: error: --scheduler needs Dask distributed: pip install -e '.[cluster]'"
+        ) from exc
+    with Client(scheduler) as client:
+        client.run(warm, base_path)
+        yield client.get_executor()
+
+
+@contextmanager
+def sweep_progress(show: bool, name: str) -> Iterator[Callable[[int, int, int], None]]:
+    """``update(done, failed, total)``: a bar with the points done, failures and ETA."""
+    if not show:
+        yield lambda done, failed, total: None
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[failed]} failed"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, transient=False) as bar:
+        task = bar.add_task(name, total=None, failed=0)
+
+        def update(done: int, failed: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, failed=failed)
+
+        yield update
 
 
 def main(argv: Sequence[str] | None = None) -> int:

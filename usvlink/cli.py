@@ -12,9 +12,16 @@ from usvlink._cli import run
 
 
 def _report(args: argparse.Namespace) -> int:
-    from usvlink.report.figures import write_report
+    directory = Path(args.run_dir)
+    if (directory / "campaign.json").exists():
+        from usvlink.report.sweep import write_sweep_report
 
-    for path in write_report(Path(args.run_dir)):
+        paths = write_sweep_report(directory)
+    else:
+        from usvlink.report.figures import write_report
+
+        paths = write_report(directory)
+    for path in paths:
         print(path)
     return 0
 
@@ -132,8 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="usvlink", description="USV formation companion")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
     sub = parser.add_subparsers(dest="command", required=True)
-    rep = sub.add_parser("report", help="write the paper-style figures of a run directory")
-    rep.add_argument("run_dir", help="run directory written by sitl")
+    rep = sub.add_parser(
+        "report", help="the paper-style figures of a run, or the map of a sweep directory"
+    )
+    rep.add_argument("run_dir", help="run directory or sweep directory written by sitl")
     rep.set_defaults(func=_report)
     ctl = sub.add_parser("control", help="the companion computer of one vessel")
     ctl.add_argument("config", help="scenario TOML file")

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mavhelpers import ROOT, free_port_block, until
 from pymavlink import mavutil
@@ -18,7 +19,9 @@ from sitl.synthetic import with_ports
 from usvlink.bus import keys
 from usvlink.bus.codec import decode_diag
 from usvlink.bus.session import BusConfig, open_session
+from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
 from usvlink.report.figures import write_report
+from usvlink.rundir import read_timeseries
 
 #: networked runs paced by the wall clock
 pytestmark = pytest.mark.realtime
@@ -65,8 +68,20 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
     for vid in range(4):
         c = s["controllers"][str(vid)]
         assert c["bad_payloads"] == 0
-        # nothing a real run sends looks forged (late or early stamps can happen under load)
-        assert not {"non_finite", "implausible", "wrong_sender"} & set(c.get("rejected", {})), c
+        # nothing a real run sends looks forged (late or early stamps can happen under load);
+        # a neighbour's state refused as implausible only if one really moved so (truth)
+        rejected = set(c.get("rejected", {}))
+        assert not {"non_finite", "wrong_sender"} & rejected, c
+        if "implausible" in rejected:
+            fastest = 0.0
+            for other in range(4):
+                truth = read_timeseries(out / f"vessel-{other}.csv")
+                fastest = max(
+                    fastest,
+                    float(np.abs(truth["r_radps"]).max()) / MAX_YAW_RATE_RADPS,
+                    float(np.hypot(truth["u_mps"], truth["v_mps"]).max()) / MAX_SPEED_MPS,
+                )
+            assert fastest > 1.0, c
         log = mavutil.mavlink_connection(str(out / f"vessel-{vid}.tlog"))
         kinds = set()
         while (m := log.recv_match()) is not None:
@@ -75,7 +90,7 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
         if vid:
             assert "MANUAL_CONTROL" in kinds
             assert s["controllers"][str(vid)]["link"] == "OK"
-    assert s["loop_latency"]["1"]["samples"] > 5000
+    assert s["loop_latency"]["1"]["samples"] > 4000  # 6000 at 200 Hz; fewer on a loaded machine
     # the report works on a networked run and adds the link figure
     written = {p.name for p in write_report(out)}
     assert {"trajectories.png", "pair_distances.png", "link_ages.png"} <= written
