@@ -9,7 +9,8 @@ The first offline run is the ideal loop: exact states, commands as computed, act
 sample. The second reproduces the networked loop's command path (``--set`` keys of
 ``[sim.offline]``, from the networked run just made): commands in the MANUAL_CONTROL steps the
 companion sends (1/1000 of full scale), states rounded to float32 as ODOMETRY carries them,
-each command acting after a delay drawn from the networked run's own distribution
+each command acting after a delay drawn from the networked run's own distribution (once per
+delay seed: ``--path-seeds``, 5 by default)
 (``summary.json`` ``actuation_delay_ms``), and the leader state as old as the networked
 median. Prints, per follower over the window (from ``--from`` seconds after the start to the
 end): the rms of the applied surge force and yaw moment, their total variation per second (sum
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -82,47 +84,68 @@ def within(key: str, offline: float, networked: float) -> bool:
 
 
 def compare(
-    offline_dir: Path, path_dir: Path, networked_dir: Path, config: Path, from_s: float
+    offline_dir: Path,
+    path_dirs: list[Path],
+    networked_dir: Path,
+    config: Path,
+    from_s: float,
 ) -> dict[str, Any]:
+    """Per follower and quantity: the ideal loop, the networked-path runs (the first, and the
+    spread over all their delay seeds), the networked run, and whether it is within target of
+    the ideal loop, of the first path run, and of the path runs' spread (between its ends, or
+    within target of one of them)."""
     scenario = load_scenario(config)
     result: dict[str, Any] = {}
     for f in scenario.followers:
         off = metrics(offline_dir, f.id, from_s)
-        pth = metrics(path_dir, f.id, from_s)
+        paths = [metrics(d, f.id, from_s) for d in path_dirs]
         net = metrics(networked_dir, f.id, from_s)
-        result[str(f.id)] = {
-            k: {
+        rows = {}
+        for k in off:
+            values = [pm[k] for pm in paths]
+            finite = [v for v in values if not np.isnan(v)]
+            lo, hi = (min(finite), max(finite)) if finite else (math.nan, math.nan)
+            rows[k] = {
                 "offline": off[k],
-                "offline_networked_path": pth[k],
+                "offline_networked_path": values[0],
+                "path_min": lo,
+                "path_max": hi,
                 "networked": net[k],
                 "within": within(k, off[k], net[k]),
-                "within_networked_path": within(k, pth[k], net[k]),
+                "within_networked_path": within(k, values[0], net[k]),
+                "within_path_spread": bool(
+                    (finite and lo <= net[k] <= hi) or any(within(k, v, net[k]) for v in values)
+                ),
             }
-            for k in off
-        }
+        result[str(f.id)] = rows
     return result
 
 
 def table(result: dict[str, Any]) -> str:
     lines = [
-        "| vessel | quantity | offline, ideal | offline, networked path | networked "
-        "| within target of ideal | of networked path |",
-        "| --- | --- | ---: | ---: | ---: | --- | --- |",
+        "| vessel | quantity | offline, ideal | offline, networked path (seeds' spread) "
+        "| networked | within target of ideal | of the path run | of the path spread |",
+        "| --- | --- | ---: | ---: | ---: | --- | --- | --- |",
     ]
+    yes = {True: "yes", False: "NO"}
     for vid, rows in result.items():
         for key, r in rows.items():
             lines.append(
-                f"| {vid} | {key} | {r['offline']:.4g} | {r['offline_networked_path']:.4g} | "
-                f"{r['networked']:.4g} | {'yes' if r['within'] else 'NO'} | "
-                f"{'yes' if r['within_networked_path'] else 'NO'} |"
+                f"| {vid} | {key} | {r['offline']:.4g} | {r['offline_networked_path']:.4g} "
+                f"({r['path_min']:.4g}..{r['path_max']:.4g}) | {r['networked']:.4g} | "
+                f"{yes[r['within']]} | {yes[r['within_networked_path']]} | "
+                f"{yes[r['within_path_spread']]} |"
             )
-    within_path = sum(r["within_networked_path"] for rows in result.values() for r in rows.values())
-    within_ideal = sum(r["within"] for rows in result.values() for r in rows.values())
     total = sum(len(rows) for rows in result.values())
+
+    def count(field: str) -> int:
+        return sum(r[field] for rows in result.values() for r in rows.values())
+
     lines.append("")
     lines.append(
-        f"within target: {within_ideal} of {total} against the ideal loop, "
-        f"{within_path} of {total} against the networked path"
+        f"within target: {count('within')} of {total} against the ideal loop, "
+        f"{count('within_networked_path')} of {total} against the networked path's first run, "
+        f"{count('within_path_spread')} of {total} against its spread over delay seeds"
     )
     return "\n".join(lines)
 
@@ -159,12 +182,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--from", dest="from_s", type=float, default=30.0)
     p.add_argument("--out", default="runs/fidelity")
     p.add_argument("--reuse", action="store_true", help="compare the runs already in --out")
+    p.add_argument(
+        "--path-seeds", type=int, default=5, help="offline networked-path runs (delay seeds)"
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
-    offline, path, networked = out / "offline", out / "offline-networked-path", out / "networked"
+    offline, networked = out / "offline", out / "networked"
+    paths = [out / f"offline-networked-path-{k}" for k in range(1, args.path_seeds + 1)]
     if not args.reuse:
         out.mkdir(parents=True, exist_ok=True)
-        for d in (offline, path, networked):
+        for d in (offline, networked, *paths):
             if d.exists():
                 raise SystemExit(f"{d} exists: choose another --out, or --reuse it")
         py = sys.executable
@@ -177,13 +204,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"networked run: {time.monotonic() - start:.0f} s wall", file=sys.stderr)
         settings = networked_path(networked, Path(args.config))
         print("offline, networked path: " + " ".join(settings), file=sys.stderr)
-        for d, extra in ((offline, []), (path, settings)):
+        runs = [(offline, [])]
+        # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
+        runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
+        for d, extra in runs:
             subprocess.run(
                 [py, "-m", "sitl", "offline", args.config, "--out", str(d), "-q", *extra],
                 check=True,
                 stdout=subprocess.DEVNULL,
             )
-    result = compare(offline, path, networked, Path(args.config), args.from_s)
+    result = compare(offline, paths, networked, Path(args.config), args.from_s)
     print(f"machine: {os.cpu_count()} cores; window from {args.from_s:g} s after the start")
     print(table(result))
     (out / "fidelity.json").write_text(json.dumps(result, indent=2) + "\n")
