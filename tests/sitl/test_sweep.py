@@ -215,3 +215,50 @@ def test_sweep_command_and_its_map(tmp_path: Path) -> None:
 
     assert f"{figures(summary)['worst_margin_m']:.6g}" == row["worst_margin_m"]
     assert str(figures(summary)["breaches"]) == row["breaches"]
+
+
+def test_ctrl_c_stops_the_sweep_command_and_the_same_command_resumes(tmp_path: Path) -> None:
+    """SIGINT to ``sitl sweep`` (what Ctrl-C sends): the running points finish and are kept, it
+    exits 130 saying so; the same command then runs only what is left."""
+    import signal
+    import time
+
+    body = (
+        SMALL.replace("values = [200.0, 300.0]", "values = [200.0, 100.0]")
+        .replace("seeds = 2", "seeds = 4")
+        .replace('"scenario.duration_s" = 4.0', '"scenario.duration_s" = 20.0')  # 16 x 0.5 s
+    )
+    campaign = small_campaign(tmp_path, body)
+    out = tmp_path / "sweep"
+    cmd = [
+        sys.executable,
+        "-m",
+        "sitl",
+        "sweep",
+        str(campaign),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / "runs.csv").exists() and len(read_rows(out)) >= 1:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "stopped early: the same command resumes it" in stdout
+    done = len(read_rows(out))
+    assert 1 <= done < 16
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert f"{done} already done, {16 - done} run now (0 failed), 0 left" in again.stdout
+    rows = read_rows(out)
+    assert len(rows) == 16 and len({r["run_id"] for r in rows}) == 16
