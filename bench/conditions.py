@@ -16,6 +16,7 @@ l_ob - R_m, in metres, negative when a bound was crossed.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -49,9 +50,10 @@ TUNINGS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-NETWORKED_DELAY_WEIGHTS = load_world(
-    REPO / "configs" / "realistic_case2.toml"
-).sim.offline.actuation_delay_weights
+@functools.cache
+def networked_delay_weights() -> tuple[float, ...]:
+    """The actuation delays the networked realistic fleet measured (its scenario keeps them)."""
+    return load_world(REPO / "configs" / "realistic_case2.toml").sim.offline.actuation_delay_weights
 
 
 def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict[str, Any]:
@@ -67,7 +69,7 @@ def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict
         "sim.offline.leader_age_s": 1.0 / rate_hz,
         # the networked command path, as configs/realistic_case2.toml measured it
         "sim.offline.actuation_delay_s": 0.0,
-        "sim.offline.actuation_delay_weights": NETWORKED_DELAY_WEIGHTS,
+        "sim.offline.actuation_delay_weights": networked_delay_weights(),
         "sim.offline.quantise_commands": True,
         "sim.offline.float32_telemetry": True,
     }

@@ -32,25 +32,41 @@ admissible points. Pure: no runs here, only the points.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Self
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, field_validator, model_validator
 
-from sitl.scenario import World, load_world, set_key
+from sitl.scenario import World, load_world
 from usvlink.control.conditions import check_funnel_conditions
 from usvlink.errors import ScenarioError
-from usvlink.report.sweep import reproduce_command as report_command
-from usvlink.validation import Model, Strings, Weights, read_toml, validate
+from usvlink.validation import Model, Strings, Weights, as_tuple, read_toml, validate
 
 #: random draws tried per admissible point before the campaign gives up
 MAX_DRAWS_PER_POINT = 50
+#: the columns every result row has (the axis values come first, by axis name; ``error`` last)
+CORE_COLUMNS = ("run_id", "seed", "status", "constraints_held", "worst_margin_m")
+#: the figures of merit a campaign may choose (``[campaign] keep``; all by default), after the
+#: pairs' margins ``margin_<i>-<j>_to_R_m`` and ``_to_L``
+OTHER_COLUMNS = (
+    "obstacle_margin_m",
+    "final_error_m",
+    "saturated_fraction",
+    "breaches",
+    "violations",
+    "wall_time_s",
+)
+
+
+def figure_columns(world: World) -> list[str]:
+    """The figures a campaign on ``world`` may keep."""
+    pairs = [f"{v.id}-{v.leader_id}" for v in world.fleet.followers]
+    return [*(f"margin_{k}_to_{b}" for k in pairs for b in ("R_m", "L")), *OTHER_COLUMNS]
 
 
 class RangeSpec(Model):
@@ -77,37 +93,54 @@ class NormalSpec(Model):
     std: float = Field(ge=0.0)
 
 
-class Axis(Model):
-    """One swept quantity: a value set on each of ``keys`` (times its scale)."""
+class _Keyed(Model):
+    """A swept quantity: one value set on each of ``keys``, times its scale."""
 
     keys: Strings
     scales: Weights = ()
-    values: tuple[Any, ...] | None = None
-    range: RangeSpec | None = None
 
     @model_validator(mode="before")
     @classmethod
     def _key_alone(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            data = dict(data)
-            if "key" in data:
-                if "keys" in data:
-                    raise ValueError("give key or keys, not both")
-                data["keys"] = [data.pop("key")]
-            if isinstance(data.get("values"), list):
-                data["values"] = tuple(data["values"])
+        if isinstance(data, dict) and "key" in data:
+            if "keys" in data:
+                raise ValueError("give key or keys, not both")
+            data = {**data, "keys": [data["key"]]}
+            del data["key"]
         return data
 
     @model_validator(mode="after")
-    def _one_source(self) -> Axis:
+    def _scale_per_key(self) -> Self:
         if not self.keys:
             raise ValueError("keys: needs at least one key")
+        if self.scales and len(self.scales) != len(self.keys):
+            raise ValueError(f"scales: one per key ({len(self.keys)})")
+        return self
+
+    def changes(self, value: Any) -> dict[str, Any]:
+        if not isinstance(value, int | float) or isinstance(value, bool) or not self.scales:
+            return dict.fromkeys(self.keys, value)
+        return {  # a scale of 1 keeps the value's type (an integer key stays an integer)
+            k: value if s == 1.0 else value * s for k, s in zip(self.keys, self.scales, strict=True)
+        }
+
+    @property
+    def name(self) -> str:
+        return self.keys[0]
+
+
+class Axis(_Keyed):
+    """A grid axis: listed values, or a range."""
+
+    values: Annotated[tuple[Any, ...], BeforeValidator(as_tuple)] | None = None
+    range: RangeSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Axis:
         if (self.values is None) == (self.range is None):
             raise ValueError("give values or range, exactly one")
         if self.values is not None and not self.values:
             raise ValueError("values: needs at least one value")
-        if self.scales and len(self.scales) != len(self.keys):
-            raise ValueError(f"scales: one per key ({len(self.keys)})")
         return self
 
     def points(self) -> list[Any]:
@@ -116,44 +149,17 @@ class Axis(Model):
         assert self.range is not None
         return [float(v) for v in np.linspace(self.range.start, self.range.stop, self.range.num)]
 
-    def changes(self, value: Any) -> dict[str, Any]:
-        scales = self.scales or (1.0,) * len(self.keys)
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return {
-                k: (value * s if s != 1.0 else value)
-                for k, s in zip(self.keys, scales, strict=True)
-            }
-        return dict.fromkeys(self.keys, value)
 
-    @property
-    def name(self) -> str:
-        return self.keys[0]
+class RandomAxis(_Keyed):
+    """A random axis: a distribution, drawn jointly with the others of ``[random]``."""
 
-
-class RandomAxis(Model):
-    keys: Strings
-    scales: Weights = ()
     uniform: UniformSpec | None = None
     normal: NormalSpec | None = None
 
-    @model_validator(mode="before")
-    @classmethod
-    def _key_alone(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "key" in data:
-            data = dict(data)
-            if "keys" in data:
-                raise ValueError("give key or keys, not both")
-            data["keys"] = [data.pop("key")]
-        return data
-
     @model_validator(mode="after")
     def _one_distribution(self) -> RandomAxis:
-        if not self.keys:
-            raise ValueError("keys: needs at least one key")
         if (self.uniform is None) == (self.normal is None):
             raise ValueError("give uniform or normal, exactly one")
-        if self.scales and len(self.scales) != len(self.keys):
-            raise ValueError(f"scales: one per key ({len(self.keys)})")
         return self
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -162,24 +168,11 @@ class RandomAxis(Model):
         assert self.normal is not None
         return float(rng.normal(self.normal.mean, self.normal.std))
 
-    def changes(self, value: float) -> dict[str, Any]:
-        scales = self.scales or (1.0,) * len(self.keys)
-        return {k: value * s for k, s in zip(self.keys, scales, strict=True)}
-
-    @property
-    def name(self) -> str:
-        return self.keys[0]
-
 
 class RandomSection(Model):
     count: int = Field(ge=1, le=1_000_000)
     seed: int = Field(0, ge=0)
-    axis: tuple[RandomAxis, ...]
-
-    @field_validator("axis", mode="before")
-    @classmethod
-    def _as_tuple(cls, value: Any) -> Any:
-        return tuple(value) if isinstance(value, list) else value
+    axis: Annotated[tuple[RandomAxis, ...], BeforeValidator(as_tuple)]
 
 
 class CampaignSection(Model):
@@ -190,19 +183,14 @@ class CampaignSection(Model):
     seed_key: str = "sim.radio.seed"
     first_seed: int = Field(1, ge=0)
     set: dict[str, Any] = Field(default_factory=dict)
-    # figures of merit to keep beside the core columns (sitl.sweep.OPTIONAL_COLUMNS); empty: all
+    # figures of merit to keep beside the core columns (``figure_columns``); empty: all
     keep: Strings = ()
 
 
 class CampaignFile(Model):
     campaign: CampaignSection
-    axis: tuple[Axis, ...] = ()
+    axis: Annotated[tuple[Axis, ...], BeforeValidator(as_tuple)] = ()
     random: RandomSection | None = None
-
-    @field_validator("axis", mode="before")
-    @classmethod
-    def _as_tuple(cls, value: Any) -> Any:
-        return tuple(value) if isinstance(value, list) else value
 
 
 @dataclass(frozen=True)
@@ -228,6 +216,13 @@ class Campaign:
     @property
     def name(self) -> str:
         return self.spec.campaign.name
+
+    @property
+    def columns(self) -> list[str]:
+        """Its result rows' columns: the axes, the core, the figures it keeps, ``error``."""
+        keep = self.spec.campaign.keep
+        kept = [c for c in figure_columns(self.base) if not keep or c in keep]
+        return [*self.axis_names, *CORE_COLUMNS, *kept, "error"]
 
     @property
     def axis_names(self) -> list[str]:
@@ -278,9 +273,7 @@ def load_campaign(path: str | Path) -> Campaign:
         for k, raxis in enumerate(spec.random.axis):
             _variant(base, raxis.changes(raxis.draw(rng)), f"random.axis[{k}]")
     _variant(base, {spec.campaign.seed_key: spec.campaign.first_seed}, "campaign.seed_key")
-    from sitl.sweep import optional_columns
-
-    known = optional_columns([f"{v.id}-{v.leader_id}" for v in base.fleet.followers])
+    known = figure_columns(base)
     for name in spec.campaign.keep:
         if name not in known:
             raise ScenarioError("campaign.keep", f"no figure {name!r}; one of {', '.join(known)}")
@@ -346,16 +339,3 @@ def _expand(spec: CampaignFile, base: World) -> Iterator[Point]:
             for seed in range(c.first_seed, c.first_seed + c.seeds):
                 changes = {**c.set, **g_changes, **r_changes, c.seed_key: seed}
                 yield Point(run_id(changes), {**g_values, **r_values}, seed, changes)
-
-
-def with_set(doc: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
-    """A scenario document with the changes made (a copy)."""
-    out = copy.deepcopy(doc)
-    for key, value in changes.items():
-        set_key(out, key, value)
-    return out
-
-
-def reproduce_command(campaign: Campaign, point: Point, out: str) -> str:
-    """The ``sitl offline`` command line that runs one point of the campaign again."""
-    return report_command(str(campaign.base_path), point.changes, out)

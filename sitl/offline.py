@@ -137,9 +137,6 @@ def _closed_loop(
                 if last_good[f] < 0 or k - last_good[f] > hold_samples:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
-                if not delayed or k == 0:
-                    model.commands[i, 0] = pending[i, 0]
-                    model.commands[i, 1] = pending[i, 1]
                 continue
             old = history[idx % depth]
             own = _seen(x[i], float32)
@@ -154,11 +151,13 @@ def _closed_loop(
             if quantum > 0.0:
                 pending[i, 0] = quantised(pending[i, 0], limits[i, 0], quantum)
                 pending[i, 1] = quantised(pending[i, 1], limits[i, 1], quantum)
-            if not delayed or k == 0:
-                model.commands[i, 0] = pending[i, 0]
-                model.commands[i, 1] = pending[i, 1]
             if k % log_every == 0:
                 write_output_row(out, diag[k // log_every, f])
+        if not delayed or k == 0:  # the commands act at their sample
+            for f in range(follower_rows.shape[0]):
+                i = follower_rows[f]
+                model.commands[i, 0] = pending[i, 0]
+                model.commands[i, 1] = pending[i, 1]
         if k % log_every == 0:
             row = k // log_every
             t_log[row] = t

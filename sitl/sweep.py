@@ -11,12 +11,13 @@ raises is a row with ``status = failed`` and its error; the campaign goes on.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import logging
 import math
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from sitl.campaign import Campaign, Point
+from sitl.scenario import World
 from usvlink.errors import RunDirectoryError
 from usvlink.rundir import json_ready
 
@@ -31,18 +33,6 @@ log = logging.getLogger(__name__)
 
 RUNS_CSV = "runs.csv"
 CAMPAIGN_JSON = "campaign.json"
-#: the columns every row has; the axis values come first, by axis name
-CORE_COLUMNS = ("run_id", "seed", "status", "constraints_held", "worst_margin_m")
-#: the figures of merit a campaign may choose (``[campaign] keep``; all by default), the
-#: pairs' margins (``margin_<i>-<j>_to_R_m`` and ``_to_L``) among them
-OTHER_COLUMNS = (
-    "obstacle_margin_m",
-    "final_error_m",
-    "saturated_fraction",
-    "breaches",
-    "violations",
-    "wall_time_s",
-)
 #: saturation is counted after the funnels' transient, as the acceptance of issue #10 does
 SATURATION_FROM_S = 30.0
 
@@ -68,16 +58,24 @@ def warm(base_path: str) -> None:
     run_closed_loop(world.variant({"scenario.duration_s": 2.0 / world.control_rate_hz}))
 
 
+@functools.lru_cache(maxsize=4)
+def _base_world(base_path: str, mtime_ns: int) -> World:
+    """The base scenario, read once per worker (and again if the file changes)."""
+    from sitl.scenario import load_world
+
+    return load_world(base_path)
+
+
 def run_point(base_path: str, changes: dict[str, Any]) -> dict[str, Any]:
     """One offline run of the base scenario with ``changes``; its row's figures. Never raises:
-    an error is a failed row."""
+    an error is a failed row (the columns it cannot fill are left empty)."""
     start = time.perf_counter()
     try:
         from sitl.offline import outside_masks, run_closed_loop
-        from sitl.scenario import load_world
         from sitl.summary import summarise
 
-        world = load_world(base_path).variant(changes)
+        base = _base_world(base_path, Path(base_path).stat().st_mtime_ns)
+        world = base.variant(changes)
         record = run_closed_loop(world)
         summary = summarise(
             world, "offline", record.t_s, record.truth, outside_masks(world, record)
@@ -100,12 +98,6 @@ def run_point(base_path: str, changes: dict[str, Any]) -> dict[str, Any]:
         log.debug("run failed: %s", traceback.format_exc())
         return {
             "status": "failed",
-            "constraints_held": "",
-            "worst_margin_m": math.nan,
-            "obstacle_margin_m": math.nan,
-            "final_error_m": math.nan,
-            "saturated_fraction": math.nan,
-            "breaches": "",
             "wall_time_s": time.perf_counter() - start,
             "error": f"{type(exc).__name__}: {exc}",
         }
@@ -135,26 +127,15 @@ def figures(summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def optional_columns(pairs: list[str]) -> list[str]:
-    """The figures a campaign may keep, for pairs named ``i-j``."""
-    return [*(f"margin_{k}_to_{b}" for k in pairs for b in ("R_m", "L")), *OTHER_COLUMNS]
-
-
-def header(campaign: Campaign) -> list[str]:
-    """A campaign's columns: its axes, the core, the figures it keeps, and ``error``."""
-    pairs = [f"{v.id}-{v.leader_id}" for v in campaign.base.fleet.followers]
-    keep = campaign.spec.campaign.keep
-    figures = [c for c in optional_columns(pairs) if not keep or c in keep]
-    return [*campaign.axis_names, *CORE_COLUMNS, *figures, "error"]
-
-
-def finished_ids(out_dir: Path) -> set[str]:
-    """Run ids already in ``runs.csv`` (a resumed campaign skips them)."""
-    path = out_dir / RUNS_CSV
+def _existing(path: Path) -> tuple[list[str] | None, set[str]]:
+    """The header of ``runs.csv`` (None when there is none yet) and the run ids in it (a
+    resumed campaign skips them)."""
     if not path.exists():
-        return set()
+        return None, set()
     with path.open(newline="", encoding="utf-8") as fh:
-        return {row["run_id"] for row in csv.DictReader(fh) if row.get("run_id")}
+        reader = csv.DictReader(fh)
+        ids = {row["run_id"] for row in reader if row.get("run_id")}
+        return list(reader.fieldnames or []), ids
 
 
 def read_rows(out_dir: Path) -> list[dict[str, str]]:
@@ -174,17 +155,14 @@ def run_campaign(
     finishes. Stops submitting when ``should_stop()`` and waits for what is running. Counts."""
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_campaign(campaign, out_dir)
-    done_ids = finished_ids(out_dir)
+    path = out_dir / RUNS_CSV
+    columns = campaign.columns
+    existing, done_ids = _existing(path)
+    if existing is not None and existing != columns:
+        raise RunDirectoryError(f"{path} has other columns (another version wrote it)")
+    new_file = existing is None
     todo = [p for p in campaign.points if p.run_id not in done_ids]
     skipped = len(campaign.points) - len(todo)
-    columns = header(campaign)
-    path = out_dir / RUNS_CSV
-    new_file = not path.exists()
-    if not new_file:
-        with path.open(newline="", encoding="utf-8") as fh:
-            existing = next(csv.reader(fh), [])
-        if existing != columns:
-            raise RunDirectoryError(f"{path} has other columns (another version wrote it)")
     counts = {"total": len(campaign.points), "skipped": skipped, "done": 0, "failed": 0}
     base = str(campaign.base_path)
     with path.open("a", newline="", encoding="utf-8") as fh:
@@ -241,7 +219,8 @@ def row(point: Point, result: dict[str, Any]) -> dict[str, Any]:
 def _write_campaign(campaign: Campaign, out_dir: Path) -> None:
     path = out_dir / CAMPAIGN_JSON
     text = json.dumps(campaign.as_run(), indent=1, default=float) + "\n"
-    if path.exists() and json.loads(path.read_text())["points"] != json.loads(text)["points"]:
+    points = json.loads(text)["points"]  # as written: tuples become lists
+    if path.exists() and json.loads(path.read_text())["points"] != points:
         raise RunDirectoryError(
             f"{out_dir} holds another campaign (its points differ); choose another --out"
         )
@@ -274,7 +253,3 @@ def local_executor(workers: int, base_path: str) -> Executor:
         initializer=init_worker,
         initargs=(base_path,),
     )
-
-
-def total_runs(points: Iterable[Point]) -> int:
-    return sum(1 for _ in points)

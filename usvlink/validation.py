@@ -33,7 +33,7 @@ class Model(BaseModel):
     )
 
 
-def _as_tuple(value: Any) -> Any:
+def as_tuple(value: Any) -> Any:
     """TOML arrays arrive as lists; frozen models keep tuples."""
     return tuple(value) if isinstance(value, list) else value
 
@@ -41,9 +41,9 @@ def _as_tuple(value: Any) -> Any:
 Positive = Annotated[float, Field(gt=0.0)]
 NonNegative = Annotated[float, Field(ge=0.0)]
 Port = Annotated[int, Field(ge=1, le=65535)]
-Triple = Annotated[tuple[float, float, float], BeforeValidator(_as_tuple)]
-Strings = Annotated[tuple[str, ...], BeforeValidator(_as_tuple)]
-Weights = Annotated[tuple[NonNegative, ...], BeforeValidator(_as_tuple)]
+Triple = Annotated[tuple[float, float, float], BeforeValidator(as_tuple)]
+Strings = Annotated[tuple[str, ...], BeforeValidator(as_tuple)]
+Weights = Annotated[tuple[NonNegative, ...], BeforeValidator(as_tuple)]
 
 
 def angle_from_degrees(data: Any, name: str) -> Any:

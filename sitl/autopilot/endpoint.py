@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +44,7 @@ from usvlink.mavlink.codec import (
     latency_tag,
 )
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
+from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
 
 log = logging.getLogger(__name__)
@@ -122,8 +122,8 @@ class AutopilotEndpoint(Closing):
         self.unix_start_s = time.time()
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
-        # simulated ms from the ODOMETRY sample to the physics step its setpoint first acts on
-        self.actuation_delay_ms: Counter[int] = Counter()
+        # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
+        self.actuation_delay = AgeHistogram()
         self.companion = (self.sysid, world.fleet.mavlink.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
         #: measured against)
@@ -167,7 +167,8 @@ class AutopilotEndpoint(Closing):
         step it first acts on: what ``[sim.offline] actuation_delay_s`` models)."""
         self.companion_setpoints += 1
         if 0 <= tag < LATENCY_TAG_MODULUS:
-            self.actuation_delay_ms[(round(t_s * 1000.0) - tag) % LATENCY_TAG_MODULUS] += 1
+            delay_ms = (round(t_s * 1000.0) - tag) % LATENCY_TAG_MODULUS
+            self.actuation_delay.add(delay_ms / 1000.0)
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
@@ -326,18 +327,11 @@ class AutopilotEndpoint(Closing):
         }
 
     def actuation_delay_stats(self) -> dict[str, object] | None:
-        """The simulated delay from sample to action: p50, p99, max and the count per ms."""
-        if not self.actuation_delay_ms:
+        """The simulated delay from sample to action: p50, p99, max (ms), and the count per ms."""
+        summary = self.actuation_delay.summary_ms()
+        if summary is None:
             return None
-        values = np.repeat(
-            np.array(list(self.actuation_delay_ms)), list(self.actuation_delay_ms.values())
-        )
-        return {
-            "p50_ms": float(np.percentile(values, 50)),
-            "p99_ms": float(np.percentile(values, 99)),
-            "max_ms": float(values.max()),
-            "count_by_ms": {str(k): v for k, v in sorted(self.actuation_delay_ms.items())},
-        }
+        return {**summary, "count_by_ms": self.actuation_delay.count_by_ms()}
 
     def stats(self) -> dict[str, object]:
         ap = self.autopilot

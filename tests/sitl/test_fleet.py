@@ -166,4 +166,4 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
         # the simulated delay from each sample to the physics step its setpoint acts on
         delay = s["actuation_delay_ms"][vid]
         assert sum(delay["count_by_ms"].values()) > 0.9 * 40 * 50
-        assert 0.0 <= delay["p50_ms"] <= 10.0 and delay["p50_ms"] <= delay["p99_ms"]
+        assert 0.0 <= delay["p50"] <= 10.0 and delay["p50"] <= delay["p99"] <= delay["max"]

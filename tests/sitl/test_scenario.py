@@ -150,15 +150,20 @@ def test_initial_error_outside_its_funnel_is_refused(case2_doc: dict[str, Any]) 
     assert "outside its funnel" in err.value.reason
 
 
-def test_cli_reports_the_key_and_exits_2(tmp_path: Path, case2_path: Path) -> None:
-    bad = tmp_path / "bad.toml"
-    bad.write_text(case2_path.read_text().replace("physics_rate_hz = 1000.0", "physics_hz = 1"))
-    proc = subprocess.run(
-        [sys.executable, "-m", "sitl", "offline", str(bad), "--out", str(tmp_path / "run")],
+def sitl_offline(*args: str) -> subprocess.CompletedProcess[str]:
+    """``sitl offline ARGS`` in a subprocess, its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "sitl", "offline", *args],
         capture_output=True,
         text=True,
         timeout=120,
     )
+
+
+def test_cli_reports_the_key_and_exits_2(tmp_path: Path, case2_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text(case2_path.read_text().replace("physics_rate_hz = 1000.0", "physics_hz = 1"))
+    proc = sitl_offline(str(bad), "--out", str(tmp_path / "run"))
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["sitl: error: sim.physics_hz: unknown key"]
     assert not (tmp_path / "run").exists()
@@ -168,34 +173,17 @@ def test_cli_set_changes_a_key_and_names_a_wrong_one(tmp_path: Path, case2_path:
     """``sitl offline --set KEY=VALUE``: the key is changed for the run (its resolved scenario
     says so) and a key the scenario does not have is refused by name before anything runs."""
     out = tmp_path / "run"
-    base = [sys.executable, "-m", "sitl", "offline", str(case2_path), "-q"]
-    proc = subprocess.run(
-        [
-            *base,
-            "--out",
-            str(out),
-            "--set",
-            "scenario.duration_s=1",
-            "--set",
-            "sim.offline.quantise_commands=true",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    sets = ["--set", "scenario.duration_s=1", "--set", "sim.offline.quantise_commands=true"]
+    proc = sitl_offline(str(case2_path), "-q", "--out", str(out), *sets)
     assert proc.returncode == 0, proc.stderr
     resolved = json.loads((out / "scenario.json").read_text())
     assert resolved["scenario"]["duration_s"] == 1.0
     assert resolved["sim"]["offline"]["quantise_commands"] is True
-    proc = subprocess.run(
-        [*base, "--out", str(tmp_path / "bad"), "--set", "sim.offline.quantize=true"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    bad = tmp_path / "bad"
+    proc = sitl_offline(str(case2_path), "-q", "--out", str(bad), "--set", "sim.offline.quantize=1")
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["sitl: error: sim.offline.quantize: unknown key"]
-    assert not (tmp_path / "bad").exists()
+    assert not bad.exists()
 
 
 def test_variant_changes_dotted_keys_and_validates_again(case2_path: Path) -> None:

@@ -85,12 +85,10 @@ def test_a_malformed_campaign_names_the_key(
 
 
 def test_a_campaign_keeps_the_figures_it_names(tmp_path: Path) -> None:
-    from sitl.sweep import header
-
     body = SMALL.replace("seeds = 2", 'seeds = 2\nkeep = ["margin_3-2_to_R_m", "violations"]')
     c = load_campaign(small_campaign(tmp_path, body))
-    assert header(c)[-4:] == ["worst_margin_m", "margin_3-2_to_R_m", "violations", "error"]
-    full = header(load_campaign(small_campaign(tmp_path)))
+    assert c.columns[-4:] == ["worst_margin_m", "margin_3-2_to_R_m", "violations", "error"]
+    full = load_campaign(small_campaign(tmp_path)).columns
     assert "obstacle_margin_m" in full and "margin_1-0_to_L" in full
 
 

@@ -94,7 +94,7 @@ def test_a_real_restart_is_still_detected(companion: Companion) -> None:
 
 
 def test_the_age_of_the_leader_state_used_is_kept_over_the_whole_run() -> None:
-    from usvlink.companion.loop import AgeHistogram
+    from usvlink.numeric import AgeHistogram
 
     h = AgeHistogram()
     assert h.summary_ms() is None

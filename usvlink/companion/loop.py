@@ -51,6 +51,7 @@ from usvlink.control.prediction import predict_pose
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
 from usvlink.mavlink.link import AutopilotLink
+from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
 from usvlink.scenario import Scenario
 
@@ -467,38 +468,6 @@ def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:
         return no_obstacles()
     table = np.array([(d.north_m, d.east_m, d.radius_m) for d in report.detections])
     return table.reshape(-1, 3)
-
-
-class AgeHistogram:
-    """Ages in 1 ms bins over a whole run (p50 and p99 to the bin, the maximum exact)."""
-
-    BINS = 10_000  # 10 s; older ones share the last bin
-
-    def __init__(self) -> None:
-        self.counts = np.zeros(self.BINS, dtype=np.int64)
-        self.n = 0
-        self.max_s = -math.inf
-
-    def add(self, age_s: float) -> None:
-        k = min(self.BINS - 1, max(0, int(age_s * 1e3)))
-        self.counts[k] += 1
-        self.n += 1
-        self.max_s = max(self.max_s, age_s)
-
-    def quantile_ms(self, q: float) -> float:
-        """The bin (ms) in which the q-quantile lies."""
-        cumulative = np.cumsum(self.counts)
-        return float(np.searchsorted(cumulative, q * self.n))
-
-    def summary_ms(self) -> dict[str, float] | None:
-        if not self.n:
-            return None
-        return {
-            "p50": self.quantile_ms(0.5),
-            "p99": self.quantile_ms(0.99),
-            "max": self.max_s * 1e3,
-            "samples": self.n,
-        }
 
 
 def _finite_or_none(x: float) -> float | None:
