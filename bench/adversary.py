@@ -140,10 +140,10 @@ def _command_messages(mav: Any, sysid: int) -> list[Any]:
     ]
 
 
-def _packers(sysid: int, companion_compid: int, key: bytes | None) -> list[Any]:
-    """A GCS and a spoofed companion, signing with ``key`` when given."""
+def _packers(companion: tuple[int, int], key: bytes | None) -> list[Any]:
+    """A GCS and a spoofed companion ((sysid, compid)), signing with ``key`` when given."""
     out = []
-    for src, comp in ((255, 190), (sysid, companion_compid)):
+    for src, comp in ((255, 190), companion):
         mav = MAV.MAVLink(None, srcSystem=src, srcComponent=comp)
         if key is not None:
             sign_outgoing(mav, key, random.randrange(256))
@@ -185,12 +185,13 @@ def captured_signed_frames(tlog: Path, sysid: int, compid: int) -> list[bytes]:
 
 
 def mavlink_pools(
-    sysid: int, companion_compid: int, replays: list[bytes], seed: int
+    sysid: int, companion: tuple[int, int], replays: list[bytes], seed: int
 ) -> dict[str, list[bytes]]:
-    """Datagrams of every kind (``MAVLINK_KINDS``), a pool each."""
+    """Datagrams of every kind (``MAVLINK_KINDS``) for vessel ``sysid``, a pool each;
+    ``companion``: the (sysid, compid) its companion sends as."""
     rng = random.Random(seed)
-    unsigned = _frames(_packers(sysid, companion_compid, None), sysid)
-    wrong = _frames(_packers(sysid, companion_compid, rng.randbytes(32)), sysid)
+    unsigned = _frames(_packers(companion, None), sysid)
+    wrong = _frames(_packers(companion, rng.randbytes(32)), sysid)
     valid = unsigned + wrong
 
     def flipped() -> bytes:
@@ -223,8 +224,9 @@ def mavlink_pools(
 
 
 def mavlink_worker(args: argparse.Namespace) -> dict[str, Any]:
-    replays = captured_signed_frames(Path(args.tlog), args.sysid, args.compid) if args.tlog else []
-    pools = mavlink_pools(args.sysid, args.compid, replays, args.seed)
+    companion = (args.companion_sysid, args.compid)
+    replays = captured_signed_frames(Path(args.tlog), *companion) if args.tlog else []
+    pools = mavlink_pools(args.sysid, companion, replays, args.seed)
     kinds = list(pools)
     target = (args.host, args.port)
     socks = []
@@ -559,6 +561,7 @@ def flood_run(o: Options) -> dict[str, Any]:
             report["cpu_share_quiet"] = _cpu_use(q0, a0, wall1 - wall0)
             mav_args = ["mavlink", "--host", scenario.mavlink.host, "--port", str(port)]
             mav_args += ["--sysid", str(sysid), "--compid", str(scenario.mavlink.companion_compid)]
+            mav_args += ["--companion-sysid", str(scenario.mavlink.companion_sysid)]
             mav_args += ["--tlog", str(out / f"vessel-{FLOODED}.tlog")]
             mav_args += ["--count", str(o.datagrams), "--rate", str(o.mavlink_rate)]
             workers["mavlink"] = _worker(*mav_args, "--seed", str(o.seed))
@@ -882,7 +885,8 @@ def main(argv: list[str] | None = None) -> int:
     mw.add_argument("--host", required=True)
     mw.add_argument("--port", type=int, required=True)
     mw.add_argument("--sysid", type=int, required=True)
-    mw.add_argument("--compid", type=int, required=True)
+    mw.add_argument("--compid", type=int, required=True, help="the companion's component id")
+    mw.add_argument("--companion-sysid", type=int, default=255, help="the companion's system id")
     mw.add_argument("--tlog")
     mw.add_argument("--count", type=int, required=True)
     mw.add_argument("--rate", type=float, required=True)

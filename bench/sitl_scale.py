@@ -55,7 +55,7 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
     scenario = tmp / f"line{n}.toml"
     scenario.write_text(
         line_fleet_toml(
-            n, base, "", {"ODOMETRY": RATE_HZ}, duration_s=3600.0, setpoint_timeout_s=5.0
+            n, base, "", {"ODOMETRY": RATE_HZ}, duration_s=3600.0, params={"FS_GCS_ENABLE": 0}
         )
     )
     out = tmp / f"run{n}"

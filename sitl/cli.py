@@ -71,6 +71,17 @@ def with_settings(world: World, settings: list[tuple[str, Any]] | None) -> World
     return world.variant(dict(settings)) if settings else world
 
 
+def with_params(world: World, path: str | None) -> World:
+    """The world with every vessel's parameter file extended by a MAVProxy ``.parm`` file
+    (``--params``); a name or value the autopilot does not take is an error naming it."""
+    if path is None:
+        return world
+    from sitl.autopilot.params import load_parm
+
+    values = load_parm(Path(path))
+    return world.variant({f"sim.autopilot.params.{k}": v for k, v in values.items()})
+
+
 def _offline(args: argparse.Namespace) -> int:
     from sitl.offline import run_offline
 
@@ -158,7 +169,7 @@ def _run(args: argparse.Namespace) -> int:
     from sitl.keys import bus_plan, plan_signing
     from sitl.run import FleetSim
 
-    world = with_seed(load_checked(args.config), args.seed)
+    world = with_params(with_seed(load_checked(args.config), args.seed), args.params)
     duration = args.duration if args.duration is not None else world.duration_s
     out = run_directory(args.out, world.name)
     sign, secure_bus = security_of(args, world)
@@ -182,7 +193,7 @@ def _fleet(args: argparse.Namespace) -> int:
     from sitl.fleet import run_fleet
     from sitl.keys import bus_plan
 
-    world = with_seed(load_checked(args.config), args.seed)
+    world = with_params(with_seed(load_checked(args.config), args.seed), args.params)
     out = run_directory(args.out, world.name)
     sign, secure_bus = security_of(args, world)
     secure = bus_plan(world, out) if secure_bus else None
@@ -227,6 +238,11 @@ def _fleet(args: argparse.Namespace) -> int:
 
 SEED_HELP = "the radio's seed (default: [sim.radio] seed)"
 
+PARAMS_HELP = (
+    "a MAVProxy .parm file of autopilot parameters for every vessel, over the scenario's "
+    "[sim.autopilot] params (docs/mavlink.md)"
+)
+
 SIGN_HELP = (
     'MAVLink 2 signing with new keys in DIR/keys (as [sim] security = "signed"; a '
     "scenario's [mavlink] signing_key_dir turns it on by itself)"
@@ -263,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     run.add_argument("--seed", type=int, help=SEED_HELP)
     run.add_argument("--sign", action="store_true", help=SIGN_HELP)
+    run.add_argument("--params", metavar="FILE", help=PARAMS_HELP)
     run.add_argument("--secure", action="store_true", help=SECURE_HELP)
     run.set_defaults(func=_run)
     fl = sub.add_parser("fleet", help="simulator plus one usvlink controller process per vessel")
@@ -273,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     fl.add_argument("--seed", type=int, help=SEED_HELP)
     fl.add_argument("--sign", action="store_true", help=SIGN_HELP)
+    fl.add_argument("--params", metavar="FILE", help=PARAMS_HELP)
     fl.add_argument("--secure", action="store_true", help=SECURE_HELP)
     fl.set_defaults(func=_fleet)
     sw = sub.add_parser("sweep", help="a campaign of offline runs, on local processes or Dask")

@@ -285,8 +285,11 @@ class FleetSim(Closing):
         target's own parser verifies the datagram against that vessel's key."""
         target = getattr(msg, "target_system", getattr(msg, "target", None))
         if msg.get_type() == "HEARTBEAT":
-            return
-        if target == 0 and msg.get_type() == "REQUEST_DATA_STREAM":
+            # a ground station's heartbeat reaches every vehicle on its link (the GCS failsafe
+            # counts it); with signing each vessel has its own key, and a frame signed for one
+            # is nobody else's
+            recipients = [ep for ep in self.endpoints if ep.signing_key is None]
+        elif target == 0 and msg.get_type() == "REQUEST_DATA_STREAM":
             recipients = self.endpoints
         elif target in self.by_sysid:
             recipients = [self.by_sysid[target]]
@@ -387,6 +390,8 @@ class FleetSim(Closing):
             }
         if supervision is not None:
             extra.update(supervision)
+        for ep in self.endpoints:
+            ep.save_parameters(self.out_dir / f"vessel-{ep.vessel_id}.parm")
         summary = summarise(self.world, "sitl", t, truth, None, extra)
         mark_uncontrolled(summary)
         write_summary(self.out_dir, summary)

@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
+from sitl.autopilot.params import check_assignments
 from sitl.autopilot.streams import DEFAULT_GCS_RATES_HZ, DEFAULT_RATES_HZ, TELEMETRY_MESSAGES
 from sitl.comms import LinkModel
 from sitl.dynamics.hull import HULL_PRESETS, HullParams, control_point_offset_m
@@ -40,6 +41,23 @@ from usvlink.validation import (
 )
 
 MAX_RATE_HZ = 2000.0
+
+#: The simulated fleet's parameter file over ArduPilot's defaults: what docs/real-rover.md sets
+#: on a real Rover boat driven by its companion. Ground stations from 245 (MAVSDK) to 255
+#: (MAVProxy, QGroundControl, the companion) are GCS ids and nobody else is heard; no RC receiver
+#: is fitted, so the radio failsafe is off and the GCS failsafe (heartbeats and setpoints) on;
+#: an override lives 1 s; no dead zone, so small setpoints are not lost.
+FLEET_PARAMETERS: dict[str, float] = {
+    "MAV_GCS_SYSID": 245,
+    "MAV_GCS_SYSID_HI": 255,
+    "MAV_OPTIONS": 1,
+    "FS_THR_ENABLE": 0,
+    "FS_GCS_ENABLE": 1,
+    "FS_GCS_TIMEOUT": 2,
+    "RC_OVERRIDE_TIME": 1.0,
+    "RC1_DZ": 0,
+    "RC3_DZ": 0,
+}
 DEFAULT_ZETA_TOLERANCE_M = 1e-6
 
 
@@ -62,27 +80,22 @@ def _merge_rates(value: Any, defaults: dict[str, float]) -> Any:
 class AutopilotSection(Model):
     """``[sim.autopilot]``: the simulated autopilots."""
 
-    setpoint_timeout_s: Positive = 1.0  # failsafe to HOLD after this long without a setpoint
-    # (sysid, compid) allowed to command; compid -1 = any. The vessel's own companion
-    # (its sysid, companion_compid) is always allowed.
-    allowed_sources: tuple[tuple[int, int], ...] = ((255, -1), (245, -1))
+    #: every vessel's parameter file (ArduPilot names, ``sitl.autopilot.params``), over the
+    #: firmware defaults: ``FLEET_PARAMETERS`` unless the scenario gives its own values
+    params: dict[str, float] = Field(default_factory=lambda: dict(FLEET_PARAMETERS))
     rates_hz: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
     gcs_rates_hz: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_GCS_RATES_HZ))
 
-    @field_validator("allowed_sources", mode="before")
+    @field_validator("params", mode="before")
     @classmethod
-    def _sources(cls, raw: Any) -> Any:
-        ok = isinstance(raw, list) and all(
-            isinstance(p, list)
-            and len(p) == 2
-            and all(isinstance(x, int) and not isinstance(x, bool) for x in p)
-            and 1 <= p[0] <= 255
-            and -1 <= p[1] <= 255
-            for p in raw
-        )
-        if not ok:
-            raise ValueError("expected [[sysid, compid], ...], compid -1 for any")
-        return tuple((int(p[0]), int(p[1])) for p in raw)
+    def _params(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        try:
+            checked = check_assignments(value)
+        except ScenarioError as exc:
+            raise ValueError(str(exc)) from None
+        return {**FLEET_PARAMETERS, **checked}
 
     @field_validator("rates_hz", mode="before")
     @classmethod

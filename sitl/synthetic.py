@@ -67,13 +67,14 @@ def line_fleet_toml(
     rates_hz: dict[str, float] | None = None,
     duration_s: float = 600.0,
     physics_rate_hz: float = 1000.0,
-    setpoint_timeout_s: float = 1.0,
+    params: dict[str, float] | None = None,
     zenoh_port: int | None = None,
 ) -> str:
     """A leader and ``vessels - 1`` followers 20 m apart along the east axis, at rest.
 
     The followers carry the paper's follower-1 design but do not start in formation, so the
-    scenario marks the funnel conditions as deliberately unchecked.
+    scenario marks the funnel conditions as deliberately unchecked. ``params``: autopilot
+    parameters over the fleet's parameter file (``[sim.autopilot.params]``).
     """
     lines = [
         "[scenario]",
@@ -93,9 +94,10 @@ def line_fleet_toml(
         "log_rate_hz = 50.0",
         "[sim.router]",
         f'listen = ["tcp/127.0.0.1:{zenoh_port}"]' if zenoh_port else "listen = []",
-        "[sim.autopilot]",
-        f"setpoint_timeout_s = {setpoint_timeout_s}",
     ]
+    if params:
+        lines.append("[sim.autopilot.params]")
+        lines += [f"{name} = {value}" for name, value in params.items()]
     if rates_hz:
         lines.append("[sim.autopilot.rates_hz]")
         for name in TELEMETRY_MESSAGES:

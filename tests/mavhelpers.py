@@ -46,17 +46,22 @@ def gcs_heartbeat(conn: Any) -> None:
 
 
 def wait_for(
-    conn: Any, predicate: Callable[[Any], bool], timeout_s: float, what: str = "message"
+    conn: Any,
+    predicate: Callable[[Any], bool],
+    timeout_s: float,
+    what: str = "message",
+    beat: bool = True,
 ) -> Any:
     """Read until a message satisfies ``predicate``; fail after ``timeout_s``.
 
     Sends a GCS heartbeat every half second meanwhile, as a ground station does, so an
-    autopilot that started after us still learns where to send.
+    autopilot that started after us still learns where to send; ``beat=False`` listens only
+    (a heartbeat from a GCS id keeps the autopilot's GCS failsafe away).
     """
     deadline = time.monotonic() + timeout_s
     next_beat = 0.0
     while time.monotonic() < deadline:
-        if time.monotonic() >= next_beat:
+        if beat and time.monotonic() >= next_beat:
             gcs_heartbeat(conn)
             next_beat = time.monotonic() + 0.5
         msg = conn.recv_match(

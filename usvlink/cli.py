@@ -65,7 +65,7 @@ def _control(args: argparse.Namespace) -> int:
     with (
         AutopilotLink(
             connection,
-            vessel.sysid,
+            mv.companion_sysid,
             mv.companion_compid,
             vessel.sysid,
             signing_key,

@@ -231,6 +231,9 @@ class MavlinkConfig(Model):
     host: str = "127.0.0.1"
     port_base: Port = 14540  # vessel i at port_base + i unless it sets mavlink_port
     gcs_output: str = "127.0.0.1:14550"  # fleet GCS stream ("" for none)
+    # who the companion is on MAVLink: a ground-station system id, as ArduPilot takes
+    # setpoints only from one (MAV_GCS_SYSID, default 255), and MAV_COMP_ID_ONBOARD_COMPUTER
+    companion_sysid: int = Field(255, ge=1, le=255)
     companion_compid: int = Field(191, ge=1, le=255)
     # MAVLink 2 signing: vessel-<id>.key files (64 hex digits) in this directory, relative to
     # the scenario file; "" for none

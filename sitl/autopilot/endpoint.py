@@ -18,17 +18,23 @@ import numpy as np
 import numpy.typing as npt
 from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
+import usvlink
 from sitl.autopilot.link import UdpChannel
+from sitl.autopilot.params import format_parm
 from sitl.autopilot.streams import RateTable
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
+    FTP_ERROR_UNKNOWN_COMMAND,
+    FTP_NAK,
     Ack,
     Action,
     Autopilot,
     AutopilotConfig,
+    FtpNak,
     ParamValue,
     SendOnce,
+    SendVersion,
     SetInterval,
     StatusText,
     StreamRequest,
@@ -55,6 +61,10 @@ MAX_PENDING_TAGS = 4096
 MAX_LATENCY_SAMPLES = 1_000_000
 #: The signing timestamps follow the clock at this period (ArduPilot: on GPS time).
 SIGNING_SYNC_PERIOD_S = 1.0
+#: AUTOPILOT_VERSION flight_sw_version: this package's major, minor, patch and type (0: dev),
+#: packed as ArduPilot packs its own.
+_MAJOR, _MINOR, _PATCH = (int(part) for part in usvlink.__version__.split(".")[:3])
+SIMULATOR_VERSION = (_MAJOR << 24) | (_MINOR << 16) | (_PATCH << 8)
 #: STATUSTEXT carries at most 50 characters.
 STATUSTEXT_CHARS = 50
 
@@ -97,12 +107,8 @@ class AutopilotEndpoint(Closing):
                 sysid=self.sysid,
                 max_surge_force_n=vessel.max_surge_force_n,
                 max_yaw_moment_nm=vessel.max_yaw_moment_nm,
-                setpoint_timeout_s=ap.setpoint_timeout_s,
-                allowed_sources=(
-                    *ap.allowed_sources,
-                    (self.sysid, world.fleet.mavlink.companion_compid),
-                ),
                 has_mission=vessel.follower is None and bool(world.sim.leader_path),
+                params=tuple(ap.params.items()),
             )
         )
         self.own = VehicleLink(channel, _packer(self.sysid), RateTable(ap.rates_hz), gcs=False)
@@ -124,7 +130,8 @@ class AutopilotEndpoint(Closing):
         self.latency_s: list[float] = []
         # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
         self.actuation_delay = AgeHistogram()
-        self.companion = (self.sysid, world.fleet.mavlink.companion_compid)
+        mv = world.fleet.mavlink
+        self.companion = (mv.companion_sysid, mv.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
         #: measured against)
         self.companion_setpoints = 0
@@ -238,20 +245,55 @@ class AutopilotEndpoint(Closing):
                     link, encode(action.message_name, link.mav, snap, self.datum, self.unix_start_s)
                 )
             elif isinstance(action, ParamValue):
+                kind = MAV.MAV_PARAM_TYPE_INT32 if action.integer else MAV.MAV_PARAM_TYPE_REAL32
                 self._send(
                     link,
                     link.mav.param_value_encode(
-                        action.name.encode(),
-                        action.value,
-                        MAV.MAV_PARAM_TYPE_REAL32,
-                        action.count,
-                        action.index,
+                        action.name.encode(), action.value, kind, action.count, action.index
+                    ),
+                )
+            elif isinstance(action, SendVersion):
+                self._send(link, self._autopilot_version(link, action.capabilities))
+            elif isinstance(action, FtpNak):
+                payload = bytearray(251)
+                payload[0:2] = action.seq.to_bytes(2, "little")
+                payload[2] = action.session
+                payload[3] = FTP_NAK
+                payload[4] = 1  # size: one byte of data, the error code
+                payload[5] = action.req_opcode
+                payload[12] = FTP_ERROR_UNKNOWN_COMMAND
+                self._send(
+                    link,
+                    link.mav.file_transfer_protocol_encode(
+                        0, action.target_system, action.target_component, payload
                     ),
                 )
             elif isinstance(action, SetInterval):
                 link.rates.set_interval(action.message_name, action.interval_s, t_s)
             elif isinstance(action, StreamRequest):
                 link.rates.request_stream(action.stream_id, action.rate_hz, action.start, t_s)
+
+    def _autopilot_version(self, link: VehicleLink, capabilities: int) -> MAVLink_message:
+        """AUTOPILOT_VERSION: honest capability bits; the version of this simulator."""
+        zeros8 = [0] * 8
+        return link.mav.autopilot_version_encode(
+            capabilities,
+            SIMULATOR_VERSION,
+            0,
+            0,
+            0,
+            zeros8,
+            zeros8,
+            zeros8,
+            0,
+            0,
+            self.sysid,
+            [0] * 18,
+        )
+
+    def save_parameters(self, path: Path) -> None:
+        """The vessel's parameters as they are now, as a MAVProxy ``.parm`` file."""
+        path.write_text(format_parm(self.autopilot.parameters()), encoding="utf-8")
 
     # ---- outbound ---------------------------------------------------------------------------
     def next_due_s(self) -> float:

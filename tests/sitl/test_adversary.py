@@ -64,7 +64,7 @@ def test_no_kind_of_forged_datagram_gets_past_a_signing_parser() -> None:
 
     bench = _bench()
     key = bytes(range(32))
-    companion = mavlink2.MAVLink(None, srcSystem=2, srcComponent=191)
+    companion = mavlink2.MAVLink(None, srcSystem=255, srcComponent=191)  # as companions send
     sign_outgoing(companion, key, 0)
     captured = [
         bytes(companion.manual_control_encode(2, 0, 0, 500, 0, 0).pack(companion))
@@ -73,7 +73,7 @@ def test_no_kind_of_forged_datagram_gets_past_a_signing_parser() -> None:
     parser = DatagramParser(key)
     for frame in captured:  # the real companion's frames, once: taken
         assert len(list(parser.parse(frame))) == 1
-    pools = bench.mavlink_pools(2, 191, captured, seed=3)
+    pools = bench.mavlink_pools(2, (255, 191), captured, seed=3)
     assert set(pools) == set(bench.MAVLINK_KINDS)
     for kind, pool in pools.items():
         for datagram in pool:

@@ -13,7 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from mavhelpers import SitlProcess, command, connect, free_port_block, heartbeat_from, wait_for
+from mavhelpers import (
+    SitlProcess,
+    command,
+    connect,
+    drain,
+    free_port_block,
+    heartbeat_from,
+    wait_for,
+)
 from pymavlink import mavutil
 
 from sitl.synthetic import line_fleet_toml
@@ -34,7 +42,7 @@ RATES = {
     "GPS_GLOBAL_ORIGIN": 1.0,
     "SYSTEM_TIME": 2.0,
 }
-VESSELS = 10
+VESSELS = 11
 
 
 @pytest.fixture(scope="module")
@@ -207,42 +215,86 @@ def test_wrong_target_or_unauthorised_source_changes_nothing(fleet: dict[str, An
     while time.monotonic() < end:
         intruder.mav.manual_control_send(sysid, 0, 0, 1000, 0, 0)  # right target, wrong source
         gcs.mav.manual_control_send(99, 0, 0, 1000, 0, 0)  # right source, wrong target
-        gcs.mav.manual_control_send(sysid, 0, 0, 5000, 0, 0)  # out of range
         time.sleep(0.02)
     assert abs(odometry(gcs, sysid).vx) < 1e-9
 
 
-def test_failsafe_to_hold_after_the_setpoint_timeout(fleet: dict[str, Any]) -> None:
-    """Judged on simulated time (telemetry stamps), not on how fast this machine is."""
+def test_thrust_stops_with_the_override_and_hold_follows_the_silent_gcs(
+    fleet: dict[str, Any],
+) -> None:
+    """Rover's rules on the fleet's parameter file, judged on simulated time (telemetry
+    stamps): the override expires after RC_OVERRIDE_TIME (1 s); the GCS failsafe, 2 s of
+    silence (FS_GCS_TIMEOUT) and then FS_TIMEOUT (1.5 s), sends the vessel to HOLD."""
     conn = connect(port(fleet, 8))
     sysid = 9
     arm_manual(conn, sysid)
     _drive(conn, sysid, 0.5, throttle=300, steering=0)
-    stopped_s = odometry(conn, sysid).time_usec * 1e-6  # at or after the last setpoint
-    wait_for(
-        conn,
-        lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith("Failsafe"),
-        5.0,
-        "failsafe STATUSTEXT",
-    )
-    failed_s = odometry(conn, sysid).time_usec * 1e-6
-    assert 0.9 < failed_s - stopped_s < 1.15  # FS_TIMEOUT 1.0 s of simulated time
-    hb = heartbeat_from(conn, sysid, timeout_s=4.0, when=lambda m: m.custom_mode == 4)
-    assert hb.system_status == MAV.MAV_STATE_CRITICAL
-    assert hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED  # still armed, holding
-    # zero thrust: the boat coasts down
-    first = odometry(conn, sysid)
-    later = wait_for(
-        conn,
-        lambda m: (
-            m.get_type() == "ODOMETRY"
-            and m.get_srcSystem() == sysid
-            and m.time_usec >= first.time_usec + 300_000
-        ),
+    drain(conn)
+
+    def listen(predicate: Any, timeout_s: float, what: str) -> Any:
+        return wait_for(conn, predicate, timeout_s, what, beat=False)  # a GCS gone silent
+
+    def own_odometry(m: Any) -> bool:
+        return bool(m.get_type() == "ODOMETRY" and m.get_srcSystem() == sysid)
+
+    stopped_s = listen(own_odometry, 2.0, "ODOMETRY").time_usec * 1e-6  # after the last one
+    coasting = listen(
+        lambda m: own_odometry(m) and m.time_usec * 1e-6 >= stopped_s + 1.3,
         3.0,
-        "ODOMETRY 0.3 s later",
+        "ODOMETRY 1.3 s later",
     )
-    assert later.vx < first.vx
+    later = listen(
+        lambda m: own_odometry(m) and m.time_usec >= coasting.time_usec + 300_000,
+        3.0,
+        "ODOMETRY 0.3 s after",
+    )
+    assert later.vx < coasting.vx  # no thrust once the override expired: it coasts down
+    listen(lambda m: m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe", 6.0, "failsafe")
+    failed_s = listen(own_odometry, 2.0, "ODOMETRY").time_usec * 1e-6
+    assert 3.4 < failed_s - stopped_s < 3.7  # 2 s + 1.5 s of simulated time
+    hb = listen(
+        lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sysid, 4.0, "HEARTBEAT"
+    )
+    assert hb.custom_mode == 4 and hb.system_status == MAV.MAV_STATE_CRITICAL
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED  # still armed, holding
+    # the GCS heard again: the failsafe clears, the vessel stays in HOLD
+    wait_for(conn, lambda m: m.get_type() == "STATUSTEXT" and "Cleared" in m.text, 4.0)
+    hb = heartbeat_from(conn, sysid, timeout_s=4.0, when=lambda m: m.system_status != 5)
+    assert hb.custom_mode == 4
+
+
+def test_a_setpoint_from_the_vessels_own_sysid_is_dropped_and_the_companion_still_drives(
+    fleet: dict[str, Any],
+) -> None:
+    """ArduPilot takes setpoints from GCS ids only: a companion sending as its vessel's own
+    system id is ignored (and counted here); the companion's default identity drives."""
+    from usvlink.mavlink.link import AutopilotLink
+    from usvlink.scenario import MavlinkConfig
+
+    sysid = 11
+    gcs = connect(port(fleet, 10))
+    arm_manual(gcs, sysid)
+    own_id = connect(port(fleet, 10), sysid=sysid, compid=191)
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        own_id.mav.manual_control_send(sysid, 0, 0, 1000, 0, 0)
+        time.sleep(0.02)
+    drain(gcs)
+    assert abs(odometry(gcs, sysid).vx) < 1e-9
+    defaults = MavlinkConfig()
+    with AutopilotLink(
+        f"udpout:127.0.0.1:{port(fleet, 10)}",
+        defaults.companion_sysid,
+        defaults.companion_compid,
+        sysid,
+    ) as link:
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            link.manual_control(0.8, 0.0)
+            link.poll()
+            time.sleep(0.02)
+        drain(gcs)
+        assert odometry(gcs, sysid).vx > 0.2
 
 
 def test_set_message_interval_and_request_message(fleet: dict[str, Any]) -> None:
@@ -281,10 +333,12 @@ def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, A
     gcs.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0)
     ack = wait_for(gcs, lambda m: m.get_type() == "COMMAND_ACK" and m.command == 176, 3.0)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED  # the leader runs its path in AUTO
+    drain(gcs)
     start = wait_for(
         gcs, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1, 2.0
     )
     time.sleep(1.0)
+    drain(gcs)
     later = wait_for(
         gcs, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1, 2.0
     )
@@ -292,7 +346,7 @@ def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, A
     assert later.vx == pytest.approx(20, abs=1)
 
 
-def test_parameters_download_and_are_read_only(fleet: dict[str, Any]) -> None:
+def test_parameters_download_typed_and_a_set_takes_effect(fleet: dict[str, Any]) -> None:
     conn = connect(port(fleet, 3))
     heartbeat_from(conn, 4)
     conn.mav.param_request_list_send(4, 1)
@@ -301,16 +355,50 @@ def test_parameters_download_and_are_read_only(fleet: dict[str, Any]) -> None:
     while time.monotonic() < deadline:
         m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
         if m is not None:
-            values[m.param_id] = (m.param_value, m.param_index, m.param_count)
+            values[m.param_id] = m
             if len(values) == m.param_count:
                 break
-    assert values["SYSID_THISMAV"][0] == 4.0
-    assert values["FRAME_CLASS"][0] == 2.0  # boat
-    assert values["FS_TIMEOUT"][0] == pytest.approx(1.0)
-    assert sorted(v[1] for v in values.values()) == list(range(len(values)))
-    conn.mav.param_set_send(4, 1, b"FS_TIMEOUT", 30.0, MAV.MAV_PARAM_TYPE_REAL32)
-    m = wait_for(conn, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "FS_TIMEOUT", 2.0)
-    assert m.param_value == pytest.approx(1.0)
+    assert values["SYSID_THISMAV"].param_value == 4.0
+    assert values["SYSID_THISMAV"].param_type == MAV.MAV_PARAM_TYPE_INT32
+    assert values["FRAME_CLASS"].param_value == 2.0  # boat
+    assert values["FS_TIMEOUT"].param_value == pytest.approx(1.5)
+    assert values["FS_TIMEOUT"].param_type == MAV.MAV_PARAM_TYPE_REAL32
+    assert sorted(v.param_index for v in values.values()) == list(range(len(values)))
+
+    def param_set(name: bytes, value: float) -> Any:
+        conn.mav.param_set_send(4, 1, name, value, MAV.MAV_PARAM_TYPE_REAL32)
+        key = name.decode()
+        return wait_for(conn, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == key, 2.0)
+
+    assert param_set(b"FS_TIMEOUT", 2.0).param_value == pytest.approx(2.0)
+    assert param_set(b"FS_TIMEOUT", 500.0).param_value == pytest.approx(2.0)  # out of range
+    assert param_set(b"SYSID_THISMAV", 9.0).param_value == 4.0  # read-only
+    # 255 no longer a GCS id (245-250): it is not heard from now on (MAV_OPTIONS 1)
+    arm_manual(conn, 4)
+    assert param_set(b"MAV_GCS_SYSID_HI", 250.0).param_value == 250.0
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        conn.mav.manual_control_send(4, 0, 0, 1000, 0, 0)  # from 255
+        time.sleep(0.02)
+    drain(conn)
+    assert abs(odometry(conn, 4).vx) < 1e-9
+
+
+def test_autopilot_version_and_a_fast_ftp_refusal(fleet: dict[str, Any]) -> None:
+    conn = connect(port(fleet, 9))
+    heartbeat_from(conn, 10)
+    ack = command(conn, 10, MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    version = wait_for(conn, lambda m: m.get_type() == "AUTOPILOT_VERSION", 2.0)
+    assert version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert version.capabilities & MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    payload = [0] * 251
+    payload[0:4] = [41, 0, 0, 4]  # seq 41, OpenFileRO ("@PARAM/param.pck", as MAVProxy asks)
+    sent = time.monotonic()
+    conn.mav.file_transfer_protocol_send(0, 10, 1, payload)
+    nak = wait_for(conn, lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL", 2.0)
+    assert time.monotonic() - sent < 1.0
+    assert list(nak.payload[:6]) == [42, 0, 0, 129, 1, 4]  # seq + 1, NAK, size 1, of OpenFileRO
 
 
 def test_a_second_simulator_on_the_same_ports_fails_cleanly(
@@ -375,12 +463,19 @@ def test_sigint_stops_fast_and_leaves_complete_logs(tmp_path: Path) -> None:
         for _ in range(5):
             intruder.mav.manual_control_send(2, 0, 0, 1000, 0, 0)  # wrong source
             gcs.mav.manual_control_send(99, 0, 0, 1000, 0, 0)  # wrong target
-            gcs.mav.manual_control_send(2, 0, 0, 5000, 0, 0)  # out of range
+            gcs.mav.manual_control_send(2, 0, 0, 5000, 0, 0)  # out of range: full scale
         junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         for _ in range(50):
             junk.sendto(os.urandom(40), ("127.0.0.1", base + 2))
         junk.close()
-        wait_for(gcs, lambda m: m.get_type() == "STATUSTEXT" and "Failsafe" in m.text, 5.0)
+        drain(gcs)
+        # the setpoints made 255 a GCS seen: silent 2 s, then 1.5 s, HOLD
+        wait_for(
+            gcs,
+            lambda m: m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe",
+            8.0,
+            beat=False,
+        )
         assert command(gcs, 2, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == 0
         assert sim.proc.poll() is None
     finally:
@@ -391,9 +486,9 @@ def test_sigint_stops_fast_and_leaves_complete_logs(tmp_path: Path) -> None:
     summary = json.loads((run / "summary.json").read_text())
     assert summary["mode"] == "sitl"
     auto = summary["autopilots"]
-    assert auto["1"]["counters"]["dropped_unauthorised"] >= 1
+    assert auto["1"]["counters"]["dropped_not_gcs"] >= 1
     assert auto["1"]["counters"]["dropped_not_addressed"] >= 1
-    assert auto["1"]["counters"]["dropped_out_of_range"] >= 1
+    assert auto["1"]["counters"]["setpoint_axis_clamped"] >= 1
     assert auto["1"]["counters"]["failsafe"] == 1
     assert auto["2"]["bad_frames"] >= 1
     # every vessel's tlog parses to its end and holds what was sent and received
@@ -425,11 +520,11 @@ def test_a_flood_does_not_starve_the_companions_setpoints(tmp_path: Path) -> Non
     vessels = 2
     base = free_port_block(vessels)
     scenario = tmp_path / "line.toml"
-    scenario.write_text(line_fleet_toml(vessels, base, "", RATES, setpoint_timeout_s=5.0))
+    scenario.write_text(line_fleet_toml(vessels, base, "", RATES, params={"FS_GCS_ENABLE": 0}))
     sim = SitlProcess(scenario, tmp_path / "run")
     sent = flooded = 0
     try:
-        controller = connect(base + 1, sysid=2, compid=191)  # the vessel's own companion
+        controller = connect(base + 1, sysid=255, compid=191)  # as the vessel's companion
         heartbeat_from(controller, 2, timeout_s=60.0)
         arm_manual(controller, 2)
         junk_senders = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(20)]

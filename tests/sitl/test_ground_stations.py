@@ -13,9 +13,12 @@ import mavsdk
 import pytest
 from mavhelpers import SitlProcess, free_port_block, until
 from mavsdk.plugins.action import Action
+from mavsdk.plugins.info import Info
 from mavsdk.plugins.mission_raw import MissionRaw
+from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
+import usvlink
 from sitl.synthetic import line_fleet_toml
 from usvlink.geodesy import Datum, ned_to_geodetic
 
@@ -26,7 +29,7 @@ VESSELS = 4
 
 
 @pytest.fixture(scope="module")
-def mavsdk_fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[int, Any]]:
+def mavsdk_fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     base = free_port_block(VESSELS + 1)
     gcs_port = base + VESSELS
     tmp = tmp_path_factory.mktemp("mavsdk")
@@ -82,3 +85,22 @@ def test_arm_disarm_and_mode_changes(mavsdk_fleet: dict[str, Any]) -> None:
     until(lambda: tel.armed() is False, 5.0, "disarmed")
     # another vessel is untouched
     assert mavsdk_fleet["telemetry"][2].armed() is False
+
+
+def test_parameters_set_and_read_back(mavsdk_fleet: dict[str, Any]) -> None:
+    """MAVSDK's parameter plugin: PARAM_SET answered with PARAM_VALUE, the value kept."""
+    param = Param(mavsdk_fleet["systems"][3])
+    param.set_param_float("FS_TIMEOUT", 2.0)
+    assert param.get_param_float("FS_TIMEOUT") == pytest.approx(2.0)
+    assert param.get_param_int("FRAME_CLASS") == 2  # an integer parameter, typed INT32
+    with pytest.raises(ParamError):
+        param.set_param_float("FS_TIMEOUT", 500.0)  # outside [1, 100]: the value is kept
+    assert param.get_param_float("FS_TIMEOUT") == pytest.approx(2.0)
+
+
+def test_autopilot_version_is_read(mavsdk_fleet: dict[str, Any]) -> None:
+    """MAVSDK asks for AUTOPILOT_VERSION when it discovers a system; Info has it."""
+    info = Info(mavsdk_fleet["systems"][4])
+    version = info.get_version()
+    packed = (version.flight_sw_major, version.flight_sw_minor, version.flight_sw_patch)
+    assert packed == tuple(int(p) for p in usvlink.__version__.split("."))  # this package's

@@ -128,7 +128,7 @@ def test_mavproxy_signing(tmp_path: Path, with_key: bool) -> None:
     for vid in (0, 1):
         write_key(tmp_path / "keys" / f"vessel-{vid}.key", key)
     scenario = tmp_path / "line.toml"
-    text = line_fleet_toml(2, base, "", {"ODOMETRY": 10.0}, setpoint_timeout_s=30.0)
+    text = line_fleet_toml(2, base, "", {"ODOMETRY": 10.0}, params={"FS_GCS_ENABLE": 0})
     scenario.write_text(text.replace("[mavlink]\n", '[mavlink]\nsigning_key_dir = "keys"\n', 1))
     home = tmp_path / "home"
     (home / ".mavproxy").mkdir(parents=True)

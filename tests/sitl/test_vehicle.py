@@ -6,6 +6,7 @@ simulated time; nothing here opens a socket or reads a clock.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -15,22 +16,33 @@ from sitl.autopilot.vehicle import (
     Ack,
     Autopilot,
     AutopilotConfig,
+    FtpNak,
     ParamValue,
     SendOnce,
+    SendVersion,
     SetInterval,
     StatusText,
+    rc_control_in,
 )
+from sitl.scenario import FLEET_PARAMETERS
 from usvlink.mavlink.codec import MAV, DatagramParser, RoverMode
 
 SYSID = 2
+#: the simulated fleet's parameter file (GCS ids 245-255 only, no dead zone, GCS failsafe on)
 CONFIG = AutopilotConfig(
     sysid=SYSID,
     max_surge_force_n=500.0,
     max_yaw_moment_nm=100.0,
-    setpoint_timeout_s=1.0,
-    allowed_sources=((255, -1), (SYSID, 191)),
     has_mission=False,
+    params=tuple(FLEET_PARAMETERS.items()),
 )
+
+
+def with_params(**values: float) -> AutopilotConfig:
+    """The fleet's parameter file with ``values`` over it; ``firmware=1``: ArduPilot's own
+    defaults instead."""
+    base = {} if values.pop("firmware", 0) else dict(FLEET_PARAMETERS)
+    return dataclasses.replace(CONFIG, params=tuple({**base, **values}.items()))
 
 
 def frame(build: Callable[[Any], Any], sysid: int = 255, compid: int = 190) -> Any:
@@ -79,24 +91,57 @@ def test_auto_is_denied_without_a_mission_and_unknown_commands_unsupported() -> 
     assert isinstance(ack, Ack) and ack.result == MAV.MAV_RESULT_UNSUPPORTED
 
 
+def rc(*channels: int, **sender: int) -> Any:
+    chans = [*channels, *([65535] * (8 - len(channels)))]
+    return frame(lambda m: m.rc_channels_override_encode(SYSID, 1, *chans), **sender)
+
+
+def heartbeat(**sender: int) -> Any:
+    return frame(lambda m: m.heartbeat_encode(6, 8, 0, 0, 4), **sender)
+
+
+def texts(actions: list[Any]) -> list[str]:
+    return [a.text for a in actions if isinstance(a, StatusText)]
+
+
+def test_channels_read_as_ardupilot_reads_them() -> None:
+    # RC_Channel::pwm_to_angle_dz_trim: constrained, dead zone around trim, C integer division
+    assert rc_control_in(1700, 1100, 1900, 1500, 0, 100) == 50
+    assert rc_control_in(2000, 1100, 1900, 1500, 0, 100) == 100  # constrained to RC_MAX
+    assert rc_control_in(1520, 1100, 1900, 1500, 30, 100) == 0  # in the dead zone
+    assert rc_control_in(1540, 1100, 1900, 1500, 30, 100) == 2  # 1000 / 370, truncated
+    assert rc_control_in(1460, 1100, 1900, 1500, 30, 100) == -2  # towards zero, not floor
+    assert rc_control_in(1499, 1100, 1900, 1500, 0, 4500) == -11  # 4500 / 400 = 11.25
+
+
 def test_manual_control_scales_to_the_actuator_limits() -> None:
     ap = Autopilot(CONFIG)
     arm_manual(ap)
     assert ap.handle(manual(z=500, y=-1000), 0.1) == []
+    # z 500 -> 1700 us -> 50 % throttle; y -1000 -> 1100 us -> full port
     assert ap.actuator_commands() == pytest.approx((250.0, -100.0))
-    rc = frame(lambda m: m.rc_channels_override_encode(SYSID, 1, 1750, 0, 2000, 0, 0, 0, 0, 0))
-    ap.handle(rc, 0.2)
-    assert ap.actuator_commands() == pytest.approx((500.0, 50.0))
+    ap.handle(rc(1750, 65535, 2000), 0.2)  # ch3 beyond RC3_MAX reads full
+    assert ap.actuator_commands() == pytest.approx((500.0, 100.0 * 2812 / 4500))
+
+
+def test_the_firmware_dead_zone_swallows_small_setpoints() -> None:
+    ap = Autopilot(with_params(RC3_DZ=30, RC1_DZ=30))  # ArduPilot's default dead zone
+    arm_manual(ap)
+    ap.handle(manual(z=70, y=70), 0.1)  # 1528 us: inside 1500 +- 30
+    assert ap.actuator_commands() == (0.0, 0.0)
+    ap.handle(manual(z=100, y=0), 0.2)  # 1540 us: 2 % (whole percent)
+    assert ap.actuator_commands()[0] == pytest.approx(10.0)
 
 
 @pytest.mark.parametrize(
     ("msg", "counter"),
     [
-        (lambda: manual(800, 0, sysid=77, compid=1), "dropped_unauthorised"),
+        (lambda: manual(800, 0, sysid=77, compid=1), "dropped_not_gcs"),
         (lambda: manual(800, 0, target=9), "dropped_not_addressed"),
-        (lambda: manual(5000, 0), "dropped_out_of_range"),
-        (lambda: manual(800, 0, sysid=SYSID, compid=190), "dropped_unauthorised"),
-        (lambda: command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, sysid=77), "dropped_unauthorised"),
+        # the vessel's own system id is heard, but is no ground station: no setpoints
+        (lambda: manual(800, 0, sysid=SYSID, compid=191), "dropped_not_gcs_setpoint"),
+        (lambda: rc(1900, 65535, 1900, sysid=SYSID, compid=191), "dropped_not_gcs_setpoint"),
+        (lambda: command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, sysid=77), "dropped_not_gcs"),
     ],
 )
 def test_what_it_should_not_take_changes_nothing_and_is_counted(
@@ -111,35 +156,121 @@ def test_what_it_should_not_take_changes_nothing_and_is_counted(
     assert ap.counters[counter] == 1
 
 
-def test_setpoints_outside_manual_are_dropped() -> None:
+def test_firmware_defaults_hear_anyone_but_take_setpoints_from_sysid_255_only() -> None:
+    ap = Autopilot(with_params(firmware=1, FS_THR_ENABLE=0))
+    out = ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1, sysid=77), 0.0)
+    assert isinstance(out[0], Ack) and out[0].result == MAV.MAV_RESULT_ACCEPTED  # MAV_OPTIONS 0
+    arm_manual(ap)
+    ap.handle(manual(1000, 0, sysid=245, compid=190), 0.1)  # MAVSDK's default id
+    assert ap.actuator_commands() == (0.0, 0.0)
+    assert ap.counters["dropped_not_gcs_setpoint"] == 1
+    ap.handle(manual(1000, 0, sysid=255, compid=191), 0.2)
+    assert ap.actuator_commands()[0] == pytest.approx(500.0)
+
+
+def test_gcs_sysid_range() -> None:
+    ranged = Autopilot(with_params(MAV_GCS_SYSID=250, MAV_GCS_SYSID_HI=255))
+    assert ranged.sysid_is_gcs(252) and ranged.sysid_is_gcs(250) and not ranged.sysid_is_gcs(249)
+    single = Autopilot(with_params(MAV_GCS_SYSID=200, MAV_GCS_SYSID_HI=100))  # HI below: one id
+    assert single.sysid_is_gcs(200) and not single.sysid_is_gcs(255)
+
+
+def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
+    ap = Autopilot(with_params(RC_OVERRIDE_TIME=3.0))
+    arm_manual(ap)
+    ap.handle(rc(1700, 65535, 1700), 0.0)
+    ap.handle(rc(65535, 65535, 1900), 1.0)  # throttle only; steering left alone
+    assert ap.actuator_commands() == pytest.approx((500.0, 50.0))
+    ap.handle(rc(0), 1.5)  # 0 releases steering
+    assert ap.actuator_commands() == pytest.approx((500.0, 0.0))
+    ap.update(3.9)
+    assert ap.actuator_commands()[0] == pytest.approx(500.0)
+    ap.update(4.01)  # throttle set at 1.0 lives RC_OVERRIDE_TIME
+    assert ap.actuator_commands() == (0.0, 0.0) and ap.counters["overrides_expired"] == 1
+    forever = Autopilot(with_params(RC_OVERRIDE_TIME=-1))
+    arm_manual(forever)
+    forever.handle(rc(65535, 65535, 1900), 0.0)
+    forever.update(1000.0)
+    assert forever.actuator_commands()[0] == pytest.approx(500.0)
+
+
+def test_setpoints_outside_manual_are_kept_and_act_in_manual() -> None:
     ap = Autopilot(CONFIG)
     ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)  # armed, still HOLD
     ap.handle(manual(800, 0), 0.1)
     assert ap.actuator_commands() == (0.0, 0.0)
-    assert ap.counters["dropped_not_manual"] == 1
+    assert ap.counters["setpoints_not_manual"] == 1
+    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0), 0.2)
+    assert ap.actuator_commands()[0] == pytest.approx(400.0)
 
 
-def test_failsafe_to_hold_after_the_setpoint_timeout() -> None:
-    ap = Autopilot(CONFIG)
+def test_gcs_failsafe_after_its_timeout_and_fs_timeout() -> None:
+    ap = Autopilot(with_params(FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5))
     arm_manual(ap, 10.0)
-    ap.handle(manual(500, 0), 10.5)
-    assert ap.update(11.5) == []  # exactly the timeout: still fine
-    out = ap.update(11.51)
-    assert isinstance(out[0], StatusText) and out[0].text.startswith("Failsafe")
+    assert ap.update(30.0) == []  # never seen a GCS: never fails safe for it
+    ap.handle(heartbeat(sysid=255, compid=190), 30.0)
+    ap.handle(manual(500, 0), 30.5)  # a setpoint counts as seen too
+    assert ap.update(32.49) == []
+    assert ap.update(32.5) == []  # condition from here (2 s)
+    assert ap.update(34.0) == []  # lasted exactly FS_TIMEOUT: not yet
+    out = ap.update(34.01)
+    assert texts(out) == ["GCS Failsafe", "Mode HOLD"]
     assert (ap.mode, ap.failsafe, ap.armed) == (RoverMode.HOLD, True, True)
-    assert ap.actuator_commands() == (0.0, 0.0)
+    assert ap.overrides == {} and ap.actuator_commands() == (0.0, 0.0)
     assert ap.system_status() == MAV.MAV_STATE_CRITICAL
-    assert ap.update(20.0) == []  # once
-    # a mode set again clears it
-    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0), 21.0)
-    assert not ap.failsafe and ap.mode == RoverMode.MANUAL
+    assert ap.update(40.0) == []  # once
+    ap.handle(heartbeat(sysid=250, compid=1), 41.0)
+    assert texts(ap.update(41.0)) == ["GCS Failsafe Cleared"]
+    assert not ap.failsafe and ap.mode == RoverMode.HOLD  # Rover stays in HOLD
 
 
-def test_no_setpoint_at_all_fails_safe_from_entering_manual() -> None:
-    ap = Autopilot(CONFIG)
-    arm_manual(ap, 3.0)
-    assert ap.update(3.9) == []
-    assert ap.update(4.01) and ap.failsafe
+def test_a_heartbeat_from_a_non_gcs_id_does_not_keep_the_failsafe_away() -> None:
+    ap = Autopilot(with_params(FS_GCS_TIMEOUT=2.0))
+    arm_manual(ap)
+    ap.handle(heartbeat(sysid=255), 0.0)
+    for k in range(1, 8):
+        ap.handle(heartbeat(sysid=SYSID, compid=191), float(k))  # own id: heard, not a GCS
+        ap.update(float(k))
+    assert ap.failsafe and ap.mode == RoverMode.HOLD
+
+
+def test_radio_failsafe_without_rc_input_and_not_in_hold() -> None:
+    ap = Autopilot(with_params(FS_THR_ENABLE=1, RC_FS_TIMEOUT=1.0, FS_TIMEOUT=1.5))
+    assert ap.update(0.0) == []  # no RC ever: the condition holds from the start ...
+    assert ap.update(5.0) == []  # ... but does not act in HOLD
+    arm_manual(ap, 5.0)
+    assert texts(ap.update(5.1)) == ["Radio Failsafe", "Mode HOLD"]
+    streaming = Autopilot(
+        with_params(FS_THR_ENABLE=1, RC_FS_TIMEOUT=1.0, FS_TIMEOUT=1.5, FS_GCS_ENABLE=0)
+    )
+    arm_manual(streaming)
+    for k in range(1, 100):
+        streaming.handle(manual(100, 0), k * 0.05)
+        assert streaming.update(k * 0.05) == []
+    assert streaming.update(6.0) == []  # the last at 4.95: lost after 1.0 s ...
+    assert streaming.update(6.01) == [] and streaming.failsafe_bits
+    assert texts(streaming.update(7.52)) == ["Radio Failsafe", "Mode HOLD"]  # ... then 1.5 s
+
+
+def test_failsafe_actions_nothing_disarm_and_continue_auto() -> None:
+    nothing = Autopilot(with_params(FS_ACTION=0, FS_GCS_TIMEOUT=2.0))
+    arm_manual(nothing)
+    nothing.handle(heartbeat(sysid=255), 0.0)
+    nothing.update(2.0)
+    assert texts(nothing.update(3.6)) == ["GCS Failsafe"] and nothing.mode == RoverMode.MANUAL
+    disarm = Autopilot(with_params(FS_ACTION=5, FS_GCS_TIMEOUT=2.0))
+    arm_manual(disarm)
+    disarm.handle(heartbeat(sysid=255), 0.0)
+    disarm.update(2.0)
+    disarm.update(3.6)
+    assert not disarm.armed
+    leader = Autopilot(dataclasses.replace(with_params(FS_GCS_ENABLE=2), has_mission=True))
+    leader.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    leader.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10), 0)
+    leader.handle(heartbeat(sysid=255), 0.0)
+    leader.update(2.0)
+    assert texts(leader.update(3.6)) == ["GCS Failsafe", "Failsafe - Continuing Auto Mode"]
+    assert leader.mode == RoverMode.AUTO
 
 
 def test_message_interval_and_request_message() -> None:
@@ -152,13 +283,59 @@ def test_message_interval_and_request_message() -> None:
     assert out[1] == SendOnce("GPS_GLOBAL_ORIGIN")
     (ack,) = ap.handle(command(MAV.MAV_CMD_REQUEST_MESSAGE, 9999), 0.0)
     assert isinstance(ack, Ack) and ack.result == MAV.MAV_RESULT_DENIED
+    out = ap.handle(command(MAV.MAV_CMD_REQUEST_MESSAGE, 148), 0.0)  # AUTOPILOT_VERSION
+    assert isinstance(out[1], SendVersion)
+    assert out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    assert not out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # none yet
+    out = ap.handle(command(MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1), 0.0)
+    assert isinstance(out[1], SendVersion)
 
 
-def test_parameters_are_listed_and_read_only() -> None:
+def test_command_int_is_answered_like_command_long() -> None:
+    ap = Autopilot(CONFIG)
+
+    def command_int(cmd: int, *params: float) -> Any:
+        p = [*params, *([0.0] * (4 - len(params)))]
+        return frame(lambda m: m.command_int_encode(SYSID, 1, 0, cmd, 0, 0, *p, 0, 0, 0.0))
+
+    out = ap.handle(command_int(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    assert out[0] == Ack(MAV.MAV_CMD_COMPONENT_ARM_DISARM, MAV.MAV_RESULT_ACCEPTED, 255, 190)
+    assert ap.armed
+    (ack,) = ap.handle(command_int(MAV.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0), 0.0)
+    assert ack.result == MAV.MAV_RESULT_UNSUPPORTED  # type: ignore[union-attr]
+
+
+def test_mavlink_ftp_is_refused_at_once() -> None:
+    ap = Autopilot(CONFIG)
+    payload = [0] * 251
+    payload[0:4] = [7, 0, 0, 4]  # seq 7, session 0, OpenFileRO
+    out = ap.handle(frame(lambda m: m.file_transfer_protocol_encode(0, SYSID, 1, payload)), 0.0)
+    assert out == [FtpNak(8, 0, 4, 255, 190)]
+
+
+def test_parameters_are_listed_typed_and_set_with_their_checks() -> None:
     ap = Autopilot(CONFIG)
     values = ap.handle(frame(lambda m: m.param_request_list_encode(SYSID, 1)), 0.0)
     assert all(isinstance(v, ParamValue) for v in values)
-    assert {v.name: v.value for v in values if isinstance(v, ParamValue)}["FS_TIMEOUT"] == 1.0
-    out = ap.handle(frame(lambda m: m.param_set_encode(SYSID, 1, b"FS_TIMEOUT", 30.0, 9)), 0.0)
-    assert out[0] == ParamValue("FS_TIMEOUT", 1.0, 2, len(values))
-    assert ap.counters["param_set_refused"] == 1
+    listed = {v.name: v for v in values if isinstance(v, ParamValue)}
+    assert listed["FS_TIMEOUT"].value == 1.5 and not listed["FS_TIMEOUT"].integer
+    assert listed["SYSID_THISMAV"].value == SYSID and listed["SYSID_THISMAV"].integer
+    assert listed["MAV_GCS_SYSID"].value == 245  # the fleet's file over the default 255
+
+    def param_set(name: str, value: float) -> list[Any]:
+        return ap.handle(frame(lambda m: m.param_set_encode(SYSID, 1, name.encode(), value, 9)), 0)
+
+    out = param_set("FS_TIMEOUT", 2.0)
+    assert out == [ParamValue("FS_TIMEOUT", 2.0, listed["FS_TIMEOUT"].index, len(values))]
+    assert ap.params["FS_TIMEOUT"] == 2.0 and ap.counters["param_set"] == 1
+    out = param_set("FS_TIMEOUT", 0.2)  # below its range: refused, the value kept
+    assert out[0].value == 2.0 and texts(out) == [
+        "Param write denied (FS_TIMEOUT): outside [1, 100]"
+    ]
+    out = param_set("SYSID_THISMAV", 9.0)
+    assert out[0].value == SYSID and "read-only" in texts(out)[0]
+    assert param_set("NO_SUCH_PARAM", 1.0) == [] and ap.counters["dropped_unknown_parameter"] == 1
+    # a value set takes effect at once: the GCS id
+    param_set("MAV_GCS_SYSID", 200.0)
+    param_set("MAV_GCS_SYSID_HI", 0.0)
+    assert ap.sysid_is_gcs(200) and not ap.sysid_is_gcs(255)

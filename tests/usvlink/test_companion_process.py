@@ -196,10 +196,9 @@ def test_controller_killed_and_restarted_resumes(pair: dict[str, Any]) -> None:
     with w.lock:
         n_states = len(w.states[1])
         killed_at = w.states[1][-1].stamp_s
-    # the autopilot fails safe to HOLD after 1 s of simulated time without setpoints
-    w.until(
-        lambda: w.states[0][-1].stamp_s > killed_at + 1.5, 10.0, "1.5 s of simulated time later"
-    )
+    # the autopilot fails safe to HOLD once its GCS (the companion) is silent: 2 s
+    # (FS_GCS_TIMEOUT) and then 1.5 s (FS_TIMEOUT) of simulated time
+    w.until(lambda: w.states[0][-1].stamp_s > killed_at + 4.0, 20.0, "4 s of simulated time later")
     with w.lock:
         assert len(w.states[1]) == n_states  # nobody publishes vessel 1 any more
     pair["procs"][1] = companion(pair["config"], 1, pair["tmp"] / "companion-1b.log")
