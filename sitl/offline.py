@@ -12,8 +12,10 @@ beyond ``[companion] leader_max_age_s`` (the last command held ``hold_last_s``, 
 the companion does. A command takes effect ``[sim.offline] actuation_delay_s`` after its sample
 (whole physics steps), plus a delay drawn per follower and sample from
 ``actuation_delay_weights``, the previous one held until then. ``quantise_commands`` sends the
-commands in the MANUAL_CONTROL steps the companion uses and ``float32_telemetry`` rounds the
-states to what ODOMETRY carries. All off by default: the paper's ideal loop.
+commands as the companion does (MANUAL_CONTROL axes) and has them read as Rover reads its RC
+channels (whole-percent throttle, centidegree steering, the dead zone), and
+``float32_telemetry`` rounds the states to what ODOMETRY carries. All off by default: the
+paper's ideal loop.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
+from sitl.autopilot.params import ParameterTable
 from sitl.comms import newest_delivered
 from sitl.dynamics.fleet import advance
 from sitl.dynamics.vessel import FleetModel
@@ -48,7 +52,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.control.prediction import predict_pose
-from usvlink.mavlink.codec import AXIS_FULL_SCALE
+from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
 
@@ -69,13 +73,6 @@ class OfflineRecord:
     leader_index: npt.NDArray[np.int64]  # (n_followers, samples): leader_schedule
     final_states: list[ControllerState]
     wall_time_s: float
-
-
-@jitable
-def quantised(value: float, limit: float, quantum: float) -> float:
-    """``value`` (within +-limit) to the nearest multiple of ``quantum * limit``: a command as
-    the MAVLink setpoint carries it (MANUAL_CONTROL axes in steps of 1/1000 of full scale)."""
-    return round(value / (quantum * limit)) * quantum * limit
 
 
 @kernel
@@ -107,7 +104,7 @@ def _closed_loop(
     predict: bool,
     delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
-    quantum: float,
+    channels: npt.NDArray[np.int64],
     float32: bool,
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
@@ -116,8 +113,9 @@ def _closed_loop(
     ``hold_samples``, then zero, as the companion's policy does. ``last_good[f]`` is the last
     sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample;
     follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once).
-    ``quantum`` > 0 rounds the commands to that fraction of their limits; ``float32`` rounds
-    the states the controllers see."""
+    ``channels`` (2, 4), when not empty: the throttle and steering channels' (min, max, trim,
+    dead zone) through which Rover reads each command (``sitl.autopilot.channels``);
+    ``float32`` rounds the states the controllers see."""
     delayed = delays.shape[1] > 0
     dt_physics = dt_control_s / substeps
     depth = history.shape[0]
@@ -148,9 +146,25 @@ def _closed_loop(
             last_good[f] = k
             pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
             pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
-            if quantum > 0.0:
-                pending[i, 0] = quantised(pending[i, 0], limits[i, 0], quantum)
-                pending[i, 1] = quantised(pending[i, 1], limits[i, 1], quantum)
+            if channels.shape[0] > 0:
+                pending[i, 0] = rover_applied(
+                    pending[i, 0],
+                    limits[i, 0],
+                    channels[0, 0],
+                    channels[0, 1],
+                    channels[0, 2],
+                    channels[0, 3],
+                    THROTTLE_HIGH,
+                )
+                pending[i, 1] = rover_applied(
+                    pending[i, 1],
+                    limits[i, 1],
+                    channels[1, 0],
+                    channels[1, 1],
+                    channels[1, 2],
+                    channels[1, 3],
+                    STEERING_HIGH,
+                )
             if k % log_every == 0:
                 write_output_row(out, diag[k // log_every, f])
         if not delayed or k == 0:  # the commands act at their sample
@@ -201,6 +215,16 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
             np.float64(np.float32(row[5])),
         )
     return VesselPose(row[0], row[1], row[2], row[3], row[4], row[5])
+
+
+def rover_channels(world: World) -> npt.NDArray[np.int64]:
+    """The throttle (RC3) and steering (RC1) channels' (min, max, trim, dead zone) from the
+    vessels' parameter file: how the networked autopilot reads every setpoint."""
+    p = ParameterTable({}, world.autopilot.params)
+    return np.array(
+        [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)],
+        dtype=np.int64,
+    )
 
 
 def actuation_delays(world: World, k_last: int) -> npt.NDArray[np.int64]:
@@ -256,6 +280,12 @@ def run_closed_loop(
     chunk_s: float = 5.0,
 ) -> OfflineRecord:
     """Simulate the scenario's whole duration; ``progress(t_sim, duration)`` after each chunk."""
+    if world.sim.leader_waypoints:
+        raise ScenarioError(
+            "sim.leader_waypoints",
+            "the offline engine sails the scripted sim.leader_path only; sail a route "
+            "networked (sitl run, sitl fleet)",
+        )
     scenario = world.fleet
     control_rate_hz = world.control_rate_hz
     dt_c = 1.0 / control_rate_hz
@@ -296,7 +326,7 @@ def run_closed_loop(
     leader_index = leader_schedule(world, k_last, timing.leader_age_s)
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
-    quantum = 1.0 / AXIS_FULL_SCALE if timing.quantise_commands else 0.0
+    channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
 
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
@@ -331,7 +361,7 @@ def run_closed_loop(
             predict,
             delays,
             pending,
-            quantum,
+            channels,
             timing.float32_telemetry,
         )
         k = k_end

@@ -23,10 +23,11 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.endpoint import AutopilotEndpoint
 from sitl.autopilot.link import UdpChannel
+from sitl.autopilot.tlog import TlogWriter
 from sitl.bus import DIAG_COLUMNS, BusSecurity, SimBus
 from sitl.clock import Pacer
 from sitl.dynamics.fleet import advance_compiled
-from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE
+from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, KIND_VELOCITY
 from sitl.keys import BusPlan, SigningPlan
 from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import AUTOPILOT_COLUMNS, Recorder
@@ -37,6 +38,7 @@ from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
 from usvlink.rundir import (
     create_run_directory,
+    gcs_tlog_path,
     tlog_path,
     write_obstacles,
     write_scenario,
@@ -92,6 +94,8 @@ class FleetSim(Closing):
         self._pending_channels: list[UdpChannel] = []
         self.by_sysid: dict[int, AutopilotEndpoint] = {}
         self.gcs_channel: UdpChannel | None = None
+        #: the fleet GCS stream's own tlog: every vessel's frames out, every frame in, once
+        self.gcs_tlog: TlogWriter | None = None
         self.gcs_parser = DatagramParser()
         self.recorder: Recorder | None = None
         self._selector = selectors.DefaultSelector()
@@ -150,11 +154,14 @@ class FleetSim(Closing):
         if self.want_bus:
             self.bus = SimBus(world, security)
         keys = self.signing.keys()
+        if self.gcs_channel is not None and out is not None:
+            self.gcs_tlog = TlogWriter(gcs_tlog_path(out))
         for i, channel in enumerate(channels):
-            tlog = tlog_path(out, world.fleet.vessels[i].id) if out is not None else None
             vid = world.fleet.vessels[i].id
-            key = keys.get(vid)
-            endpoint = AutopilotEndpoint(world, i, channel, self.gcs_channel, tlog, key)
+            tlog = tlog_path(out, vid) if out is not None else None
+            endpoint = AutopilotEndpoint(
+                world, i, channel, self.gcs_channel, tlog, keys.get(vid), self.gcs_tlog
+            )
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
         self._pending_channels = []
@@ -195,6 +202,8 @@ class FleetSim(Closing):
                 channel.close()
             if self.gcs_channel is not None:
                 self.gcs_channel.close()
+            if self.gcs_tlog is not None:
+                self.gcs_tlog.close()
             self._selector.close()
             if self.bus is not None:
                 self.bus.close()
@@ -257,7 +266,19 @@ class FleetSim(Closing):
             ap = ep.autopilot
             i = ep.index
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()
-            if ap.follows_mission:
+            if ap.follows_route:
+                # kinematic on its waypoints: the guidance's surge speed and yaw rate
+                self.model.commands[i, 0], self.model.commands[i, 1] = ep.route_velocity(
+                    self.t_s, self.x
+                )
+                self.model.kinds[i] = KIND_VELOCITY
+            elif ap.navigates:
+                # GUIDED, RTL, LOITER: kinematic on the navigation's speed and turn rate
+                self.model.commands[i, 0], self.model.commands[i, 1] = ep.nav_velocity(
+                    self.t_s, self.x
+                )
+                self.model.kinds[i] = KIND_VELOCITY
+            elif ap.follows_path:
                 if self.model.kinds[i] != KIND_SCHEDULE:
                     self.model.schedule_start_s[i] = ap.mission_start_s
                 self.model.kinds[i] = KIND_SCHEDULE
@@ -275,6 +296,8 @@ class FleetSim(Closing):
             elif self.gcs_channel is not None:
                 for addr, data in self.gcs_channel.receive():
                     for msg in self.gcs_parser.parse(data):
+                        if self.gcs_tlog is not None:
+                            self.gcs_tlog.add(bytes(msg.get_msgbuf()))
                         self.gcs_channel.trust(addr)
                         self._route_gcs(msg, data, t, load)
         if ready:

@@ -46,7 +46,8 @@ MAX_RATE_HZ = 2000.0
 #: on a real Rover boat driven by its companion. Ground stations from 245 (MAVSDK) to 255
 #: (MAVProxy, QGroundControl, the companion) are GCS ids and nobody else is heard; no RC receiver
 #: is fitted, so the radio failsafe is off and the GCS failsafe (heartbeats and setpoints) on;
-#: an override lives 1 s; no dead zone, so small setpoints are not lost.
+#: an override lives 1 s; no dead zone, so small setpoints are not lost. A leader on waypoints
+#: sails at the paper's 0.2 m/s and turns at most 6 deg/s (the paper's leader: 0.1 rad/s).
 FLEET_PARAMETERS: dict[str, float] = {
     "MAV_GCS_SYSID": 245,
     "MAV_GCS_SYSID_HI": 255,
@@ -57,6 +58,9 @@ FLEET_PARAMETERS: dict[str, float] = {
     "RC_OVERRIDE_TIME": 1.0,
     "RC1_DZ": 0,
     "RC3_DZ": 0,
+    "WP_SPEED": 0.2,
+    "WP_RADIUS": 1.0,
+    "ATC_STR_RAT_MAX": 6.0,
 }
 DEFAULT_ZETA_TOLERANCE_M = 1e-6
 
@@ -161,6 +165,13 @@ class Segment(Model):
         return 2.0 * math.pi / p if p > 0.0 else 0.0
 
 
+class Waypoint(Model):
+    """A waypoint of the leader's route, in the fleet frame (NED from the datum)."""
+
+    north_m: float = Field(alias="x_m")
+    east_m: float = Field(alias="y_m")
+
+
 class Obstacle(Model):
     """A circular obstacle in the fleet frame (radius 0: a point, as in the paper)."""
 
@@ -247,7 +258,9 @@ class OfflineTiming(Model):
     # steps (a networked summary's actuation_delay_ms count_by_ms, at 1 kHz physics); a delay
     # reaching the next sample acts on that sample's last step
     actuation_delay_weights: Weights = ()
-    quantise_commands: bool = False  # in the MANUAL_CONTROL axis steps the companion sends
+    # as the companion sends them (MANUAL_CONTROL axes) and Rover reads them (RC channels:
+    # whole-percent throttle, centidegree steering, RCn_DZ)
+    quantise_commands: bool = False
     float32_telemetry: bool = False  # the states rounded to float32, as ODOMETRY carries them
 
     @field_validator("actuation_delay_weights")
@@ -281,9 +294,12 @@ class SimSection(Model):
     radio: RadioSection = RadioSection()
     sensors: SensorSection = SensorSection()
     leader_path: tuple[Segment, ...] = ()
+    #: the leader's mission instead of the scripted path: sailed in AUTO (``sitl.guidance``),
+    #: loaded in its autopilot as if uploaded; a route uploaded in a run replaces it
+    leader_waypoints: tuple[Waypoint, ...] = ()
     obstacles: tuple[Obstacle, ...] = Field((), alias="obstacle")
 
-    @field_validator("leader_path", "obstacles", mode="before")
+    @field_validator("leader_path", "obstacles", "leader_waypoints", mode="before")
     @classmethod
     def _tuple(cls, value: Any) -> Any:
         return tuple(value) if isinstance(value, list) else value
@@ -435,9 +451,12 @@ def _check(world: World) -> None:
             raise ScenarioError(f"sim.offline.{key}", f"must be a whole number of {what}")
     if timing.actuation_delay_s * control >= 1.0:
         raise ScenarioError("sim.offline.actuation_delay_s", "must be below one control sample")
-    if any(v.follower is None for v in fleet.vessels) and not sim.leader_path:
+    if any(v.follower is None for v in fleet.vessels) and not (
+        sim.leader_path or sim.leader_waypoints
+    ):
         raise ScenarioError(
-            "sim.leader_path", "a scenario with a leader needs at least one segment"
+            "sim.leader_path",
+            "a scenario with a leader needs at least one segment (or sim.leader_waypoints)",
         )
     for k, (v, s) in enumerate(zip(fleet.vessels, world.vessels, strict=True)):
         zeta = control_point_offset_m(s.hull_params)

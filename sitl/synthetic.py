@@ -130,8 +130,11 @@ def pair_toml(
     leader_max_age_s: float = 0.25,
     gcs_output: str = "",
     duration_s: float = 600.0,
+    params: dict[str, float] | None = None,
 ) -> str:
-    """The paper's pair 1-0 (leader and follower 1 of Case 2) on chosen ports, no obstacle."""
+    """The paper's pair 1-0 (leader and follower 1 of Case 2) on chosen ports, no obstacle;
+    ``params``: autopilot parameters over the fleet's file."""
+    extra = ["[sim.autopilot.params]", *(f"{k} = {v}" for k, v in params.items())] if params else []
     return "\n".join(
         [
             "[scenario]",
@@ -155,6 +158,7 @@ def pair_toml(
             f'listen = ["tcp/127.0.0.1:{zenoh_port}"]',
             "[sim.radio]",
             f"range_m = {radio_range_m}",
+            *extra,
             "[[sim.leader_path]]",
             "t_start_s = 0.0",
             f"surge_mps = {leader_speed_mps}",

@@ -4,7 +4,8 @@ DIR/scenario.toml        the scenario file as run
 DIR/scenario.json        the resolved scenario (every default filled in)
 DIR/obstacles.csv        the world's obstacles (id, north, east, radius), as the simulator had them
 DIR/vessel-<id>.csv      time series of one vessel, one header row, SI units and radians
-DIR/vessel-<id>.tlog     MAVLink log of one vessel (networked runs)
+DIR/vessel-<id>.tlog     MAVLink log of one vessel's own link, both ways (networked runs)
+DIR/gcs.tlog             MAVLink log of the fleet GCS stream, every vessel, both ways
 DIR/summary.json         constraint and accuracy figures computed from truth
 DIR/figures/*.png        written by ``usvlink report``
 """
@@ -49,7 +50,13 @@ def timeseries_path(run_dir: Path, vessel_id: int) -> Path:
 
 
 def tlog_path(run_dir: Path, vessel_id: int) -> Path:
+    """The tlog of a vessel's own link (its companion's, and any peer on that port)."""
     return run_dir / f"vessel-{vessel_id}.tlog"
+
+
+def gcs_tlog_path(run_dir: Path) -> Path:
+    """The tlog of the fleet GCS stream: one link, every vessel on it."""
+    return run_dir / "gcs.tlog"
 
 
 class SeriesWriter(Closing):

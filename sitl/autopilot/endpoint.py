@@ -1,4 +1,4 @@
-"""One vessel's MAVLink presence: its autopilot, its links, its parser and its tlog.
+"""One vessel's MAVLink presence: its autopilot, its links, its parser and its tlogs.
 
 An endpoint owns the vessel's own UDP channel (its companion and any ground station) and a link
 on the shared fleet GCS stream. Inbound frames go to the autopilot state machine
@@ -10,6 +10,7 @@ changes and status texts on the right link; telemetry leaves on each link at its
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +20,9 @@ import numpy.typing as npt
 from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
 import usvlink
+from sitl.autopilot.guided import LOS_HEADING_GAIN_PER_S, LOS_LOOKAHEAD_M, Pose
 from sitl.autopilot.link import UdpChannel
+from sitl.autopilot.mission import GLOBAL_FRAMES, MissionItem, Send
 from sitl.autopilot.params import format_parm
 from sitl.autopilot.streams import RateTable
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
@@ -27,11 +30,13 @@ from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
     FTP_ERROR_UNKNOWN_COMMAND,
     FTP_NAK,
+    MISSION_MESSAGES,
     Ack,
     Action,
     Autopilot,
     AutopilotConfig,
     FtpNak,
+    MissionSend,
     ParamValue,
     SendOnce,
     SendVersion,
@@ -39,13 +44,15 @@ from sitl.autopilot.vehicle import (
     StatusText,
     StreamRequest,
 )
+from sitl.guidance import Leg, los_command, reached
 from sitl.scenario import World
-from usvlink.geodesy import Datum
+from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import (
     LATENCY_TAG_MODULUS,
     MAV,
     DatagramParser,
     decode_manual_control,
+    deg_e7,
     frame,
     latency_tag,
 )
@@ -65,18 +72,21 @@ SIGNING_SYNC_PERIOD_S = 1.0
 #: packed as ArduPilot packs its own.
 _MAJOR, _MINOR, _PATCH = (int(part) for part in usvlink.__version__.split(".")[:3])
 SIMULATOR_VERSION = (_MAJOR << 24) | (_MINOR << 16) | (_PATCH << 8)
+#: LOS guidance of a leader on waypoints: lookahead distance and heading gain (sitl.guidance).
 #: STATUSTEXT carries at most 50 characters.
 STATUSTEXT_CHARS = 50
 
 
 @dataclass
 class VehicleLink:
-    """One vessel on one channel: its own sequence numbers and telemetry rates."""
+    """One vessel on one channel: its own sequence numbers, telemetry rates and tlog (what
+    crossed this link, both ways, so ``mavloss.py`` reads the link's own sequence)."""
 
     channel: UdpChannel
     mav: MAVLink
     rates: RateTable
     gcs: bool
+    tlog: TlogWriter | None = None
 
 
 def _packer(sysid: int) -> MAVLink:
@@ -94,37 +104,64 @@ class AutopilotEndpoint(Closing):
         gcs_channel: UdpChannel | None,
         tlog: Path | None,
         signing_key: bytes | None = None,
+        gcs_tlog: TlogWriter | None = None,
     ) -> None:
-        """``signing_key``: refuse unsigned or badly signed commands, sign all telemetry."""
+        """``tlog``: where the vessel's own link is logged; ``gcs_tlog``: the fleet GCS stream's
+        log, shared by every vessel on it (its owner logs what arrives and closes it);
+        ``signing_key``: refuse unsigned or badly signed commands, sign all telemetry."""
         vessel = world.fleet.vessels[index]
         ap = world.autopilot
         self.index = index
         self.vessel_id = vessel.id
         self.sysid = vessel.sysid
         self.datum: Datum = world.fleet.datum
+        initial = world.vessels[index].initial
+        self.home = (initial.x_m, initial.y_m)
+        leader = vessel.follower is None
+        route = world.sim.leader_waypoints if leader else ()
         self.autopilot = Autopilot(
             AutopilotConfig(
                 sysid=self.sysid,
                 max_surge_force_n=vessel.max_surge_force_n,
                 max_yaw_moment_nm=vessel.max_yaw_moment_nm,
-                has_mission=vessel.follower is None and bool(world.sim.leader_path),
+                has_path=leader and bool(world.sim.leader_path),
                 params=tuple(ap.params.items()),
+                home=self._waypoint(*self.home, frame=int(MAV.MAV_FRAME_GLOBAL)),
+                route=tuple(
+                    self._waypoint(w.north_m, w.east_m, int(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT))
+                    for w in route
+                ),
+                datum=self.datum,
             )
         )
-        self.own = VehicleLink(channel, _packer(self.sysid), RateTable(ap.rates_hz), gcs=False)
+        self._mission_link: VehicleLink | None = None
+        self._route_version = -1
+        self._route_ned: list[tuple[float, float] | None] = []
+        #: (the item a leg goes to, where it starts)
+        self._leg: tuple[int, tuple[float, float]] | None = None
+        self.own = VehicleLink(
+            channel,
+            _packer(self.sysid),
+            RateTable(ap.rates_hz),
+            gcs=False,
+            tlog=TlogWriter(tlog) if tlog is not None else None,
+        )
         self.links = [self.own]
         if gcs_channel is not None:
             self.links.append(
-                VehicleLink(gcs_channel, _packer(self.sysid), RateTable(ap.gcs_rates_hz), True)
+                VehicleLink(
+                    gcs_channel,
+                    _packer(self.sysid),
+                    RateTable(ap.gcs_rates_hz),
+                    gcs=True,
+                    tlog=gcs_tlog,
+                )
             )
         self.signing_key = signing_key
         if signing_key is not None:
             for link_id, link in enumerate(self.links):
                 sign_outgoing(link.mav, signing_key, link_id)
         self.parser = DatagramParser(signing_key)
-        self.tlog = TlogWriter(tlog) if tlog is not None else None
-        initial = world.vessels[index].initial
-        self.home = (initial.x_m, initial.y_m)
         self.unix_start_s = time.time()
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
@@ -151,7 +188,7 @@ class AutopilotEndpoint(Closing):
                 self.parser.stats.messages += 1
                 if (mc.src_system, mc.src_component) == self.companion:
                     self._companion_setpoint(mc.tag, t_s)
-                self._log(data)
+                self._log(self.own, data)
                 self.act(self.own, self.autopilot.handle_manual_control(mc, t_s), truth, t_s)
                 continue
             taken = False
@@ -199,11 +236,29 @@ class AutopilotEndpoint(Closing):
         load_permille: int,
     ) -> None:
         """One decoded message that arrived on ``link``."""
-        self._log(bytes(msg.get_msgbuf()))
+        if not link.gcs:  # the GCS stream's owner logs what arrives on it, once
+            self._log(link, bytes(msg.get_msgbuf()))
+        if msg.get_type() in MISSION_MESSAGES:
+            self._mission_link = link  # where the transfer's retries and replies go
+        self.autopilot.pose = self.pose(truth)
         self.act(link, self.autopilot.handle(msg, t_s), truth, t_s, load_permille)
+
+    def pose(self, truth: npt.NDArray[np.float64]) -> Pose:
+        """The vessel's position and heading, as its AHRS would estimate them."""
+        row = truth[self.index]
+        return Pose(float(row[0]), float(row[1]), float(row[2]))
+
+    def nav_velocity(self, t_s: float, truth: npt.NDArray[np.float64]) -> tuple[float, float]:
+        """(surge speed, yaw rate) of a vessel navigating in GUIDED, RTL or LOITER."""
+        ap = self.autopilot
+        ap.pose = self.pose(truth)
+        speed, rate, actions = ap.navigate(t_s)
+        self.act(self.own, actions, truth, t_s)
+        return speed, rate
 
     def update(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
         """Advance the autopilot's timers (the setpoint failsafe, the signing clock)."""
+        self.autopilot.pose = self.pose(truth)
         self.act(None, self.autopilot.update(t_s), truth, t_s)
         if self.signing_key is not None and t_s >= self._next_signing_sync_s:
             self._next_signing_sync_s = t_s + SIGNING_SYNC_PERIOD_S
@@ -225,6 +280,10 @@ class AutopilotEndpoint(Closing):
                 for each in self.links:
                     self._send(each, each.mav.statustext_encode(action.severity, text))
                 log.info("vessel %d: %s", self.vessel_id, action.text)
+            elif isinstance(action, MissionSend) and link is None:
+                # the upload's own retries, from the timers: on the transfer's link
+                if self._mission_link is not None or action.everyone:
+                    self.act(self._mission_link or self.own, [action], truth, t_s)
             elif link is None:
                 continue
             elif isinstance(action, Ack):
@@ -254,6 +313,12 @@ class AutopilotEndpoint(Closing):
                 )
             elif isinstance(action, SendVersion):
                 self._send(link, self._autopilot_version(link, action.capabilities))
+            elif isinstance(action, MissionSend):
+                if action.everyone:
+                    for each in self.links:
+                        self._send(each, self._mission_message(each, action.send))
+                elif link is not None:
+                    self._send(link, self._mission_message(link, action.send))
             elif isinstance(action, FtpNak):
                 payload = bytearray(251)
                 payload[0:2] = action.seq.to_bytes(2, "little")
@@ -290,6 +355,86 @@ class AutopilotEndpoint(Closing):
             self.sysid,
             [0] * 18,
         )
+
+    def _waypoint(self, north_m: float, east_m: float, frame: int) -> MissionItem:
+        """A NAV_WAYPOINT in the frame Rover gives its items in MISSION_ITEM_INT too
+        (``AP_Mission::mission_cmd_to_mavlink_int``: GLOBAL for home, GLOBAL_RELATIVE_ALT for
+        the route; never the ``_INT`` frames)."""
+        lat, lon = ned_to_geodetic(north_m, east_m, self.datum)
+        return MissionItem(int(MAV.MAV_CMD_NAV_WAYPOINT), frame, deg_e7(lat), deg_e7(lon))
+
+    def _mission_message(self, link: VehicleLink, send: Send) -> MAVLink_message:
+        mav = link.mav
+        peer_sys, peer_comp = send.peer
+        if send.kind == "count":
+            return mav.mission_count_encode(peer_sys, peer_comp, send.value, 0)
+        if send.kind == "request":
+            return mav.mission_request_int_encode(peer_sys, peer_comp, send.seq, 0)
+        if send.kind == "ack":
+            return mav.mission_ack_encode(peer_sys, peer_comp, send.value, 0)
+        if send.kind == "current":
+            return mav.mission_current_encode(send.seq, send.value)
+        if send.kind == "reached":
+            return mav.mission_item_reached_encode(send.seq)
+        it = send.item
+        assert it is not None
+        current = int(send.seq == self.autopilot.mission.current)
+        if send.kind == "item_legacy":
+            return mav.mission_item_encode(
+                peer_sys, peer_comp, send.seq, it.frame, it.command, current, it.autocontinue,
+                *it.params, it.lat_e7 * 1e-7, it.lon_e7 * 1e-7, it.alt_m, 0,
+            )  # fmt: skip
+        return mav.mission_item_int_encode(
+            peer_sys, peer_comp, send.seq, it.frame, it.command, current, it.autocontinue,
+            *it.params, it.lat_e7, it.lon_e7, it.alt_m, 0,
+        )  # fmt: skip
+
+    # ---- navigation in AUTO ------------------------------------------------------------------
+    def route_velocity(self, t_s: float, truth: npt.NDArray[np.float64]) -> tuple[float, float]:
+        """(surge speed, yaw rate) of a leader sailing its mission in AUTO: the leg to the
+        current waypoint by LOS guidance (``sitl.guidance``); MISSION_ITEM_REACHED on the way;
+        stopped once the last is reached (Rover's MIS_DONE_BEHAVE 0, hold in place).
+
+        A leg starts at the waypoint just reached; the first leg of a mission (a new one, or
+        after a jump with MISSION_SET_CURRENT) starts where the vessel is, as Rover's
+        ``AR_WPNav`` sets its origin."""
+        ap = self.autopilot
+        mission = ap.mission
+        row = truth[self.index]
+        if mission.version != self._route_version:
+            self._route_version = mission.version
+            self._route_ned = [self._ned(it) for it in mission.items]
+            self._leg = None
+        p = ap.params
+        while mission.current < mission.count:
+            end = self._route_ned[mission.current]
+            if end is None:  # not a waypoint: skipped
+                mission.advance()
+                continue
+            if self._leg is None or self._leg[0] != mission.current:
+                self._leg = (mission.current, (float(row[0]), float(row[1])))
+            start = self._leg[1]
+            leg = Leg(start[0], start[1], end[0], end[1])
+            if reached(leg, row[0], row[1], p["WP_RADIUS"]):
+                self.act(self.own, ap.waypoint_reached(), truth, t_s)
+                self._leg = (mission.current, end)  # the next leg starts here
+                continue
+            return los_command(
+                leg,
+                row[0],
+                row[1],
+                row[2],
+                p["WP_SPEED"],
+                LOS_LOOKAHEAD_M,
+                LOS_HEADING_GAIN_PER_S,
+                math.radians(p["ATC_STR_RAT_MAX"]),
+            )
+        return 0.0, 0.0
+
+    def _ned(self, item: MissionItem) -> tuple[float, float] | None:
+        if item.command != MAV.MAV_CMD_NAV_WAYPOINT or item.frame not in GLOBAL_FRAMES:
+            return None
+        return geodetic_to_ned(item.lat_e7 * 1e-7, item.lon_e7 * 1e-7, self.datum)
 
     def save_parameters(self, path: Path) -> None:
         """The vessel's parameters as they are now, as a MAVProxy ``.parm`` file."""
@@ -339,22 +484,38 @@ class AutopilotEndpoint(Closing):
             ap.system_status(),
             errors,
             load_permille,
+            ap.mission.current,
+            ap.mission.count,
+            self._mission_state(),
         )
+
+    def _mission_state(self) -> int:
+        """MISSION_CURRENT's mission_state."""
+        ap = self.autopilot
+        if not ap.mission.has_route():
+            return int(MAV.MISSION_STATE_NO_MISSION)
+        if ap.mission.current >= ap.mission.count:
+            return int(MAV.MISSION_STATE_COMPLETE)
+        if ap.follows_route:
+            return int(MAV.MISSION_STATE_ACTIVE)
+        return int(MAV.MISSION_STATE_NOT_STARTED)
 
     def _send(self, link: VehicleLink, msg: MAVLink_message) -> None:
         self._send_frame(link, frame(link.mav, msg))
 
     def _send_frame(self, link: VehicleLink, data: bytes) -> None:
         link.channel.send(data)
-        self._log(data)
+        self._log(link, data)
 
-    def _log(self, data: bytes) -> None:
-        if self.tlog is not None:
-            self.tlog.add(data)
+    @staticmethod
+    def _log(link: VehicleLink, data: bytes) -> None:
+        if link.tlog is not None:
+            link.tlog.add(data)
 
     def flush(self) -> None:
-        if self.tlog is not None:
-            self.tlog.flush()
+        for link in self.links:
+            if link.tlog is not None:
+                link.tlog.flush()
 
     # ---- reporting --------------------------------------------------------------------------
     def latency_stats(self) -> dict[str, float] | None:
@@ -385,7 +546,7 @@ class AutopilotEndpoint(Closing):
             "bad_frames": self.parser.stats.bad_frames,
             "unknown_ids": self.parser.stats.unknown_ids,
             "messages_in": self.parser.stats.messages,
-            "tlog_records": self.tlog.records if self.tlog else 0,
+            "tlog_records": self.own.tlog.records if self.own.tlog is not None else 0,
             "companion_setpoints": self.companion_setpoints,
             "datagrams_by_host": {
                 host: tally.as_dict() for host, tally in self.own.channel.hosts.items()
@@ -403,9 +564,9 @@ class AutopilotEndpoint(Closing):
         }
 
     def close(self) -> None:
-        """Close the tlog and the vessel's own channel (the GCS channel is shared)."""
+        """Close the own link's tlog and channel (the GCS stream's are shared)."""
         try:
-            if self.tlog is not None:
-                self.tlog.close()
+            if self.own.tlog is not None:
+                self.own.tlog.close()
         finally:
             self.own.channel.close()

@@ -83,6 +83,12 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
         "RC_OVERRIDE_TIME", 3.0, -1, 120, doc="an override lasts this long; 0 none, -1 forever"
     ),
     ParamSpec("RC_FS_TIMEOUT", 1.0, 0.5, 10, doc="no new RC input this long: radio failsafe"),
+    ParamSpec("WP_SPEED", 2.0, 0, 100, doc="AUTO: speed along the route (m/s)"),
+    ParamSpec("WP_RADIUS", 2.0, 0, 1000, doc="AUTO: a waypoint is reached this close (m)"),
+    ParamSpec("ATC_STR_RAT_MAX", 120.0, 0, 1000, doc="the fastest turn (deg/s)"),
+    ParamSpec("RTL_SPEED", 0.0, 0, 100, doc="RTL: speed home (m/s); 0 takes WP_SPEED"),
+    ParamSpec("LOIT_RADIUS", 2.0, 0, 20, doc="LOITER: the boat drifts this close (m)"),
+    ParamSpec("LOIT_SPEED_GAIN", 0.5, 0, 5, doc="LOITER: speed per metre outside the radius (1/s)"),
     *_rc(1, "steering"),
     *_rc(3, "throttle"),
     ParamSpec("USV_MAX_SURGE_N", 500.0, 1e-3, 1e5, writable=False, doc="sim: full-throttle force"),

@@ -18,17 +18,18 @@ TELEMETRY_MESSAGES = (
     "HOME_POSITION",
     "GPS_GLOBAL_ORIGIN",
     "SYSTEM_TIME",
+    "MISSION_CURRENT",
 )
 #: ArduPilot-like defaults on a vessel's own link, and on the fleet GCS stream.
 DEFAULT_RATES_HZ = dict(
-    zip(TELEMETRY_MESSAGES, (1.0, 1.0, 10.0, 10.0, 10.0, 0.0, 4.0, 0.2, 0.2, 1.0), strict=True)
+    zip(TELEMETRY_MESSAGES, (1, 1, 10, 10, 10, 0, 4, 0.2, 0.2, 1, 1), strict=True)
 )
 DEFAULT_GCS_RATES_HZ = dict(
-    zip(TELEMETRY_MESSAGES, (1.0, 1.0, 5.0, 0.0, 5.0, 0.0, 2.0, 0.2, 0.2, 0.5), strict=True)
+    zip(TELEMETRY_MESSAGES, (1, 1, 5, 0, 5, 0, 2, 0.2, 0.2, 0.5, 1), strict=True)
 )
 #: ArduPilot's REQUEST_DATA_STREAM groups, restricted to what we stream.
 DATA_STREAMS: dict[int, tuple[str, ...]] = {
-    int(MAV.MAV_DATA_STREAM_EXTENDED_STATUS): ("SYS_STATUS",),
+    int(MAV.MAV_DATA_STREAM_EXTENDED_STATUS): ("SYS_STATUS", "MISSION_CURRENT"),
     int(MAV.MAV_DATA_STREAM_POSITION): ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     int(MAV.MAV_DATA_STREAM_EXTRA1): ("ATTITUDE",),
     int(MAV.MAV_DATA_STREAM_EXTRA2): ("VFR_HUD",),

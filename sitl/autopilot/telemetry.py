@@ -53,6 +53,9 @@ class VehicleSnapshot(NamedTuple):
     system_status: int
     errors_comm: int
     load_permille: int
+    mission_seq: int = 0
+    mission_total: int = 0
+    mission_state: int = 1  # MISSION_STATE_NO_MISSION
 
 
 def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
@@ -205,6 +208,8 @@ def encode(
         return mav.gps_global_origin_encode(
             deg_e7(datum.lat_deg), deg_e7(datum.lon_deg), round(datum.alt_m * 1000.0), usec
         )
+    if name == "MISSION_CURRENT":
+        return mav.mission_current_encode(snap.mission_seq, snap.mission_total, snap.mission_state)
     if name == "SYSTEM_TIME":
         return mav.system_time_encode(int((unix_start_s + snap.t_s) * 1e6), boot_ms)
     raise ValueError(f"not a telemetry message: {name}")

@@ -20,21 +20,48 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   ``Rover::failsafe_trigger``): the radio failsafe (``FS_THR_ENABLE``) when no RC input or new
   override came for ``RC_FS_TIMEOUT``; the GCS failsafe (``FS_GCS_ENABLE``) when a GCS id once
   seen (HEARTBEAT, MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) was silent for ``FS_GCS_TIMEOUT``. A
-  condition that lasts ``FS_TIMEOUT`` outside HOLD (and RTL) triggers ``FS_ACTION`` and clears
-  the overrides; RTL, SmartRTL and Loiter, not simulated, fall through to HOLD as they do in
-  Rover when the mode cannot be entered.
+  condition that lasts ``FS_TIMEOUT`` outside HOLD and RTL triggers ``FS_ACTION`` and clears
+  the overrides; SmartRTL, not simulated, falls through to RTL or HOLD as in Rover when a mode
+  cannot be entered.
+- **Navigation** (``sitl.autopilot.guided``): GUIDED takes DO_REPOSITION, position, velocity,
+  heading and turn-rate targets (SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT with Rover's
+  type_mask rules, SET_ATTITUDE_TARGET, a MISSION_ITEM with current = 2) and loiters when a
+  target is reached or lapses; RTL sails home (``RTL_SPEED``, else ``WP_SPEED``) and loiters
+  there; LOITER holds station (``LOIT_RADIUS``). AUTO sails the mission (the endpoint's LOS
+  guidance) or the scripted path.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
+from sitl.autopilot.channels import (
+    STEERING_HIGH,
+    THROTTLE_HIGH,
+    axis_to_pwm,
+    rc_control_in,
+)
+from sitl.autopilot.guided import (
+    STOP,
+    Limits,
+    NavTarget,
+    Pose,
+    PositionTarget,
+    attitude_target,
+    loiter_at,
+    position_target,
+    steer,
+    to_point,
+)
+from sitl.autopilot.mission import GLOBAL_FRAMES, MissionItem, MissionStore, Send
 from sitl.autopilot.params import ParameterTable
 from sitl.autopilot.streams import TELEMETRY_MESSAGES
+from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.codec import (
     INT16_MAX,
     MAV,
@@ -43,14 +70,24 @@ from usvlink.mavlink.codec import (
     RoverMode,
 )
 
-SUPPORTED_MODES = (RoverMode.MANUAL, RoverMode.HOLD, RoverMode.AUTO, RoverMode.GUIDED)
+SUPPORTED_MODES = (
+    RoverMode.MANUAL,
+    RoverMode.HOLD,
+    RoverMode.LOITER,
+    RoverMode.AUTO,
+    RoverMode.RTL,
+    RoverMode.GUIDED,
+)
+#: Modes in which navigation (``sitl.autopilot.guided``) steers the vessel.
+NAVIGATION_MODES = (RoverMode.GUIDED, RoverMode.RTL, RoverMode.LOITER)
+NO_DATUM = Datum(0.0, 0.0)
+AT_ORIGIN = Pose(0.0, 0.0, 0.0)
+#: Mission item 0 before the vehicle knows where it is.
+HOME_UNKNOWN = MissionItem(int(MAV.MAV_CMD_NAV_WAYPOINT), int(MAV.MAV_FRAME_GLOBAL), 0, 0)
 
 #: Rover's RC channels: steering on RC1, throttle on RC3 (``RCMAP_ROLL`` / ``RCMAP_THROTTLE``).
 STEERING_CHANNEL = 1
 THROTTLE_CHANNEL = 3
-#: What ``get_control_in`` returns at full deflection: centidegrees (SERVO_MAX), percent.
-STEERING_HIGH = 4500
-THROTTLE_HIGH = 100
 #: Failsafe event bits (``Rover.h`` FAILSAFE_EVENT_*), and the words Rover's texts use.
 FAILSAFE_THROTTLE = 1
 FAILSAFE_GCS = 2
@@ -60,7 +97,31 @@ CAPABILITIES = (
     MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | MAV.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | MAV.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
 )
+#: Commands whose COMMAND_LONG params 5 and 6 are a latitude and longitude in degrees
+#: (``GCS_MAVLINK::command_long_stores_location``: converted as to COMMAND_INT's x, y).
+LOCATION_COMMANDS = frozenset((int(MAV.MAV_CMD_DO_REPOSITION),))
+#: MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+REPOSITION_CHANGE_MODE = 1
+#: The messages that set GUIDED targets.
+TARGET_MESSAGES = frozenset(
+    ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET")
+)
+LOCAL_FRAMES = frozenset(
+    int(f)
+    for f in (
+        MAV.MAV_FRAME_LOCAL_NED,
+        MAV.MAV_FRAME_LOCAL_OFFSET_NED,
+        MAV.MAV_FRAME_BODY_NED,
+        MAV.MAV_FRAME_BODY_OFFSET_NED,
+    )
+)
+BODY_FRAMES = frozenset((int(MAV.MAV_FRAME_BODY_NED), int(MAV.MAV_FRAME_BODY_OFFSET_NED)))
 #: MAVLink FTP (``FILE_TRANSFER_PROTOCOL``): the NAK opcode and "unknown command".
 FTP_NAK = 129
 FTP_ERROR_UNKNOWN_COMMAND = 7
@@ -71,9 +132,12 @@ class AutopilotConfig:
     sysid: int
     max_surge_force_n: float
     max_yaw_moment_nm: float
-    has_mission: bool  # a prescribed path for AUTO (the global leader)
+    has_path: bool  # a scripted (u, r) path for AUTO (the paper's global leader)
     params: tuple[tuple[str, float], ...] = ()  # the vessel's parameter file (checked)
     compid: int = 1
+    home: MissionItem = HOME_UNKNOWN  # mission item 0
+    route: tuple[MissionItem, ...] = ()  # a mission loaded at start (after home)
+    datum: Datum = NO_DATUM  # the EKF origin: local NED positions are about it
 
 
 @dataclass(frozen=True)
@@ -135,32 +199,26 @@ class FtpNak:
     target_component: int
 
 
+@dataclass(frozen=True)
+class MissionSend:
+    """A mission-protocol message (``sitl.autopilot.mission.Send``); ``everyone``: on every
+    link (MISSION_ITEM_REACHED), else to the peer on the link of the transfer."""
+
+    send: Send
+    everyone: bool = False
+
+
 Action = (
-    Ack | SendOnce | SetInterval | StreamRequest | StatusText | ParamValue | SendVersion | FtpNak
+    Ack
+    | SendOnce
+    | SetInterval
+    | StreamRequest
+    | StatusText
+    | ParamValue
+    | SendVersion
+    | FtpNak
+    | MissionSend
 )
-
-
-def rc_control_in(pwm: int, low: int, high: int, trim: int, dead_zone: int, full: int) -> int:
-    """An RC channel's input as ArduPilot reads it (``RC_Channel::pwm_to_angle_dz_trim``):
-    constrained to [low, high], 0 within ``dead_zone`` of ``trim``, else scaled to +-``full``
-    with C's integer division (towards zero)."""
-    r = max(low, min(high, pwm))
-    top, bottom = trim + dead_zone, trim - dead_zone
-    if r > top and high != top:
-        num, den = full * (r - top), high - top
-    elif r < bottom and bottom != low:
-        num, den = full * (r - bottom), bottom - low
-    else:
-        return 0
-    return int(math.copysign(abs(num) // den, num))
-
-
-def axis_to_pwm(value: int, low: int, high: int) -> int:
-    """A MANUAL_CONTROL axis onto a channel's range (``GCS_MAVLINK::manual_override``, offset
-    1000, scaler 2000); INT16_MAX releases the channel (0)."""
-    if value == INT16_MAX:
-        return 0
-    return int(low + (high - low) * (value + 1000) / 2000)
 
 
 @dataclass
@@ -180,10 +238,20 @@ class Autopilot:
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
     failsafe_start_s: float = 0.0
+    #: where the vessel is, as its AHRS would say (set by the endpoint from the truth)
+    pose: Pose = AT_ORIGIN
+    #: the navigation target in GUIDED, RTL and LOITER
+    nav: NavTarget = STOP
+    #: DO_CHANGE_SPEED, until the mode changes (``set_desired_speed``)
+    speed_mps: float | None = None
     params: ParameterTable = field(init=False)
+    mission: MissionStore = field(init=False)
 
     def __post_init__(self) -> None:
         c = self.config
+        self.mission = MissionStore(c.home)
+        if c.route:
+            self.mission.replace(list(c.route))
         self.params = ParameterTable(
             {
                 "SYSID_THISMAV": c.sysid,
@@ -267,8 +335,27 @@ class Autopilot:
         return 0.0, 0.0
 
     @property
-    def follows_mission(self) -> bool:
-        return self.armed and self.mode == RoverMode.AUTO and self.config.has_mission
+    def follows_route(self) -> bool:
+        """Armed in AUTO with waypoints to sail (they replace a scripted path)."""
+        return self.armed and self.mode == RoverMode.AUTO and self.mission.has_route()
+
+    @property
+    def follows_path(self) -> bool:
+        """Armed in AUTO on the scripted (u, r) path: the paper's leader."""
+        return (
+            self.armed
+            and self.mode == RoverMode.AUTO
+            and self.config.has_path
+            and not self.mission.has_route()
+        )
+
+    def waypoint_reached(self) -> list[Action]:
+        """Navigation reached the current item: MISSION_ITEM_REACHED, and on to the next."""
+        seq = self.mission.advance()
+        if seq is None:
+            return []
+        self.counters["waypoints_reached"] += 1
+        return [MissionSend(Send("reached", (0, 0), seq=seq), everyone=True)]
 
     # ---- time ---------------------------------------------------------------------------
     def update(self, t_s: float) -> list[Action]:
@@ -288,7 +375,9 @@ class Autopilot:
         seen = self.gcs_last_seen_s
         if p["FS_GCS_ENABLE"] != 0 and seen is not None and t_s - seen >= p["FS_GCS_TIMEOUT"]:
             bits |= FAILSAFE_GCS
-        return self._failsafe_trigger(bits, t_s)
+        out = self._failsafe_trigger(bits, t_s)
+        out.extend(MissionSend(send) for send in self.mission.update(t_s))
+        return out
 
     def _failsafe_trigger(self, bits: int, t_s: float) -> list[Action]:
         """``Rover::failsafe_trigger`` over both events at once."""
@@ -307,6 +396,7 @@ class Autopilot:
             self.failsafe_triggered == 0
             and bits != 0
             and t_s - self.failsafe_start_s > p["FS_TIMEOUT"]
+            and self.mode != RoverMode.RTL
             and not in_hold
         ):
             self.failsafe_triggered = bits
@@ -329,10 +419,11 @@ class Autopilot:
         if action == 5:  # Terminate: disarm
             self._arm(False, t_s)
             return [StatusText(MAV.MAV_SEVERITY_INFO, "Disarmed")]
-        # RTL (1), SmartRTL (3, 4) and Loiter (6) are not simulated: as in Rover when they
-        # cannot be entered, the action falls through to Hold (2)
+        # SmartRTL (3, 4) is not simulated: 3 falls through to RTL then Hold, 4 to Hold, as in
+        # Rover when a mode cannot be entered; RTL (1) falls through to Hold without a home
         before = self.mode
-        self._set_mode(RoverMode.HOLD, t_s)
+        if action not in (1, 3) or not self._enter(RoverMode.RTL, t_s):
+            self._set_mode(RoverMode.HOLD, t_s)
         return self._mode_text() if self.mode != before else []
 
     # ---- messages -----------------------------------------------------------------------
@@ -374,6 +465,12 @@ class Autopilot:
             seq, session, opcode = _ftp_header(msg.payload)
             self.counters["ftp_refused"] += 1
             return [FtpNak((seq + 1) & 0xFFFF, session, opcode, src_sys, src_comp)]
+        if kind in MISSION_MESSAGES:
+            if not self._addressed(msg.target_system, msg.target_component):
+                return self._drop("not_addressed")
+            return self._mission_message(msg, kind, t_s)
+        if kind in TARGET_MESSAGES:
+            return self._guided_target(msg, kind, t_s)
         if kind == "MANUAL_CONTROL":
             return self._manual_control(src_sys, msg.target, int(msg.y), int(msg.z), t_s)
         if kind == "RC_CHANNELS_OVERRIDE":
@@ -391,7 +488,14 @@ class Autopilot:
             # ArduPilot acks SET_MODE with COMMAND_ACK whose command is the message id (11).
             return [Ack(MAV.MAVLINK_MSG_ID_SET_MODE, result, src_sys, src_comp), *self._mode_text()]
         params = (msg.param1, msg.param2, msg.param3, msg.param4)
-        return self._command(msg.command, params, (src_sys, src_comp), t_s)
+        location: tuple[int, int] | None = None
+        if kind == "COMMAND_INT":
+            if int(msg.frame) in GLOBAL_FRAMES:
+                location = (int(msg.x), int(msg.y))
+        elif int(msg.command) in LOCATION_COMMANDS:
+            # ``try_command_long_as_command_int``: degrees in params 5 and 6
+            location = (_deg_e7(msg.param5), _deg_e7(msg.param6))
+        return self._command(msg.command, params, (src_sys, src_comp), t_s, location)
 
     def handle_manual_control(self, mc: ManualControl, t_s: float) -> list[Action]:
         """The fast path for MANUAL_CONTROL (the same checks as ``handle``)."""
@@ -438,6 +542,28 @@ class Autopilot:
         else:
             self.counters["setpoints_not_manual"] += 1  # kept, acts once in MANUAL
 
+    def _mission_message(self, msg: MAVLink_message, kind: str, t_s: float) -> list[Action]:
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        mission_type = int(getattr(msg, "mission_type", 0))
+        m = self.mission
+        if kind == "MISSION_COUNT":
+            self.counters["mission_uploads"] += 1
+            return _sends(m.on_count(peer, int(msg.count), mission_type, t_s))
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if int(msg.current) == 2:  # a guided point, not part of an upload
+                return self._guided_item(_item(msg, kind), peer, t_s)
+            return _sends(m.on_item(peer, int(msg.seq), mission_type, _item(msg, kind), t_s))
+        if kind == "MISSION_REQUEST_LIST":
+            return _sends(m.on_request_list(peer, mission_type))
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            legacy = kind == "MISSION_REQUEST"
+            return _sends(m.on_request(peer, int(msg.seq), mission_type, legacy))
+        if kind == "MISSION_CLEAR_ALL":
+            return _sends(m.on_clear(peer, mission_type))
+        if kind == "MISSION_SET_CURRENT":
+            return _sends(m.on_set_current(peer, int(msg.seq)))
+        return []  # MISSION_ACK: the end of a download
+
     def _parameter_message(self, msg: MAVLink_message, kind: str) -> list[Action]:
         if msg.target_system != self.config.sysid:
             return self._drop("not_addressed")
@@ -466,19 +592,181 @@ class Autopilot:
             return
         self.mode = mode
         self.counters["mode_changes"] += 1
+        self.speed_mps = None  # the navigation library starts again at its default speed
         if mode == RoverMode.MANUAL:
             self.manual_since_s = t_s
         if mode == RoverMode.AUTO:
             self.mission_start_s = t_s
+        if mode in (RoverMode.GUIDED, RoverMode.LOITER):
+            self.nav = loiter_at(self.pose, t_s)  # a boat enters GUIDED loitering
+        elif mode == RoverMode.RTL:
+            north, east = self.home_ne()  # type: ignore[misc]  # _enter checked it
+            self.nav = to_point(north, east, self._rtl_speed(), self.pose, t_s)
+        else:
+            self.nav = STOP
+
+    def _enter(self, mode: RoverMode, t_s: float) -> bool:
+        """``Rover::set_mode``: False when the mode cannot be entered now."""
+        if mode == RoverMode.AUTO and not (self.config.has_path or self.mission.has_route()):
+            return False  # Rover: no mission, no AUTO
+        if mode == RoverMode.RTL and self.home_ne() is None:
+            return False  # ModeRTL::_enter: no home, no RTL
+        self._set_mode(mode, t_s)
+        return True
 
     def _request_mode(self, custom_mode: float, t_s: float) -> int:
         number = int(custom_mode)
         if number != custom_mode or number not in [m.value for m in SUPPORTED_MODES]:
             return int(MAV.MAV_RESULT_DENIED)
-        mode = RoverMode(number)
-        if mode == RoverMode.AUTO and not self.config.has_mission:
+        if not self._enter(RoverMode(number), t_s):
             return int(MAV.MAV_RESULT_DENIED)
-        self._set_mode(mode, t_s)
+        return int(MAV.MAV_RESULT_ACCEPTED)
+
+    # ---- navigation (GUIDED, RTL, LOITER) -------------------------------------------------
+    def home_ne(self) -> tuple[float, float] | None:
+        """Home (mission item 0) in metres north/east of the datum; None while unknown."""
+        home = self.mission.items[0]
+        if home == HOME_UNKNOWN:
+            return None
+        return self._ne(home.lat_e7, home.lon_e7)
+
+    def _ne(self, lat_e7: int, lon_e7: int) -> tuple[float, float]:
+        return geodetic_to_ned(lat_e7 * 1e-7, lon_e7 * 1e-7, self.config.datum)
+
+    def speed_default(self) -> float:
+        """``Mode::get_speed_default``: WP_SPEED (a DO_CHANGE_SPEED overrides it)."""
+        return self.speed_mps if self.speed_mps is not None else self.params["WP_SPEED"]
+
+    def _rtl_speed(self) -> float:
+        rtl = self.params["RTL_SPEED"]
+        return rtl if rtl > 0.0 else self.speed_default()
+
+    def limits(self) -> Limits:
+        p = self.params
+        return Limits(
+            p["WP_RADIUS"],
+            self.speed_default(),
+            math.radians(p["ATC_STR_RAT_MAX"]),
+            p["LOIT_RADIUS"],
+            p["LOIT_SPEED_GAIN"],
+        )
+
+    @property
+    def navigates(self) -> bool:
+        """Armed in GUIDED, RTL or LOITER: ``navigate`` gives the vessel's speed and turn rate."""
+        return self.armed and self.mode in NAVIGATION_MODES
+
+    def navigate(self, t_s: float) -> tuple[float, float, list[Action]]:
+        """(surge speed, yaw rate) toward the navigation target from ``pose``, and what
+        reaching it or its lapse says: GUIDED reports MISSION_ITEM_REACHED 0, RTL "Reached
+        destination"; either way the boat loiters there."""
+        out = steer(self.nav, self.pose, t_s, self.limits())
+        actions: list[Action] = []
+        if out.reached:
+            self.counters["destinations_reached"] += 1
+            if self.mode == RoverMode.GUIDED:
+                actions.append(MissionSend(Send("reached", (0, 0), seq=0), everyone=True))
+            else:
+                actions.append(StatusText(MAV.MAV_SEVERITY_INFO, "Reached destination"))
+            self.nav = loiter_at(self.pose, t_s)
+        elif out.lapsed:
+            self.counters["guided_targets_lapsed"] += 1
+            actions.append(
+                StatusText(MAV.MAV_SEVERITY_WARNING, "target not received last 3secs, stopping")
+            )
+            self.nav = loiter_at(self.pose, t_s)
+        return out.speed_mps, out.yaw_rate_radps, actions
+
+    def _guided_target(self, msg: MAVLink_message, kind: str, t_s: float) -> list[Action]:
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT and SET_ATTITUDE_TARGET, as
+        ``GCS_MAVLINK_Rover`` reads them: only in GUIDED, silently ignored otherwise."""
+        if not self._addressed(msg.target_system, msg.target_component):
+            return self._drop("not_addressed")
+        if self.mode != RoverMode.GUIDED:
+            return self._drop("target_not_guided")
+        target: NavTarget | str | None
+        if kind == "SET_ATTITUDE_TARGET":
+            w, x, y, z = (float(v) for v in msg.q)
+            target = attitude_target(
+                int(msg.type_mask),
+                (w, x, y, z),
+                float(msg.body_yaw_rate),
+                float(msg.thrust),
+                self.speed_default(),
+                t_s,
+            )
+        else:
+            frame = int(msg.coordinate_frame)
+            north: float | None
+            east: float | None
+            if kind == "SET_POSITION_TARGET_LOCAL_NED":
+                if frame not in LOCAL_FRAMES:
+                    return self._drop("target_frame")
+                north, east = _local_position(frame, msg.x, msg.y, self.pose)
+            else:
+                if frame not in GLOBAL_FRAMES:
+                    return self._drop("target_frame")
+                if not _valid_latlon(msg.lat_int, msg.lon_int):
+                    return self._drop("target_location")
+                north, east = self._ne(msg.lat_int, msg.lon_int)
+            request = PositionTarget(
+                int(msg.type_mask), north, east, float(msg.vx), float(msg.vy),
+                float(msg.yaw), float(msg.yaw_rate), frame in BODY_FRAMES,
+            )  # fmt: skip
+            target = position_target(
+                request, self.pose, self.speed_default(), self.speed_default(), t_s
+            )
+        if target == "acc":
+            self.counters["targets_refused"] += 1
+            return [StatusText(MAV.MAV_SEVERITY_INFO, f"Ignoring {kind}; set ACC_IGNORE in mask")]
+        if not isinstance(target, NavTarget):
+            return self._drop("target_mask")
+        self.nav = target
+        self.counters["guided_targets"] += 1
+        return []
+
+    def _guided_item(
+        self, item: MissionItem, reply_to: tuple[int, int], t_s: float
+    ) -> list[Action]:
+        """A MISSION_ITEM with current = 2 (``handle_guided_request``): go there in GUIDED."""
+        ok = self.mode == RoverMode.GUIDED and item.frame in GLOBAL_FRAMES
+        if ok:
+            north, east = self._ne(item.lat_e7, item.lon_e7)
+            self.nav = to_point(north, east, self.speed_default(), self.pose, t_s)
+            self.counters["guided_targets"] += 1
+        result = MAV.MAV_MISSION_ACCEPTED if ok else MAV.MAV_MISSION_ERROR
+        return [MissionSend(Send("ack", reply_to, value=int(result)))]
+
+    def _reposition(
+        self,
+        params: tuple[float, float, float, float],
+        location: tuple[int, int] | None,
+        t_s: float,
+    ) -> int:
+        """``handle_command_int_do_reposition``: a point to go to in GUIDED."""
+        change_mode = int(params[1]) & REPOSITION_CHANGE_MODE
+        if self.mode != RoverMode.GUIDED and not change_mode:
+            return int(MAV.MAV_RESULT_DENIED)
+        if location is None or location == (0, 0) or not _valid_latlon(*location):
+            return int(MAV.MAV_RESULT_DENIED)
+        if self.mode != RoverMode.GUIDED and not self._enter(RoverMode.GUIDED, t_s):
+            return int(MAV.MAV_RESULT_FAILED)
+        if params[0] > 0.0:
+            self.speed_mps = params[0]
+        north, east = self._ne(*location)
+        self.nav = to_point(north, east, self.speed_default(), self.pose, t_s)
+        self.counters["guided_targets"] += 1
+        return int(MAV.MAV_RESULT_ACCEPTED)
+
+    def _change_speed(self, speed_type: float, speed_mps: float) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: ground (or air) speed for the navigating modes."""
+        if int(speed_type) not in (0, 1):  # SPEED_TYPE_AIRSPEED, _GROUNDSPEED
+            return int(MAV.MAV_RESULT_DENIED)
+        if self.mode not in (*NAVIGATION_MODES, RoverMode.AUTO) or not speed_mps > 0.0:
+            return int(MAV.MAV_RESULT_FAILED)
+        self.speed_mps = speed_mps
+        if self.nav.kind == "wp":
+            self.nav = dataclasses.replace(self.nav, speed_mps=speed_mps)
         return int(MAV.MAV_RESULT_ACCEPTED)
 
     def _arm(self, arm: bool, t_s: float) -> None:
@@ -496,8 +784,10 @@ class Autopilot:
         params: tuple[float, float, float, float],
         reply_to: tuple[int, int],
         t_s: float,
+        location: tuple[int, int] | None = None,
     ) -> list[Action]:
-        """COMMAND_LONG and COMMAND_INT alike (``handle_command_int`` / ``_long``)."""
+        """COMMAND_LONG and COMMAND_INT alike (``handle_command_int`` / ``_long``);
+        ``location``: the command's (lat, lon) in 1e-7 degrees, where it has one."""
 
         def ack(result: int) -> Ack:
             return Ack(cmd, result, *reply_to)
@@ -517,13 +807,29 @@ class Autopilot:
             result = self._request_mode(p2, t_s)
             texts = self._mode_text() if self.mode != before else []
             return [ack(result), *texts]
+        if cmd in (MAV.MAV_CMD_DO_REPOSITION, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            before = self.mode
+            if cmd == MAV.MAV_CMD_DO_REPOSITION:
+                result = self._reposition(params, location, t_s)
+            else:
+                ok = self._enter(RoverMode.RTL, t_s)
+                result = int(MAV.MAV_RESULT_ACCEPTED if ok else MAV.MAV_RESULT_FAILED)
+            return [ack(result), *(self._mode_text() if self.mode != before else [])]
+        if cmd == MAV.MAV_CMD_DO_CHANGE_SPEED:
+            return [ack(self._change_speed(p1, p2))]
         if cmd == MAV.MAV_CMD_MISSION_START:
             # Rover: starts the mission, i.e. AUTO (first/last item arguments unsupported)
             if p1 != 0.0 or p2 != 0.0:
                 return [ack(MAV.MAV_RESULT_DENIED)]
             before = self.mode
-            result = self._request_mode(RoverMode.AUTO, t_s)
+            ok = self._enter(RoverMode.AUTO, t_s)
+            result = int(MAV.MAV_RESULT_ACCEPTED if ok else MAV.MAV_RESULT_FAILED)
             return [ack(result), *(self._mode_text() if self.mode != before else [])]
+        if cmd == MAV.MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not 0 <= int(p1) < self.mission.count:
+                return [ack(MAV.MAV_RESULT_DENIED)]
+            self.mission.on_set_current(reply_to, int(p1))
+            return [ack(MAV.MAV_RESULT_ACCEPTED)]
         if cmd == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = _message_name(p1)
             if name is None:
@@ -552,7 +858,7 @@ class Autopilot:
         flags = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.mode == RoverMode.MANUAL:
             flags |= MAV.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        if self.mode in (RoverMode.AUTO, RoverMode.GUIDED):
+        if self.mode in (RoverMode.AUTO, *NAVIGATION_MODES):  # ``is_autopilot_mode``
             flags |= MAV.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
             flags |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
@@ -564,6 +870,33 @@ class Autopilot:
         if self.mode == RoverMode.HOLD:
             return int(MAV.MAV_STATE_STANDBY)
         return int(MAV.MAV_STATE_ACTIVE)
+
+
+MISSION_MESSAGES = frozenset(
+    (
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_REQUEST_LIST",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_CLEAR_ALL",
+        "MISSION_SET_CURRENT",
+        "MISSION_ACK",
+    )
+)
+
+
+def _item(msg: MAVLink_message, kind: str) -> MissionItem:
+    """A received MISSION_ITEM_INT (or legacy MISSION_ITEM, degrees as floats)."""
+    if kind == "MISSION_ITEM":
+        lat, lon = round(msg.x * 1e7), round(msg.y * 1e7)
+    else:
+        lat, lon = int(msg.x), int(msg.y)
+    params = (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4))
+    return MissionItem(
+        int(msg.command), int(msg.frame), lat, lon, float(msg.z), params, int(msg.autocontinue)
+    )
 
 
 def _names(bits: int) -> str:
@@ -591,3 +924,28 @@ def _message_name(msg_id: float) -> str | None:
     if msg_id != int(msg_id):
         return None
     return _TELEMETRY_IDS.get(int(msg_id))
+
+
+def _local_position(frame: int, x: float, y: float, pose: Pose) -> tuple[float, float]:
+    """A local position target in metres north/east of the datum, as Rover reads each frame:
+    LOCAL_NED about the EKF origin, LOCAL_OFFSET_NED about the vessel, BODY frames rotated by
+    its heading."""
+    if frame in BODY_FRAMES:
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        return pose.north_m + x * c - y * s, pose.east_m + x * s + y * c
+    if frame == MAV.MAV_FRAME_LOCAL_OFFSET_NED:
+        return pose.north_m + x, pose.east_m + y
+    return float(x), float(y)
+
+
+def _valid_latlon(lat_e7: int, lon_e7: int) -> bool:
+    """``check_latlng``."""
+    return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
+
+
+def _sends(sends: list[Send]) -> list[Action]:
+    return [MissionSend(x) for x in sends]
+
+
+def _deg_e7(degrees: float) -> int:
+    return round(float(degrees) * 1e7) if math.isfinite(degrees) else 0

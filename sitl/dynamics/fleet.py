@@ -1,4 +1,4 @@
-"""The fleet's derivative: every vessel's eqs. (1)-(2) (or its schedule), stacked."""
+"""The fleet's derivative: every vessel's eqs. (1)-(2) (or its kinematics), stacked."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from sitl.dynamics.integrator import rk4_step
 from sitl.dynamics.leader import scheduled_velocity
 from sitl.dynamics.vessel import (
     KIND_SCHEDULE,
+    KIND_VELOCITY,
     FleetModel,
     body_acceleration,
     fleet_rates,
@@ -48,6 +49,13 @@ def fleet_derivative(
             du = 0.0
             dv = 0.0
             dr = 0.0
+        elif model.kinds[i] == KIND_VELOCITY:
+            u = model.commands[i, 0]
+            v = 0.0
+            r = model.commands[i, 1]
+            du = 0.0
+            dv = 0.0
+            dr = 0.0
         else:
             u = x[i, 3]
             v = x[i, 4]
@@ -76,13 +84,18 @@ def fleet_derivative(
 
 @jitable
 def sync_scheduled_velocities(t_s: float, x: npt.NDArray[np.float64], model: FleetModel) -> None:
-    """Write the schedule's (u, v, r) into the state rows of kinematic vessels."""
+    """Write the schedule's (u, v, r), or the held (u, 0, r), into the state rows of kinematic
+    vessels."""
     for i in range(x.shape[0]):
         if model.kinds[i] == KIND_SCHEDULE:
             u, v, r = scheduled_velocity(model.schedule, t_s - model.schedule_start_s[i])
             x[i, 3] = u
             x[i, 4] = v
             x[i, 5] = r
+        elif model.kinds[i] == KIND_VELOCITY:
+            x[i, 3] = model.commands[i, 0]
+            x[i, 4] = 0.0
+            x[i, 5] = model.commands[i, 1]
 
 
 @jitable

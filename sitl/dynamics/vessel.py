@@ -26,6 +26,8 @@ MASS_FIELDS = len(MassTerms._fields)
 #: Kinds of vessel in a fleet model.
 KIND_HULL = 0  # dynamics (2) driven by surge force and yaw moment
 KIND_SCHEDULE = 1  # kinematic: body velocities prescribed by a schedule (the global leader)
+KIND_VELOCITY = 2  # kinematic: surge speed and yaw rate held in ``commands`` (a leader in AUTO
+# on waypoints: its autopilot's guidance sets them)
 
 
 @jitable

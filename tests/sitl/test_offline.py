@@ -178,22 +178,37 @@ def test_the_sampled_data_authority_limit_ends_the_delayed_yaw_limit_cycle(
     assert tv_capped_delayed < 0.001 * tv_uncapped_delayed
 
 
-def test_offline_commands_in_mavlink_steps(case2_path: Path) -> None:
-    """``quantise_commands``: every applied command is a whole number of MANUAL_CONTROL steps
-    (1/1000 of its limit), as the networked loop sends it; without it they are not."""
+def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
+    """``quantise_commands``: every applied command is what the networked autopilot applies to
+    the companion's setpoint (``sitl.autopilot.channels``): throttle in whole percent of its
+    limit, steering in 1/4500; without it the commands are not in steps."""
+    from sitl.autopilot.channels import rover_applied
+    from sitl.autopilot.vehicle import Autopilot, AutopilotConfig
+    from usvlink.mavlink.codec import ManualControl, RoverMode, axis_from_unit
+
     world = load_world(case2_path).variant({"scenario.duration_s": 5.0})
     rows = world.fleet.followers
     limits = np.array([(v.max_surge_force_n, v.max_yaw_moment_nm) for v in rows])
 
     def steps(w: Any) -> Any:
         r = run_closed_loop(w)
-        return r.applied[:, r.follower_rows] / (limits / 1000.0)
+        return r.applied[:, r.follower_rows] / (limits / np.array([100.0, 4500.0]))
 
     q = steps(world.variant({"sim.offline.quantise_commands": True}))
     assert np.abs(q - np.round(q)).max() < 1e-6
     assert np.abs(q).max() > 10  # not all zero
     raw = steps(world)
     assert np.abs(raw - np.round(raw)).max() > 0.1
+    # the offline reading is the simulated autopilot's, value for value
+    ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, tuple(world.autopilot.params.items())))
+    ap.handle_manual_control(ManualControl(255, 191, 2, 0, 0, 0, 0), 0.0)  # a GCS seen
+    ap.armed, ap.mode = True, RoverMode.MANUAL
+    for command in np.linspace(-520.0, 520.0, 2081):
+        axis = axis_from_unit(max(-1.0, min(1.0, command / 500.0)))
+        ap.handle_manual_control(ManualControl(255, 191, 2, 0, axis, axis, 0), 0.0)
+        clipped = max(-500.0, min(500.0, command))
+        expected = rover_applied(clipped, 500.0, 1100, 1900, 1500, 0, 100)
+        assert ap.actuator_commands()[0] == pytest.approx(expected)
 
 
 def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:

@@ -38,6 +38,8 @@ def test_the_shipped_rover_file_is_the_fleets_file_but_for_the_gcs_range() -> No
     fleet = {**FLEET_PARAMETERS}
     assert fleet.pop("MAV_GCS_SYSID") == 245 and fleet.pop("MAV_GCS_SYSID_HI") == 255
     assert (shipped.pop("MAV_GCS_SYSID"), shipped.pop("MAV_GCS_SYSID_HI")) == (255, 0)
+    for name in ("WP_SPEED", "WP_RADIUS", "ATC_STR_RAT_MAX"):
+        del fleet[name]  # the simulated leader's navigation, at the paper's scale
     for name, value in fleet.items():
         assert shipped[name] == value, name
 

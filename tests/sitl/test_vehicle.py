@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from sitl.autopilot.channels import rc_control_in
 from sitl.autopilot.vehicle import (
     Ack,
     Autopilot,
@@ -22,7 +23,6 @@ from sitl.autopilot.vehicle import (
     SendVersion,
     SetInterval,
     StatusText,
-    rc_control_in,
 )
 from sitl.scenario import FLEET_PARAMETERS
 from usvlink.mavlink.codec import MAV, DatagramParser, RoverMode
@@ -33,7 +33,7 @@ CONFIG = AutopilotConfig(
     sysid=SYSID,
     max_surge_force_n=500.0,
     max_yaw_moment_nm=100.0,
-    has_mission=False,
+    has_path=False,
     params=tuple(FLEET_PARAMETERS.items()),
 )
 
@@ -264,7 +264,7 @@ def test_failsafe_actions_nothing_disarm_and_continue_auto() -> None:
     disarm.update(2.0)
     disarm.update(3.6)
     assert not disarm.armed
-    leader = Autopilot(dataclasses.replace(with_params(FS_GCS_ENABLE=2), has_mission=True))
+    leader = Autopilot(dataclasses.replace(with_params(FS_GCS_ENABLE=2), has_path=True))
     leader.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
     leader.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10), 0)
     leader.handle(heartbeat(sysid=255), 0.0)
@@ -286,7 +286,8 @@ def test_message_interval_and_request_message() -> None:
     out = ap.handle(command(MAV.MAV_CMD_REQUEST_MESSAGE, 148), 0.0)  # AUTOPILOT_VERSION
     assert isinstance(out[1], SendVersion)
     assert out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    assert not out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # none yet
+    assert out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert not out[1].capabilities & MAV.MAV_PROTOCOL_CAPABILITY_FTP  # refused
     out = ap.handle(command(MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1), 0.0)
     assert isinstance(out[1], SendVersion)
 
@@ -301,8 +302,11 @@ def test_command_int_is_answered_like_command_long() -> None:
     out = ap.handle(command_int(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
     assert out[0] == Ack(MAV.MAV_CMD_COMPONENT_ARM_DISARM, MAV.MAV_RESULT_ACCEPTED, 255, 190)
     assert ap.armed
-    (ack,) = ap.handle(command_int(MAV.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0), 0.0)
+    (ack,) = ap.handle(command_int(MAV.MAV_CMD_DO_SET_SERVO, 1, 1500), 0.0)
     assert ack.result == MAV.MAV_RESULT_UNSUPPORTED  # type: ignore[union-attr]
+    # DO_REPOSITION outside GUIDED without the change-mode flag: denied, as Rover does
+    (ack,) = ap.handle(command_int(MAV.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0), 0.0)
+    assert ack.result == MAV.MAV_RESULT_DENIED  # type: ignore[union-attr]
 
 
 def test_mavlink_ftp_is_refused_at_once() -> None:

@@ -18,6 +18,8 @@ from typing import Any, NamedTuple
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message, x25crc
 
+from usvlink._jit import jitable
+
 MAV = mavlink2
 INT16_MAX = 32767
 UINT16_MAX = 65535
@@ -75,6 +77,7 @@ def quaternion_yaw(q: tuple[float, float, float, float] | list[float]) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+@jitable
 def axis_from_unit(value: float) -> int:
     """A normalised command in [-1, 1] as a MANUAL_CONTROL axis (clipped)."""
     return max(-AXIS_FULL_SCALE, min(AXIS_FULL_SCALE, round(value * AXIS_FULL_SCALE)))
