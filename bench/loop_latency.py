@@ -103,7 +103,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         # run 1: the real fleet
-        base = free_port_block(6)
+        base = free_port_block(7)
         cfg = tmp / "fleet.toml"
         cfg.write_text(ports_config(Path(args.config), base))
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -132,7 +132,7 @@ def main() -> int:
         followers = [k for k, v in fleet["controllers"].items() if v.get("role") == "follower"]
 
         # run 2: the floor, same simulator, bare echo companions
-        base = free_port_block(6)
+        base = free_port_block(7)
         cfg2 = tmp / "floor.toml"
         cfg2.write_text(ports_config(Path(args.config), base))
         sim = subprocess.Popen(

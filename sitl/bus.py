@@ -22,12 +22,22 @@ from sitl.scenario import World
 from sitl.sensors import detections, positions_of
 from usvlink.bus import keys
 from usvlink.bus.access import Credentials, fleet_acl
-from usvlink.bus.codec import ObstacleReport, PayloadError, decode_diag, encode_obstacles
+from usvlink.bus.codec import (
+    OBSTACLES_ENCODING,
+    STATE_ENCODING,
+    ObstacleReport,
+    PayloadError,
+    decode_diag,
+    encode_obstacles,
+)
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.companion.policy import LinkState
 from usvlink.errors import EndpointError
 
 log = logging.getLogger(__name__)
+
+_STATE_ENCODING = zenoh.Encoding(STATE_ENCODING)
+_OBSTACLES_ENCODING = zenoh.Encoding(OBSTACLES_ENCODING)
 
 
 @dataclass(frozen=True)
@@ -145,7 +155,10 @@ class SimBus:
             self.radio.offer(self.index[vid], key, payload, t_s, positions)
         for d in self.radio.due(t_s):
             rx = self.ids[d.receiver]
-            self.session.put(keys.heard(keys.radio_prefix(rx), d.key), d.payload)
+            # the radio relays states only (its one subscription), under their own encoding
+            self.session.put(
+                keys.heard(keys.radio_prefix(rx), d.key), d.payload, encoding=_STATE_ENCODING
+            )
         if t_s + 1e-9 >= self._next_sensor_s:
             self._next_sensor_s += self._sensor_dt
             self._publish_detections(t_s, truth)
@@ -160,8 +173,9 @@ class SimBus:
             found = detections(truth[k, 0], truth[k, 1], truth[k, 2], obstacles, range_m)
             payload = encode_obstacles(ObstacleReport(vid, self._sensor_seq, t_s, found))
             # the vessel's own sensor: heard by its own companion, and on the direct key
-            self.session.put(keys.heard(keys.radio_prefix(vid), keys.obstacles(vid)), payload)
-            self.session.put(keys.obstacles(vid), payload)
+            own = keys.heard(keys.radio_prefix(vid), keys.obstacles(vid))
+            self.session.put(own, payload, encoding=_OBSTACLES_ENCODING)
+            self.session.put(keys.obstacles(vid), payload, encoding=_OBSTACLES_ENCODING)
 
     def stats(self) -> dict[str, object]:
         """The radio's totals, per sender and per link (ids, ``"<sender>-><receiver>"``), and

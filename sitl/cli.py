@@ -201,9 +201,13 @@ def _fleet(args: argparse.Namespace) -> int:
     if not args.headless:
         # the dashboard owns the terminal; it is a process of its own (Zenoh and fork don't mix)
         creds = [] if secure is None else ["--zenoh-credentials", str(secure.file("dashboard"))]
+        # its own copy of the GCS stream: gcs_output (14550) stays the operator's
+        monitor = world.fleet.mavlink.dashboard_endpoint
+        stream = f"udpin:{monitor.host}:{monitor.port}" if monitor is not None else "none"
         dashboard = subprocess.Popen(
-            [sys.executable, "-m", "usvlink", "dashboard", str(args.config), *creds]
-        )
+            [sys.executable, "-m", "usvlink", "dashboard", str(args.config), *creds,
+             "--mavlink", stream]
+        )  # fmt: skip
     show = args.headless and sys.stderr.isatty()
     with stop_on_signals() as signalled, progress_bar(show, world.name) as update:
 
@@ -220,6 +224,7 @@ def _fleet(args: argparse.Namespace) -> int:
                 should_stop,
                 sign=sign,
                 secure=secure,
+                dashboard_stream=dashboard is not None,
                 on_started=None
                 if dashboard is not None or show
                 else lambda sim: print("\n".join(sim.endpoint_lines()), flush=True),

@@ -52,13 +52,14 @@ def run_fleet(
     progress: Callable[[float, float], None] | None = None,
     sign: bool = False,
     secure: BusPlan | None = None,
+    dashboard_stream: bool = False,
 ) -> dict[str, object] | None:
     scenario = world.fleet
     start_s = scenario.companion.start_s
     duration = scenario.duration_s if duration_s is None else duration_s
     summary = None
     signing = plan_signing(world, out, sign)
-    with FleetSim(world, out, speedup, True, start_s, signing, secure) as sim:
+    with FleetSim(world, out, speedup, True, start_s, signing, secure, dashboard_stream) as sim:
         bus = sim.bus
         if bus is None:
             raise FleetError("sitl fleet needs the Zenoh bus: set [sim.router] listen")

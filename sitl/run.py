@@ -66,8 +66,11 @@ class FleetSim(Closing):
         summary_from_s: float = 0.0,
         signing: SigningPlan | None = None,
         bus_plan: BusPlan | None = None,
+        dashboard_stream: bool = False,
     ) -> None:
         """``bus``: host the Zenoh router, radio and sensors (when the scenario has endpoints).
+        ``dashboard_stream``: send the dashboard its own copy of the GCS stream
+        (``[mavlink] dashboard_output``), so the operator's ground station has ``gcs_output``.
         ``summary_from_s``: the summary covers simulated time from here (the formation's start),
         with times shifted so that it reads 0. ``signing``: the vessels' MAVLink 2 keys (made
         in the run directory once it exists, when the plan says so). ``bus_plan``: secure the
@@ -97,6 +100,9 @@ class FleetSim(Closing):
         #: the fleet GCS stream's own tlog: every vessel's frames out, every frame in, once
         self.gcs_tlog: TlogWriter | None = None
         self.gcs_parser = DatagramParser()
+        self.want_dashboard_stream = dashboard_stream
+        #: the dashboard's stream: sent only, never read (a monitor has nothing to command)
+        self.dashboard_channel: UdpChannel | None = None
         self.recorder: Recorder | None = None
         self._selector = selectors.DefaultSelector()
         self._records: list[tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
@@ -132,6 +138,11 @@ class FleetSim(Closing):
                 key=-1,
             )
             self._selector.register(self.gcs_channel.sock, selectors.EVENT_READ, -1)
+        dashboard = mv.dashboard_endpoint
+        if self.want_dashboard_stream and dashboard is not None:
+            self.dashboard_channel = UdpChannel(
+                "dashboard", Endpoint(mv.host, 0), destination=dashboard
+            )
         channels = []
         for i, v in enumerate(world.fleet.vessels):
             port = world.fleet.mavlink_port(v.id)
@@ -160,8 +171,9 @@ class FleetSim(Closing):
             vid = world.fleet.vessels[i].id
             tlog = tlog_path(out, vid) if out is not None else None
             endpoint = AutopilotEndpoint(
-                world, i, channel, self.gcs_channel, tlog, keys.get(vid), self.gcs_tlog
-            )
+                world, i, channel, self.gcs_channel, tlog, keys.get(vid), self.gcs_tlog,
+                self.dashboard_channel,
+            )  # fmt: skip
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
         self._pending_channels = []
@@ -184,6 +196,8 @@ class FleetSim(Closing):
         gcs = self.world.fleet.mavlink.gcs_endpoint
         if gcs is not None:
             lines.append(f"fleet GCS stream -> {gcs} (mavproxy.py --master=udpin:...)")
+        if self.dashboard_channel is not None:
+            lines.append(f"dashboard stream -> {self.world.fleet.mavlink.dashboard_endpoint}")
         return lines
 
     def close(self) -> None:
@@ -202,6 +216,8 @@ class FleetSim(Closing):
                 channel.close()
             if self.gcs_channel is not None:
                 self.gcs_channel.close()
+            if self.dashboard_channel is not None:
+                self.dashboard_channel.close()
             if self.gcs_tlog is not None:
                 self.gcs_tlog.close()
             self._selector.close()
@@ -320,10 +336,12 @@ class FleetSim(Closing):
             self.dropped_no_target += 1
             return
         for ep in recipients:
+            link = ep.gcs_link
+            assert link is not None  # every vessel is on the stream this came in on
             if ep.signing_key is not None:
-                ep.handle_datagram(data, ep.links[-1], t, self.x, load)
+                ep.handle_datagram(data, link, t, self.x, load)
             else:
-                ep.handle(msg, ep.links[-1], t, self.x, load)
+                ep.handle(msg, link, t, self.x, load)
 
     # ---- outbound and records ---------------------------------------------------------------
     def _emit_and_record(self) -> None:

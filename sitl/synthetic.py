@@ -179,11 +179,12 @@ def pair_toml(
 
 def with_ports(scenario_toml: str, base: int) -> str:
     """A scenario (without [mavlink], [zenoh] or [sim.router] tables) moved to ports
-    base..base+5: vessel endpoints from ``base``, the GCS stream on base+4, the Zenoh router on
-    base+5."""
+    base..base+6: vessel endpoints from ``base``, the GCS stream on base+4, the Zenoh router on
+    base+5, the dashboard's stream on base+6."""
     return (
         scenario_toml
         + f'\n[mavlink]\nport_base = {base}\ngcs_output = "127.0.0.1:{base + 4}"\n'
+        + f'dashboard_output = "127.0.0.1:{base + 6}"\n'
         + f'[zenoh]\nconnect = ["tcp/127.0.0.1:{base + 5}"]\n'
         + f'[sim.router]\nlisten = ["tcp/127.0.0.1:{base + 5}"]\n'
     )

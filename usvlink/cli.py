@@ -119,6 +119,49 @@ def _dashboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bus_echo(args: argparse.Namespace) -> int:
+    """Print the bus's live samples on KEY as JSON lines until the count, the duration or
+    Ctrl-C ends it."""
+    import queue
+    import signal
+    import time
+
+    from usvlink.bus.access import load_credentials
+    from usvlink.bus.echo import echo_line
+    from usvlink.bus.session import BusConfig, open_session
+    from usvlink.scenario import load_scenario
+
+    if args.connect:
+        connect = tuple(args.connect)
+    elif args.config:
+        connect = load_scenario(args.config).zenoh.connect
+    else:
+        connect = ("tcp/127.0.0.1:7447",)
+    creds = load_credentials(Path(args.zenoh_credentials)) if args.zenoh_credentials else None
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    inbox: queue.SimpleQueue[tuple[str, str, bytes]] = queue.SimpleQueue()
+    deadline = time.monotonic() + args.duration if args.duration else None
+    printed = 0
+    config = BusConfig(mode="client", connect=connect, credentials=creds)
+    with open_session(config) as session:
+        session.declare_subscriber(
+            args.key,
+            lambda s: inbox.put((str(s.key_expr), str(s.encoding), s.payload.to_bytes())),
+        )
+        while not stop and (args.count is None or printed < args.count):
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+            try:
+                key, encoding, payload = inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            print(echo_line(key, encoding, payload), flush=True)
+            printed += 1
+    return 0
+
+
 def _setup_signing(args: argparse.Namespace) -> int:
     """Send a vessel's key to a real autopilot (SETUP_SIGNING), as MAVProxy's ``signing setup``
     does; ArduPilot stores it and signs from then on."""
@@ -164,6 +207,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--zenoh-credentials", help="bus credentials file (user:password; waited for)"
     )
     dash.set_defaults(func=_dashboard)
+    bus = sub.add_parser("bus", help="read the fleet's Zenoh bus")
+    bus_sub = bus.add_subparsers(dest="bus_command", required=True)
+    echo = bus_sub.add_parser("echo", help="print live samples as JSON lines")
+    echo.add_argument("key", nargs="?", default="usv/**", help="key expression (usv/**)")
+    echo.add_argument("--config", help="scenario TOML file: its [zenoh] connect")
+    echo.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
+    echo.add_argument("--count", type=int, help="stop after this many samples")
+    echo.add_argument("--duration", type=float, help="stop after this many seconds")
+    echo.add_argument("--zenoh-credentials", help="bus credentials file (user:password)")
+    echo.set_defaults(func=_bus_echo)
     sig = sub.add_parser("setup-signing", help="give a real autopilot a vessel's signing key")
     sig.add_argument("connection", help="MAVLink connection string (a trusted link, e.g. USB)")
     sig.add_argument("key_file", help="the vessel's key file (64 hex digits)")

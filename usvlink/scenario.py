@@ -231,6 +231,9 @@ class MavlinkConfig(Model):
     host: str = "127.0.0.1"
     port_base: Port = 14540  # vessel i at port_base + i unless it sets mavlink_port
     gcs_output: str = "127.0.0.1:14550"  # fleet GCS stream ("" for none)
+    # the dashboard's own copy of that stream while ``sitl fleet`` shows it, so the operator's
+    # ground station keeps gcs_output (14550) to itself ("" for none)
+    dashboard_output: str = "127.0.0.1:14551"
     # who the companion is on MAVLink: a ground-station system id, as ArduPilot takes
     # setpoints only from one (MAV_GCS_SYSID, default 255), and MAV_COMP_ID_ONBOARD_COMPUTER
     companion_sysid: int = Field(255, ge=1, le=255)
@@ -239,7 +242,7 @@ class MavlinkConfig(Model):
     # the scenario file; "" for none
     signing_key_dir: str = ""
 
-    @field_validator("gcs_output")
+    @field_validator("gcs_output", "dashboard_output")
     @classmethod
     def _endpoint(cls, text: str) -> str:
         if text:
@@ -249,6 +252,10 @@ class MavlinkConfig(Model):
     @property
     def gcs_endpoint(self) -> Endpoint | None:
         return Endpoint.parse(self.gcs_output) if self.gcs_output else None
+
+    @property
+    def dashboard_endpoint(self) -> Endpoint | None:
+        return Endpoint.parse(self.dashboard_output) if self.dashboard_output else None
 
 
 class ZenohConfig(Model):

@@ -23,8 +23,8 @@ import usvlink
 from sitl.autopilot.guided import LOS_HEADING_GAIN_PER_S, LOS_LOOKAHEAD_M, Pose
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.mission import GLOBAL_FRAMES, MissionItem, Send
-from sitl.autopilot.params import format_parm
-from sitl.autopilot.streams import RateTable
+from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
+from sitl.autopilot.streams import DATA_STREAMS, RateTable
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
@@ -43,6 +43,7 @@ from sitl.autopilot.vehicle import (
     SetInterval,
     StatusText,
     StreamRequest,
+    stream_effect,
 )
 from sitl.guidance import Leg, los_command, reached
 from sitl.scenario import World
@@ -105,10 +106,13 @@ class AutopilotEndpoint(Closing):
         tlog: Path | None,
         signing_key: bytes | None = None,
         gcs_tlog: TlogWriter | None = None,
+        monitor_channel: UdpChannel | None = None,
     ) -> None:
         """``tlog``: where the vessel's own link is logged; ``gcs_tlog``: the fleet GCS stream's
         log, shared by every vessel on it (its owner logs what arrives and closes it);
-        ``signing_key``: refuse unsigned or badly signed commands, sign all telemetry."""
+        ``signing_key``: refuse unsigned or badly signed commands, sign all telemetry;
+        ``monitor_channel``: a send-only copy of the GCS stream at its rates (the dashboard's),
+        a link of its own with its own sequence numbers."""
         vessel = world.fleet.vessels[index]
         ap = world.autopilot
         self.index = index
@@ -119,21 +123,6 @@ class AutopilotEndpoint(Closing):
         self.home = (initial.x_m, initial.y_m)
         leader = vessel.follower is None
         route = world.sim.leader_waypoints if leader else ()
-        self.autopilot = Autopilot(
-            AutopilotConfig(
-                sysid=self.sysid,
-                max_surge_force_n=vessel.max_surge_force_n,
-                max_yaw_moment_nm=vessel.max_yaw_moment_nm,
-                has_path=leader and bool(world.sim.leader_path),
-                params=tuple(ap.params.items()),
-                home=self._waypoint(*self.home, frame=int(MAV.MAV_FRAME_GLOBAL)),
-                route=tuple(
-                    self._waypoint(w.north_m, w.east_m, int(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT))
-                    for w in route
-                ),
-                datum=self.datum,
-            )
-        )
         self._mission_link: VehicleLink | None = None
         self._route_version = -1
         self._route_ned: list[tuple[float, float] | None] = []
@@ -147,16 +136,44 @@ class AutopilotEndpoint(Closing):
             tlog=TlogWriter(tlog) if tlog is not None else None,
         )
         self.links = [self.own]
+        #: the vessel on the fleet GCS stream (what arrives there is answered here)
+        self.gcs_link: VehicleLink | None = None
         if gcs_channel is not None:
+            self.gcs_link = VehicleLink(
+                gcs_channel,
+                _packer(self.sysid),
+                RateTable(ap.gcs_rates_hz),
+                gcs=True,
+                tlog=gcs_tlog,
+            )
+            self.links.append(self.gcs_link)
+        if monitor_channel is not None:
             self.links.append(
                 VehicleLink(
-                    gcs_channel,
-                    _packer(self.sysid),
-                    RateTable(ap.gcs_rates_hz),
-                    gcs=True,
-                    tlog=gcs_tlog,
+                    monitor_channel, _packer(self.sysid), RateTable(ap.gcs_rates_hz), gcs=True
                 )
             )
+        self.autopilot = Autopilot(
+            AutopilotConfig(
+                sysid=self.sysid,
+                max_surge_force_n=vessel.max_surge_force_n,
+                max_yaw_moment_nm=vessel.max_yaw_moment_nm,
+                has_path=leader and bool(world.sim.leader_path),
+                params=tuple(ap.params.items()),
+                home=self._waypoint(*self.home, frame=int(MAV.MAV_FRAME_GLOBAL)),
+                route=tuple(
+                    self._waypoint(w.north_m, w.east_m, int(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT))
+                    for w in route
+                ),
+                datum=self.datum,
+                streams=tuple(self._stream_rates().items()),
+            )
+        )
+        # stream rates from the vessel's parameter file (SRn_) apply from the start
+        assigned = dict(ap.params)
+        for name in self._stream_rates():
+            if name in assigned:
+                self.act(None, stream_effect(name, assigned[name]), np.zeros((1, 6)), 0.0)
         self.signing_key = signing_key
         if signing_key is not None:
             for link_id, link in enumerate(self.links):
@@ -280,6 +297,11 @@ class AutopilotEndpoint(Closing):
                 for each in self.links:
                     self._send(each, each.mav.statustext_encode(action.severity, text))
                 log.info("vessel %d: %s", self.vessel_id, action.text)
+            elif isinstance(action, StreamRequest) and action.link is not None:
+                # an SRn_ parameter: the group's rate on the link of that serial port
+                target = self.own if action.link == "own" else self.gcs_link
+                if target is not None:
+                    target.rates.request_stream(action.stream_id, action.rate_hz, action.start, t_s)
             elif isinstance(action, MissionSend) and link is None:
                 # the upload's own retries, from the timers: on the transfer's link
                 if self._mission_link is not None or action.everyone:
@@ -337,6 +359,17 @@ class AutopilotEndpoint(Closing):
                 link.rates.set_interval(action.message_name, action.interval_s, t_s)
             elif isinstance(action, StreamRequest):
                 link.rates.request_stream(action.stream_id, action.rate_hz, action.start, t_s)
+
+    def _stream_rates(self) -> dict[str, float]:
+        """The SRn_ parameters as the links' rate tables have them: each group at the highest
+        rate of its messages (0: off)."""
+        out: dict[str, float] = {}
+        for port, kind in STREAM_PORTS.items():
+            link = self.own if kind == "own" else self.gcs_link
+            for group, stream_id in STREAM_GROUPS.items():
+                rates = [link.rates.rate_hz(n) for n in DATA_STREAMS[stream_id]] if link else [0.0]
+                out[stream_parameter(port, group)] = max(rates)
+        return out
 
     def _autopilot_version(self, link: VehicleLink, capabilities: int) -> MAVLink_message:
         """AUTOPILOT_VERSION: honest capability bits; the version of this simulator."""

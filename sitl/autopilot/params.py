@@ -58,6 +58,38 @@ def _rc(n: int, role: str) -> tuple[ParamSpec, ...]:
     )
 
 
+#: ArduPilot's SRn_ stream-rate groups that mean something here -> MAV_DATA_STREAM ids.
+STREAM_GROUPS = {
+    "EXT_STAT": 2,  # MAV_DATA_STREAM_EXTENDED_STATUS
+    "POSITION": 6,
+    "EXTRA1": 10,
+    "EXTRA2": 11,
+    "EXTRA3": 12,
+}
+#: SRn: the serial port n of the link, as a Rover boat is wired: TELEM1 (SERIAL1) the telemetry
+#: radio to the ground station (here the fleet GCS stream), TELEM2 (SERIAL2) the companion (here
+#: the vessel's own link).
+STREAM_PORTS = {1: "gcs", 2: "own"}
+
+
+def stream_parameter(port: int, group: str) -> str:
+    return f"SR{port}_{group}"
+
+
+def _streams() -> tuple[ParamSpec, ...]:
+    return tuple(
+        ParamSpec(
+            stream_parameter(port, group),
+            0.0,
+            0,
+            50,
+            doc=f"{'GCS stream' if link == 'gcs' else 'own link'}: {group} rate (Hz)",
+        )
+        for port, link in STREAM_PORTS.items()
+        for group in STREAM_GROUPS
+    )
+
+
 #: The parameters the simulated Rover keeps, in the order PARAM_REQUEST_LIST sends them.
 ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("SYSID_THISMAV", 1, 1, 255, True, writable=False, doc="this vehicle's system id"),
@@ -72,6 +104,7 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "FS_ACTION", 2, 0, 6, True, doc="0 nothing, 1 RTL, 2 Hold, 3-4 SmartRTL, 5 disarm, 6 Loiter"
     ),
+    ParamSpec("MOT_THR_MAX", 100, 5, 100, True, doc="the most throttle applied (%)"),
     ParamSpec("FS_TIMEOUT", 1.5, 1, 100, doc="a failsafe condition lasts this long before action"),
     ParamSpec(
         "FS_THR_ENABLE", 1, 0, 2, True, doc="radio failsafe: 0 off, 1 on, 2 on, AUTO goes on"
@@ -91,6 +124,7 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("LOIT_SPEED_GAIN", 0.5, 0, 5, doc="LOITER: speed per metre outside the radius (1/s)"),
     *_rc(1, "steering"),
     *_rc(3, "throttle"),
+    *_streams(),
     ParamSpec("USV_MAX_SURGE_N", 500.0, 1e-3, 1e5, writable=False, doc="sim: full-throttle force"),
     ParamSpec("USV_MAX_YAW_NM", 500.0, 1e-3, 1e5, writable=False, doc="sim: full-steering moment"),
 )

@@ -59,7 +59,12 @@ from sitl.autopilot.guided import (
     to_point,
 )
 from sitl.autopilot.mission import GLOBAL_FRAMES, MissionItem, MissionStore, Send
-from sitl.autopilot.params import ParameterTable
+from sitl.autopilot.params import (
+    STREAM_GROUPS,
+    STREAM_PORTS,
+    ParameterTable,
+    stream_parameter,
+)
 from sitl.autopilot.streams import TELEMETRY_MESSAGES
 from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.codec import (
@@ -138,6 +143,8 @@ class AutopilotConfig:
     home: MissionItem = HOME_UNKNOWN  # mission item 0
     route: tuple[MissionItem, ...] = ()  # a mission loaded at start (after home)
     datum: Datum = NO_DATUM  # the EKF origin: local NED positions are about it
+    #: the SRn_ stream rates as the links start with them (the file's values override)
+    streams: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -161,9 +168,13 @@ class SetInterval:
 
 @dataclass(frozen=True)
 class StreamRequest:
+    """A telemetry group's rate; ``link``: "own" or "gcs" (an SRn_ parameter), None for the
+    link the request came in on (REQUEST_DATA_STREAM)."""
+
     stream_id: int
     rate_hz: float
     start: bool
+    link: str | None = None
 
 
 @dataclass(frozen=True)
@@ -257,6 +268,7 @@ class Autopilot:
                 "SYSID_THISMAV": c.sysid,
                 "USV_MAX_SURGE_N": c.max_surge_force_n,
                 "USV_MAX_YAW_NM": c.max_yaw_moment_nm,
+                **dict(c.streams),
             },
             dict(c.params),
         )
@@ -328,8 +340,10 @@ class Autopilot:
     def actuator_commands(self) -> tuple[float, float]:
         """(surge force N, yaw moment N m) applied now: the channels, armed in MANUAL."""
         if self.armed and self.mode == RoverMode.MANUAL:
+            limit = self.params["MOT_THR_MAX"] / 100.0  # AP_MotorsUGV: |throttle| <= THR_MAX
+            throttle = max(-limit, min(limit, self.throttle))
             return (
-                self.throttle * self.config.max_surge_force_n,
+                throttle * self.config.max_surge_force_n,
                 self.steering * self.config.max_yaw_moment_nm,
             )
         return 0.0, 0.0
@@ -422,7 +436,9 @@ class Autopilot:
         # SmartRTL (3, 4) is not simulated: 3 falls through to RTL then Hold, 4 to Hold, as in
         # Rover when a mode cannot be entered; RTL (1) falls through to Hold without a home
         before = self.mode
-        if action not in (1, 3) or not self._enter(RoverMode.RTL, t_s):
+        if action == 6:  # Loiter, else Hold (a boat can always loiter)
+            self._set_mode(RoverMode.LOITER, t_s)
+        elif action not in (1, 3) or not self._enter(RoverMode.RTL, t_s):
             self._set_mode(RoverMode.HOLD, t_s)
         return self._mode_text() if self.mode != before else []
 
@@ -579,7 +595,7 @@ class Autopilot:
         why = self.params.set(name, float(msg.param_value))
         if why is None:
             self.counters["param_set"] += 1
-            return [self._param_value(found)]
+            return [self._param_value(found), *stream_effect(name, self.params[name])]
         self.counters["param_set_refused"] += 1
         text = StatusText(MAV.MAV_SEVERITY_WARNING, f"Param write denied ({name}): {why}")
         return [self._param_value(found), text]
@@ -941,6 +957,16 @@ def _local_position(frame: int, x: float, y: float, pose: Pose) -> tuple[float, 
 def _valid_latlon(lat_e7: int, lon_e7: int) -> bool:
     """``check_latlng``."""
     return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
+
+
+def stream_effect(name: str, rate_hz: float) -> list[Action]:
+    """What setting parameter ``name`` does at once to the streams: an SRn_ group's rate on its
+    link (``sitl.autopilot.params.STREAM_PORTS``), nothing for any other parameter."""
+    for port, link in STREAM_PORTS.items():
+        for group, stream_id in STREAM_GROUPS.items():
+            if name == stream_parameter(port, group):
+                return [StreamRequest(stream_id, rate_hz, rate_hz > 0.0, link)]
+    return []
 
 
 def _sends(sends: list[Send]) -> list[Action]:

@@ -373,6 +373,13 @@ def test_parameters_download_typed_and_a_set_takes_effect(fleet: dict[str, Any])
     assert param_set(b"FS_TIMEOUT", 2.0).param_value == pytest.approx(2.0)
     assert param_set(b"FS_TIMEOUT", 500.0).param_value == pytest.approx(2.0)  # out of range
     assert param_set(b"SYSID_THISMAV", 9.0).param_value == 4.0  # read-only
+    # SR2_ (the companion's port, TELEM2): this link's stream rates as the table started them,
+    # a group at its fastest message's rate
+    group = max(RATES["GLOBAL_POSITION_INT"], RATES["LOCAL_POSITION_NED"])
+    assert values["SR2_POSITION"].param_value == pytest.approx(group)
+    assert param_set(b"SR2_POSITION", 4.0).param_value == pytest.approx(4.0)
+    drain(conn)
+    assert _measure_rates(conn, 4, 2.5)["GLOBAL_POSITION_INT"] == pytest.approx(4.0, rel=0.1)
     # 255 no longer a GCS id (245-250): it is not heard from now on (MAV_OPTIONS 1)
     arm_manual(conn, 4)
     assert param_set(b"MAV_GCS_SYSID_HI", 250.0).param_value == 250.0

@@ -52,7 +52,7 @@ def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
 
 
 def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
-    base = free_port_block(6)
+    base = free_port_block(7)
     config = tmp_path / "case2.toml"
     config.write_text(with_ports(case2_path.read_text(), base))
     out = tmp_path / "run"
@@ -99,7 +99,7 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
 def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path: Path) -> None:
     """kill -9 of a follower's companion: the launcher notices, restarts it (the scenario says
     so) and the summary says the vessel went uncontrolled, and for how long."""
-    base = free_port_block(6)
+    base = free_port_block(7)
     config = tmp_path / "case2.toml"
     text = with_ports(case2_path.read_text(), base)
     config.write_text(text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1))
@@ -148,7 +148,7 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
     """configs/realistic_case2.toml networked for 40 s: 50 Hz telemetry, the leader's state at
     10 Hz over 100 ms +- 30 ms with 20 % bursty loss; the radio's counts and the ages of the
     leader states used say the conditions were there, and the formation holds."""
-    base = free_port_block(6)
+    base = free_port_block(7)
     config = tmp_path / "realistic.toml"
     config.write_text(with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base))
     s = headless_fleet(config, tmp_path / "run", "--duration", "40")

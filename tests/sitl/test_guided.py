@@ -9,6 +9,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import pytest
+
 from sitl.autopilot.guided import (
     ACC_IGNORE,
     POS_IGNORE,
@@ -30,6 +32,7 @@ from sitl.autopilot.vehicle import (
     AutopilotConfig,
     MissionSend,
     StatusText,
+    StreamRequest,
 )
 from sitl.scenario import FLEET_PARAMETERS
 from usvlink.geodesy import Datum, ned_to_geodetic
@@ -319,3 +322,17 @@ def test_guided_points_from_mission_items_with_current_2() -> None:
     assert [a.send.value for a in out if isinstance(a, MissionSend)] == [MAV.MAV_MISSION_ACCEPTED]
     assert math.dist((ap.nav.north_m, ap.nav.east_m), (3.0, 3.0)) < 0.02
     assert ap.mission.count == 1  # the mission itself untouched
+
+
+def test_stream_and_throttle_parameters_take_effect_at_once() -> None:
+    ap = Autopilot(CONFIG)
+    set_sr = frame(lambda m: m.param_set_encode(SYSID, 1, b"SR1_POSITION", 2.0, 9))
+    value, request = ap.handle(set_sr, 0.0)
+    assert value.value == 2.0  # type: ignore[union-attr]
+    assert request == StreamRequest(int(MAV.MAV_DATA_STREAM_POSITION), 2.0, True, "gcs")
+    ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, 1, RoverMode.MANUAL), 0.0)
+    ap.handle(frame(lambda m: m.manual_control_encode(SYSID, 0, 0, 1000, 0, 0)), 0.0)
+    assert ap.actuator_commands()[0] == 500.0  # full throttle
+    ap.handle(frame(lambda m: m.param_set_encode(SYSID, 1, b"MOT_THR_MAX", 40, 6)), 0.0)
+    assert ap.actuator_commands()[0] == pytest.approx(200.0)  # AP_MotorsUGV's limit: 40 %

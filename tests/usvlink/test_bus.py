@@ -96,9 +96,9 @@ def test_malformed_obstacles_and_diag_are_refused() -> None:
     with pytest.raises(PayloadError):
         decode_obstacles(GOOD)
     with pytest.raises(PayloadError):
-        decode_diag(GOOD[:3] + b"\x03" + b"{not json")
+        decode_diag(b"{not json")
     with pytest.raises(PayloadError):
-        decode_diag(GOOD[:3] + b"\x03" + b"[1, 2]")
+        decode_diag(b"[1, 2]")
 
 
 def test_keys() -> None:

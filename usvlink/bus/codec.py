@@ -8,10 +8,17 @@ Wire format version 1, little-endian, every payload starting with a 4-byte heade
   u_mps f32, v_mps f32, r_radps f32. 70 bytes.
 - kind 2, ObstacleReport: header, vessel_id u16, seq u32, stamp_s f64, count u16, then count
   times (obstacle_id u16, north_m f64, east_m f64, radius_m f32, range_m f32, bearing_rad f32).
-- kind 3, diagnostics: header, then UTF-8 JSON of an object (for people and the dashboard).
+
+Diagnostics are plain UTF-8 JSON of an object, no header (for people, the dashboard and any
+JSON tool).
+
+Every payload is put with a Zenoh encoding that names its schema and version, so a reader that
+does not import this module can dispatch on it: ``STATE_ENCODING``, ``OBSTACLES_ENCODING``,
+``DIAG_ENCODING`` (``application/octet-stream;usvlink.VesselState/1`` and so on).
+docs/fleet.md gives the layouts for a reader in another language.
 
 ``decode_*`` raise ``PayloadError`` on anything else (wrong length, header, version, kind,
-non-finite numbers); callers count and drop such payloads.
+non-finite numbers, JSON that is not an object); callers count and drop such payloads.
 """
 
 from __future__ import annotations
@@ -27,7 +34,11 @@ MAGIC = b"UV"
 VERSION = 1
 KIND_STATE = 1
 KIND_OBSTACLES = 2
-KIND_DIAG = 3
+
+#: Zenoh encodings: a MIME type, then the schema and its version.
+STATE_ENCODING = f"application/octet-stream;usvlink.VesselState/{VERSION}"
+OBSTACLES_ENCODING = f"application/octet-stream;usvlink.ObstacleReport/{VERSION}"
+DIAG_ENCODING = "application/json;usvlink.Diagnostics/1"
 
 _HEADER = struct.Struct("<2sBB")
 _STATE = struct.Struct("<2sBBHIdddddd3f")
@@ -147,14 +158,17 @@ def decode_obstacles(data: bytes) -> ObstacleReport:
 
 
 def encode_diag(diag: dict[str, Any]) -> bytes:
-    text = json.dumps(diag, separators=(",", ":"), allow_nan=False)
-    return _HEADER.pack(MAGIC, VERSION, KIND_DIAG) + text.encode()
+    """Plain JSON (no NaN or infinity: not JSON)."""
+    return json.dumps(diag, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
 
 
 def decode_diag(data: bytes) -> dict[str, Any]:
-    _check_header(data, KIND_DIAG)
     try:
-        value = json.loads(data[_HEADER.size :].decode())
+        value = json.loads(data.decode(), parse_constant=_no_constant)
     except (UnicodeDecodeError, ValueError) as exc:
         raise PayloadError(f"diagnostics are not JSON: {exc}") from exc
     if not isinstance(value, dict):

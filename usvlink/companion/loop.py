@@ -26,7 +26,14 @@ import numpy.typing as npt
 import zenoh
 
 from usvlink.bus import keys
-from usvlink.bus.codec import ObstacleReport, VesselState, encode_diag, encode_state
+from usvlink.bus.codec import (
+    DIAG_ENCODING,
+    STATE_ENCODING,
+    ObstacleReport,
+    VesselState,
+    encode_diag,
+    encode_state,
+)
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
@@ -156,9 +163,13 @@ class Companion(Closing):
     def open(self) -> None:
         """Declare the publishers, the liveliness token and the subscriptions."""
         vid = self.vessel.id
-        self.pub_state = self.session.declare_publisher(keys.state(vid))
+        self.pub_state = self.session.declare_publisher(
+            keys.state(vid), encoding=zenoh.Encoding(STATE_ENCODING)
+        )
         self._declared.append(self.pub_state)
-        self.pub_diag = self.session.declare_publisher(keys.diag(vid))
+        self.pub_diag = self.session.declare_publisher(
+            keys.diag(vid), encoding=zenoh.Encoding(DIAG_ENCODING)
+        )
         self._declared.append(self.pub_diag)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(vid)))
         f = self.vessel.follower
