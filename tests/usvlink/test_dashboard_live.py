@@ -111,7 +111,7 @@ def test_dashboard_alone_waits_and_q_quits(tmp_path: Path, case2_path: Path) -> 
     config, _ = paper_fleet_config(tmp_path, case2_path)
     child = spawn(["-m", "usvlink", "dashboard", str(config), "--mavlink", "none"])
     child.expect(rb"WAITING", timeout=60)
-    child.expect(rb"no heartbeat", timeout=10)
+    child.expect(rb"none", timeout=10)  # the hb column: no autopilot heard
     child.send("q")
     child.expect(pexpect.EOF, timeout=5)
     child.close()

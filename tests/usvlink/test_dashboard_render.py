@@ -2,104 +2,26 @@
 
 from __future__ import annotations
 
-from rich.console import Console
+from dashhelpers import fleet, render, replace_vessel, style_of
 
 from usvlink.dashboard.model import (
     FleetSnapshot,
     MavlinkView,
-    VesselView,
+    active_alarms,
     alarms,
     events_between,
 )
-from usvlink.dashboard.render import build_layout, distance_bar, update_layout, vessel_table
-
-
-def fleet(**changes: object) -> FleetSnapshot:
-    ok = MavlinkView(0.4, 240.0, 0.0, "MANUAL", True, False)
-    vessels = (
-        VesselView(
-            0,
-            "leader",
-            None,
-            MavlinkView(0.2, 240.0, 0.0, "AUTO", True, False),
-            alive=True,
-            state_rate_hz=200.0,
-        ),
-        VesselView(
-            1,
-            "follower",
-            0,
-            ok,
-            alive=True,
-            link="OK",
-            leader_age_s=0.01,
-            in_radio_range=True,
-            distance_m=4.02,
-            min_separation_m=1.5,
-            comm_range_m=10.0,
-            funnel_margin=0.6,
-            obstacle_distance_m=6.2,
-            tau_u_n=1.2,
-            tau_r_nm=-0.3,
-            loop_rate_hz=200.0,
-            latency_ms_p99=1.1,
-        ),
-        VesselView(
-            2,
-            "follower",
-            0,
-            ok,
-            alive=True,
-            link="OK",
-            leader_age_s=0.01,
-            in_radio_range=True,
-            distance_m=5.0,
-            min_separation_m=1.5,
-            comm_range_m=10.0,
-            funnel_margin=0.5,
-            obstacle_distance_m=8.0,
-            tau_u_n=0.5,
-            tau_r_nm=0.1,
-            loop_rate_hz=200.0,
-            latency_ms_p99=1.0,
-        ),
-    )
-    snap = FleetSnapshot("paper_case2", 42.5, 1.0, "RUNNING", vessels)
-    return FleetSnapshot(**{**snap.__dict__, **changes})
-
-
-def replace_vessel(snap: FleetSnapshot, vid: int, **changes: object) -> FleetSnapshot:
-    vessels = tuple(
-        VesselView(**{**v.__dict__, **changes}) if v.vessel_id == vid else v for v in snap.vessels
-    )
-    return FleetSnapshot(**{**snap.__dict__, "vessels": vessels})
-
-
-def render(snap: FleetSnapshot, width: int = 120, height: int = 40) -> tuple[str, Console]:
-    console = Console(
-        width=width, height=height, record=True, force_terminal=True, color_system="truecolor"
-    )
-    layout = build_layout()
-    update_layout(layout, snap, width)
-    console.print(layout)
-    return console.export_text(), console
-
-
-def style_of(console: Console, snap: FleetSnapshot, text: str, width: int = 120) -> str:
-    """The style of the table segment that holds ``text``."""
-    for line in console.render_lines(vessel_table(snap, width), console.options):
-        for seg in line:
-            if text in seg.text:
-                return str(seg.style)
-    raise AssertionError(f"{text!r} not rendered")
+from usvlink.dashboard.render import distance_bar
 
 
 def test_a_healthy_fleet_renders_every_vessel() -> None:
     snap = fleet()
     text, _ = render(snap)
     assert "paper_case2" in text and "t = 42.5 s" in text and "RUNNING" in text
-    for needle in ("MANUAL", "AUTO", "ARMED", "ok 0.01s", "4.02 m", "200Hz", "1.2"):
-        assert needle in text, needle
+    row = next(line for line in text.splitlines() if "1>0" in line)
+    for needle in ("MANUAL", "ARMED", "ok", "0.01s", "4.02 m", "200Hz", "1.2"):
+        assert needle in row, needle
+    assert "AUTO" in text
     assert "alarms 0" in text
     assert alarms(snap) == 0
 
@@ -107,7 +29,8 @@ def test_a_healthy_fleet_renders_every_vessel() -> None:
 def test_lost_link_is_marked_and_counted() -> None:
     snap = replace_vessel(fleet(), 2, link="LINK_LOST", leader_age_s=0.9, in_radio_range=False)
     text, console = render(snap)
-    assert "LINK LOST 0.90s OUT" in text
+    row = next(line for line in text.splitlines() if "2>0" in line)
+    assert "LINK LOST" in row and "0.90s" in row and "OUT" in row
     assert "red" in style_of(console, snap, "LINK LOST")
     assert alarms(snap) == 1
 
@@ -150,8 +73,9 @@ def test_events_listed_for_mode_changes_failsafe_link_and_constraints() -> None:
 def test_narrow_terminal_drops_columns_but_keeps_the_essentials() -> None:
     snap = replace_vessel(fleet(), 1, distance_m=10.5)
     text, _ = render(snap, width=80)
-    assert "10.50 m" in text and "ok 0.01s" in text
-    assert "tau_u" not in text
+    assert "10.50 m" in text and "ok" in text
+    heading = next(line for line in text.splitlines() if "USV" in line)
+    assert "tau_u" not in heading and "hidden: " in text  # dropped whole, and said so
     assert max(len(line) for line in text.splitlines()) <= 80
 
 
@@ -159,3 +83,45 @@ def test_distance_bar() -> None:
     assert distance_bar(1.5, 1.5, 10.0) == "[|-------]"
     assert distance_bar(10.0, 1.5, 10.0) == "[-------|]"
     assert distance_bar(99.0, 1.5, 10.0) == "[-------|]"
+
+
+def test_a_funnel_left_is_an_alarm_the_header_counts() -> None:
+    """One alarm model: the row, the header's count and the events agree."""
+    before = fleet()
+    after = replace_vessel(before, 1, funnel_margin=-1.17)
+    assert [a.kind for a in active_alarms(after)] == ["funnel"]
+    text, console = render(FleetSnapshot(**{**after.__dict__, "alarm_count": alarms(after)}))
+    assert "alarms 1" in text and "-1.17" in text
+    assert "red" in style_of(console, after, ">0")  # vessel 1's id in the alarm colour
+    assert [e.split(": ", 1)[1] for e in events_between(before, after)] == [
+        "left a formation funnel"
+    ]
+    assert [e.split(": ", 1)[1] for e in events_between(after, before)] == ["back in the funnels"]
+
+
+def test_every_alarm_kind_is_counted_once() -> None:
+    snap = replace_vessel(
+        fleet(),
+        1,
+        mavlink=MavlinkView(None, 0.0, None, "HOLD", True, True),
+        link="LINK_LOST",
+        distance_m=1.2,
+        obstacle_distance_m=1.0,
+        outside=1,
+        alive=False,
+    )
+    kinds = sorted(a.kind for a in active_alarms(snap))
+    assert kinds == sorted(
+        ["distance", "obstacle", "funnel", "link", "heartbeat", "failsafe", "companion"]
+    )
+    assert alarms(snap) == 7
+    waiting = FleetSnapshot(**{**snap.__dict__, "run_state": "WAITING"})
+    assert "companion" not in {a.kind for a in active_alarms(waiting)}  # not started yet
+
+
+def test_events_show_newest_first() -> None:
+    events = tuple(f"{t:7.2f}s vessel 1: event {t}" for t in range(40))
+    text, _ = render(FleetSnapshot(**{**fleet().__dict__, "events": events}), height=30)
+    lines = [line for line in text.splitlines() if "event " in line]
+    assert "event 39" in lines[0]  # the newest on top, however many there are
+    assert all("event 0 " not in line for line in lines)  # the oldest scrolled off

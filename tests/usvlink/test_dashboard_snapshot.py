@@ -61,7 +61,7 @@ def test_distances_between_control_points_and_radio_range(case2: Scenario) -> No
     assert v1.mavlink.heartbeat_age_s == pytest.approx(0.5)
     assert snap.vessels[3].distance_m is None  # its leader (2) not heard
     assert snap.run_state == RunState.RUNNING and snap.speed_factor == pytest.approx(1.0)
-    assert snap.alarm_count == 0
+    assert snap.alarm_count == 2  # companions 2 and 3 not heard while the fleet runs
 
 
 def test_beyond_l_is_out_of_range_and_an_alarm(case2: Scenario) -> None:

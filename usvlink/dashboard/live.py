@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import select
 import sys
 import threading
@@ -53,6 +54,9 @@ SPEED_SAMPLES = 50
 #: The dashboard's own MAVLink system id (a GCS id that no vessel uses).
 DASHBOARD_SYSID = 250
 MAVLINK_POLL_S = 0.2
+#: The leader's trail on the map: a point every this many metres, this many at most.
+TRAIL_STEP_M = 0.25
+TRAIL_POINTS = 400
 
 
 @dataclass
@@ -81,6 +85,8 @@ class Collector:
         self.mav: dict[int, _MavStats] = {v.sysid: _MavStats() for v in scenario.vessels}
         self.bad_payloads = 0
         self.fleet_time: deque[tuple[float, float]] = deque(maxlen=SPEED_SAMPLES)
+        self.leader_ids = {v.id for v in scenario.vessels if v.follower is None}
+        self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL_POINTS)
         self.notes: list[str] = []
 
     # Zenoh threads ---------------------------------------------------------------------------
@@ -95,6 +101,10 @@ class Collector:
             self.states[s.vessel_id] = s
             if s.vessel_id in self.state_wall:
                 self.state_wall[s.vessel_id].append(time.monotonic())
+            if s.vessel_id in self.leader_ids:
+                last = self.trail[-1] if self.trail else None
+                if last is None or math.dist(last, (s.north_m, s.east_m)) >= TRAIL_STEP_M:
+                    self.trail.append((s.north_m, s.east_m))
 
     def on_obstacles(self, sample: zenoh.Sample) -> None:
         try:
@@ -160,6 +170,7 @@ class Collector:
                 alive=frozenset(self.alive),
                 mavlink={k: _heard(v, now) for k, v in self.mav.items()},
                 state_rates_hz={k: _rate(w, now) for k, w in self.state_wall.items()},
+                trail=tuple(self.trail),
             )
             notes = tuple(self.notes)
         fleet_t = heard.fleet_time_s
@@ -281,7 +292,7 @@ def run_dashboard(
                     events.extend(new_events)
                     snap = collector.snapshot(tuple(events))
                 previous = snap
-                update_layout(layout, snap, console.width)
+                update_layout(layout, snap, console.width, console.height)
                 live.refresh()
                 if keys_ok:
                     ready, _, _ = select.select([sys.stdin], [], [], 1.0 / REFRESH_HZ)

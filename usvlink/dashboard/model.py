@@ -1,13 +1,15 @@
 """What the dashboard shows, as immutable snapshots, and the events between two of them.
 
-Pure: ``FleetSnapshot`` is built by the collector from what it heard; ``events_between`` and
-``alarms`` compare and judge snapshots. Nothing here touches Zenoh, MAVLink or the terminal.
+Pure: ``FleetSnapshot`` is built by the collector from what it heard; ``active_alarms`` judges
+one snapshot (one alarm model for the header's count, the rows and the events);
+``events_between`` compares two. Nothing here touches Zenoh, MAVLink or the terminal.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import NamedTuple
 
 from usvlink.companion.policy import LinkState
 from usvlink.scenario import Role
@@ -57,6 +59,18 @@ class VesselView:
     loop_rate_hz: float | None = None
     latency_ms_p99: float | None = None
     outside: int = 0  # funnel bits of the last diagnostics
+    north_m: float | None = None  # where its last state put it (fleet frame)
+    east_m: float | None = None
+    psi_rad: float | None = None
+
+
+class ObstacleMark(NamedTuple):
+    """An obstacle as the vessels' sensors reported it."""
+
+    obstacle_id: int
+    north_m: float
+    east_m: float
+    radius_m: float
 
 
 @dataclass(frozen=True)
@@ -69,6 +83,8 @@ class FleetSnapshot:
     events: tuple[str, ...] = ()
     alarm_count: int = 0
     notes: tuple[str, ...] = field(default=())
+    trail: tuple[tuple[float, float], ...] = ()  # the leader's recent (north, east), oldest first
+    obstacles: tuple[ObstacleMark, ...] = ()
 
 
 def distance_alarm(v: VesselView) -> bool:
@@ -86,21 +102,69 @@ def obstacle_alarm(v: VesselView) -> bool:
     )
 
 
-def link_alarm(v: VesselView) -> bool:
-    age = v.mavlink.heartbeat_age_s
-    stale_mavlink = age is None or age > HEARTBEAT_STALE_S
-    return stale_mavlink or v.link == LinkState.LOST or v.mavlink.failsafe
+def funnel_alarm(v: VesselView) -> bool:
+    """Outside a formation funnel (e1..e3): by the last diagnostics' bits or its margin."""
+    left = v.funnel_margin is not None and v.funnel_margin <= 0.0
+    return bool(v.outside & FORMATION_BITS) or left
+
+
+class Severity(StrEnum):
+    WARNING = "warning"
+    ALARM = "alarm"
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """One condition that needs the operator: which vessel, what, how bad, in words when it is
+    raised and when it clears."""
+
+    vessel_id: int
+    kind: str  # distance, obstacle, funnel, link, heartbeat, failsafe, companion
+    severity: Severity
+    raised: str
+    cleared: str
+
+
+def active_alarms(snap: FleetSnapshot) -> tuple[Alarm, ...]:
+    """Every alarm the snapshot shows: a bound crossed (distance, obstacle), a formation funnel
+    left, the link to the leader lost, an autopilot silent or in failsafe, a companion gone
+    while the fleet runs."""
+    out: list[Alarm] = []
+    a = Severity.ALARM
+    for v in snap.vessels:
+        i = v.vessel_id
+        if distance_alarm(v):
+            text = f"distance {v.distance_m:.2f} m outside (R_m, L)"
+            out.append(Alarm(i, "distance", a, text, "distance back inside (R_m, L)"))
+        if obstacle_alarm(v):
+            out.append(Alarm(i, "obstacle", a, "within R_m of an obstacle", "clear of obstacles"))
+        if funnel_alarm(v):
+            out.append(Alarm(i, "funnel", a, "left a formation funnel", "back in the funnels"))
+        if v.link == LinkState.LOST:
+            out.append(Alarm(i, "link", a, "link to leader lost", "link to leader regained"))
+        age = v.mavlink.heartbeat_age_s
+        if age is None or age > HEARTBEAT_STALE_S:
+            out.append(
+                Alarm(i, "heartbeat", a, "no autopilot heartbeat", "autopilot heartbeat back")
+            )
+        if v.mavlink.failsafe:
+            out.append(Alarm(i, "failsafe", a, "FAILSAFE", "failsafe cleared"))
+        if not v.alive and snap.run_state == RunState.RUNNING:
+            out.append(Alarm(i, "companion", a, "companion GONE", "companion back"))
+    return tuple(out)
 
 
 def alarms(snap: FleetSnapshot) -> int:
-    return sum(
-        int(distance_alarm(v)) + int(obstacle_alarm(v)) + int(link_alarm(v)) for v in snap.vessels
-    )
+    """How many alarms are active: what the header counts."""
+    return len(active_alarms(snap))
+
+
+def vessel_alarms(snap: FleetSnapshot, vessel_id: int) -> tuple[Alarm, ...]:
+    return tuple(a for a in active_alarms(snap) if a.vessel_id == vessel_id)
 
 
 def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
-    """Mode changes, failsafes, companions gone or back, link lost/regained, funnel left,
-    constraint violated."""
+    """Mode and arming changes, companions gone or back, and every alarm raised or cleared."""
     if old is None:
         return []
     t = f"{new.sim_time_s:7.2f}s" if new.sim_time_s is not None else "   --  "
@@ -117,16 +181,12 @@ def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
             out.append(f"{t} {name}: {'armed' if v.mavlink.armed else 'disarmed'}")
         if p.alive != v.alive:
             out.append(f"{t} {name}: {'companion back' if v.alive else 'companion GONE'}")
-        if v.mavlink.failsafe and not p.mavlink.failsafe:
-            out.append(f"{t} {name}: FAILSAFE")
-        if v.link != p.link and LinkState.LOST in (v.link, p.link):
-            lost = v.link == LinkState.LOST
-            what = "link to leader lost" if lost else "link to leader regained"
-            out.append(f"{t} {name}: {what}")
-        if v.outside & FORMATION_BITS and not p.outside & FORMATION_BITS:
-            out.append(f"{t} {name}: left a formation funnel")
-        if distance_alarm(v) and not distance_alarm(p):
-            out.append(f"{t} {name}: distance {v.distance_m:.2f} m outside (R_m, L)")
-        if obstacle_alarm(v) and not obstacle_alarm(p):
-            out.append(f"{t} {name}: within R_m of an obstacle")
+    was = {(a.vessel_id, a.kind): a for a in active_alarms(old)}
+    now = {(a.vessel_id, a.kind): a for a in active_alarms(new)}
+    for key, alarm in now.items():
+        if key not in was and alarm.kind != "companion":  # that one is said above
+            out.append(f"{t} vessel {alarm.vessel_id}: {alarm.raised}")
+    for key, alarm in was.items():
+        if key not in now and alarm.kind not in ("companion", "heartbeat"):
+            out.append(f"{t} vessel {alarm.vessel_id}: {alarm.cleared}")
     return out

@@ -6,22 +6,26 @@ function is small and testable with a fixed-width ``Console``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 from rich import box
-from rich.console import Group
+from rich.console import Group, JustifyMethod
 from rich.layout import Layout
 from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
 from usvlink.companion.policy import LinkState
+from usvlink.dashboard.map import fleet_map
 from usvlink.dashboard.model import (
     HEARTBEAT_STALE_S,
     FleetSnapshot,
     RunState,
     VesselView,
     distance_alarm,
-    link_alarm,
     obstacle_alarm,
+    vessel_alarms,
 )
 from usvlink.scenario import Role
 
@@ -30,13 +34,13 @@ WARN = "yellow"
 ALARM = "bold red"
 DIM = "dim"
 
-#: Narrower terminals than this drop the funnel, command and loop columns.
-WIDE_COLUMNS = 110
+#: A panel's border and padding, in columns.
+PANEL_FRAME = 4
 #: Warn when a distance comes this close (metres) to R_m or L, or a funnel margin below this.
 DISTANCE_WARN_M = 0.5
 FUNNEL_WARN = 0.1
 #: Events with these words show in the alarm colour.
-ALARM_WORDS = ("lost", "FAIL", "outside", "within", "GONE")
+ALARM_WORDS = ("lost", "FAIL", "outside", "within", "GONE", "left", "no autopilot")
 #: Warn above this MAVLink loss (per cent).
 LOSS_WARN_PCT = 1.0
 
@@ -57,39 +61,56 @@ def header(snap: FleetSnapshot) -> Text:
     return t
 
 
-def mavlink_cell(v: VesselView) -> Text:
+def heartbeat_cell(v: VesselView) -> Text:
+    age = v.mavlink.heartbeat_age_s
+    if age is None:
+        return Text("none", style=ALARM)
+    return Text(f"{age:.1f}s", style=ALARM if age > HEARTBEAT_STALE_S else OK)
+
+
+def rate_cell(v: VesselView) -> Text:
+    return Text(f"{v.mavlink.rate_hz:.0f}")
+
+
+def loss_cell(v: VesselView) -> Text:
+    loss = v.mavlink.loss_pct
+    if loss is None:
+        return Text("--", style=DIM)
+    return Text(f"{loss:.0f}%", style=WARN if loss > LOSS_WARN_PCT else "")
+
+
+def mode_cell(v: VesselView) -> Text:
+    return Text(v.mavlink.mode, style="bold")
+
+
+def armed_cell(v: VesselView) -> Text:
     m = v.mavlink
-    if m.heartbeat_age_s is None:
-        return Text("no heartbeat", style=ALARM)
-    style = ALARM if m.heartbeat_age_s > HEARTBEAT_STALE_S else OK
-    t = Text(f"{m.heartbeat_age_s:.1f}s ", style=style)
-    t.append(f"{m.rate_hz:.0f} ")
-    t.append(
-        "--% " if m.loss_pct is None else f"{m.loss_pct:.0f}% ",
-        style=WARN if (m.loss_pct or 0.0) > LOSS_WARN_PCT else "",
-    )
-    t.append(m.mode, style="bold")
-    t.append(" ARMED" if m.armed else " disarm", style=WARN if m.armed else DIM)
     if m.failsafe:
-        t.append(" FAILSAFE", style=ALARM)
-    return t
+        return Text("FAILSAFE", style=ALARM)
+    return Text("ARMED", style=WARN) if m.armed else Text("disarmed", style=DIM)
 
 
-def zenoh_cell(v: VesselView) -> Text:
+def link_cell(v: VesselView) -> Text:
     if v.role == Role.LEADER:
-        t = Text("publishing" if v.alive else "NO COMPANION", style=OK if v.alive else ALARM)
-        t.append(f" {v.state_rate_hz:.0f}/s")
-        return t
+        return Text("publishing" if v.alive else "NO COMPANION", style=OK if v.alive else ALARM)
     if v.link == LinkState.LOST:
-        t = Text("LINK LOST", style=ALARM)
-    elif v.link == LinkState.OK:
-        t = Text("ok", style=OK)
-    else:
-        t = Text("waiting", style=WARN)
-    t.append(f" {_num(v.leader_age_s, '.2f', 's')}")
-    if v.in_radio_range is not None:
-        t.append(" in" if v.in_radio_range else " OUT", style=DIM if v.in_radio_range else ALARM)
-    return t
+        return Text("LINK LOST", style=ALARM)
+    if v.link == LinkState.OK:
+        return Text("ok", style=OK)
+    return Text("waiting", style=WARN)
+
+
+def age_cell(v: VesselView) -> Text:
+    """A follower's leader-state age; the leader's state rate."""
+    if v.role == Role.LEADER:
+        return Text(f"{v.state_rate_hz:.0f}/s")
+    return Text(_num(v.leader_age_s, ".2f", "s"))
+
+
+def radio_cell(v: VesselView) -> Text:
+    if v.in_radio_range is None:
+        return Text("--", style=DIM)
+    return Text("in", style=DIM) if v.in_radio_range else Text("OUT", style=ALARM)
 
 
 def distance_bar(distance: float, low: float, high: float, width: int = 8) -> str:
@@ -124,59 +145,109 @@ def obstacle_cell(v: VesselView) -> Text:
     return Text(f"{v.obstacle_distance_m:5.2f} m", style=style)
 
 
-def command_cell(v: VesselView) -> Text:
-    if v.tau_u_n is None or v.tau_r_nm is None:
+def tau_u_cell(v: VesselView) -> Text:
+    if v.tau_u_n is None:
         return Text("--", style=DIM)
-    t = Text(f"{v.tau_u_n:6.1f} {v.tau_r_nm:5.1f}")
-    if v.saturated:
-        t.append(" SAT", style=WARN)
-    return t
+    return Text(f"{v.tau_u_n:.1f}", style=WARN if v.saturated else "")
+
+
+def tau_r_cell(v: VesselView) -> Text:
+    if v.tau_r_nm is None:
+        return Text("--", style=DIM)
+    return Text(f"{v.tau_r_nm:.1f}", style=WARN if v.saturated else "")
 
 
 def loop_cell(v: VesselView) -> Text:
-    if v.loop_rate_hz is None:
-        return Text("--", style=DIM)
-    return Text(f"{v.loop_rate_hz:3.0f}Hz {_num(v.latency_ms_p99, '.1f', 'ms')}")
+    return Text(_num(v.loop_rate_hz, ".0f", "Hz"), style=DIM if v.loop_rate_hz is None else "")
+
+
+def p99_cell(v: VesselView) -> Text:
+    return Text(_num(v.latency_ms_p99, ".1f", "ms"))
+
+
+def name_cell(snap: FleetSnapshot, v: VesselView) -> Text:
+    name = Text(f"{v.vessel_id}", style="bold")
+    name.append(" L" if v.role == Role.LEADER else f">{v.leader_id}", style=DIM)
+    if vessel_alarms(snap, v.vessel_id):
+        name.stylize(ALARM)
+    return name
+
+
+@dataclass(frozen=True)
+class Column:
+    """One heading, one quantity; ``drop``: the order in which narrow terminals lose it (0:
+    never, higher goes first)."""
+
+    heading: str
+    cell: Callable[[VesselView], Text]
+    drop: int = 0
+    justify: JustifyMethod = "left"
+
+
+#: The vessel table's columns, left to right.
+COLUMNS = (
+    Column("hb", heartbeat_cell, 3, "right"),
+    Column("msg/s", rate_cell, 8, "right"),
+    Column("loss", loss_cell, 7, "right"),
+    Column("mode", mode_cell),
+    Column("armed", armed_cell),
+    Column("link", link_cell),
+    Column("age", age_cell, 4, "right"),
+    Column("radio", radio_cell, 5),
+    Column("to leader", distance_cell),
+    Column("funnel", funnel_cell, 2, "right"),
+    Column("obstacle", obstacle_cell),
+    Column("tau_u N", tau_u_cell, 6, "right"),
+    Column("tau_r N m", tau_r_cell, 6, "right"),
+    Column("loop", loop_cell, 9, "right"),
+    Column("p99", p99_cell, 10, "right"),
+)
+
+
+def fitting_columns(snap: FleetSnapshot, width: int) -> tuple[list[Column], list[Column]]:
+    """(shown, dropped): whole columns dropped, most droppable first, until the rest fit in
+    ``width`` at their widest cell; ids and states are never cut."""
+    names = [name_cell(snap, v).cell_len for v in snap.vessels] or [3]
+    need = {
+        c.heading: max([len(c.heading), *(c.cell(v).cell_len for v in snap.vessels)])
+        for c in COLUMNS
+    }
+    shown = list(COLUMNS)
+    dropped: list[Column] = []
+
+    def total() -> int:
+        return max(max(names), 3) + sum(need[c.heading] + 1 for c in shown)
+
+    for c in sorted((c for c in COLUMNS if c.drop), key=lambda c: -c.drop):
+        if total() <= width:
+            break
+        shown.remove(c)
+        dropped.append(c)
+    return shown, dropped
 
 
 def vessel_table(snap: FleetSnapshot, width: int = 120) -> Table:
-    """One row per vessel; fewer columns when the terminal is narrow."""
-    wide = width >= WIDE_COLUMNS
-    table = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 0))
+    """One row per vessel, one heading per column, as wide as ``width``; when it is too narrow
+    whole columns go (a caption names them), never part of a cell."""
+    shown, dropped = fitting_columns(snap, width)
+    table = Table(
+        box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 0),
+        expand=True, caption=("hidden: " + ", ".join(c.heading for c in dropped)) if dropped
+        else None, caption_style=DIM, caption_justify="left",
+    )  # fmt: skip
     table.add_column("USV", no_wrap=True)
-    table.add_column("MAVLink: hb rate loss", no_wrap=True)
-    table.add_column("leader link", no_wrap=True)
-    table.add_column("to leader", no_wrap=True)
-    if wide:
-        table.add_column("funnel", no_wrap=True)
-    table.add_column("obstacle", no_wrap=True)
-    if wide:
-        table.add_column("tau u   r", no_wrap=True)
-        table.add_column("loop  p99", no_wrap=True)
+    for c in shown:
+        table.add_column(c.heading, no_wrap=True, justify=c.justify)
     for v in snap.vessels:
-        name = Text(f"{v.vessel_id}", style="bold")
-        name.append(" L" if v.role == Role.LEADER else f">{v.leader_id}", style=DIM)
-        if link_alarm(v) and v.role != Role.LEADER:
-            name.stylize(ALARM)
-        cells = [name, mavlink_cell(v), zenoh_cell(v), distance_cell(v)]
-        if wide:
-            cells.append(funnel_cell(v))
-        cells.append(obstacle_cell(v))
-        if wide:
-            cells += [command_cell(v), loop_cell(v)]
-        table.add_row(*cells)
+        table.add_row(name_cell(snap, v), *(c.cell(v) for c in shown))
     return table
 
 
 def events_panel(snap: FleetSnapshot, rows: int = 24) -> Panel:
+    """Newest first: what just happened is always in view, older events scroll off the end."""
     lines = [
-        Text(
-            e,
-            style=ALARM
-            if any(w in e for w in ("lost", "FAIL", "outside", "within", "GONE"))
-            else "",
-        )
-        for e in snap.events[-rows:]
+        Text(e, style=ALARM if any(w in e for w in ALARM_WORDS) else "")
+        for e in reversed(snap.events[-rows:])
     ]
     body = Group(*lines) if lines else Text("no events yet", style=DIM)
     return Panel(body, title="events", border_style=DIM)
@@ -187,14 +258,34 @@ def build_layout() -> Layout:
     layout.split_column(
         Layout(name="header", size=3),
         Layout(name="vessels", size=9),
-        Layout(name="events", minimum_size=5),
+        Layout(name="lower", minimum_size=5),
     )
+    layout["lower"].split_row(Layout(name="map"), Layout(name="events"))
     return layout
 
 
-def update_layout(layout: Layout, snap: FleetSnapshot, width: int) -> None:
+def map_panel(snap: FleetSnapshot, cols: int, rows: int) -> Panel:
+    """The map in a panel of ``cols`` x ``rows`` cells, frame included."""
+    inner_cols, inner_rows = max(cols - PANEL_FRAME, 4), max(rows - 2, 2)
+    return Panel(
+        fleet_map(snap, inner_cols, inner_rows),
+        title="map (north up)",
+        border_style="blue",
+        padding=(0, 1),
+    )
+
+
+def update_layout(layout: Layout, snap: FleetSnapshot, width: int, height: int = 40) -> None:
     note = f"  {' | '.join(snap.notes)}" if snap.notes else ""
-    layout["vessels"].size = len(snap.vessels) + 5  # the table's height; events take the rest
+    inner = width - PANEL_FRAME
+    table = vessel_table(snap, inner)
+    # the table's height (rows, heading, rule, caption, frame); the map and events take the rest
+    vessels_rows = len(snap.vessels) + 4 + (table.caption is not None)
+    layout["vessels"].size = vessels_rows
     layout["header"].update(Panel(Text.assemble(header(snap), (note, DIM)), border_style="blue"))
-    layout["vessels"].update(Panel(vessel_table(snap, width), title="fleet", border_style="blue"))
-    layout["events"].update(events_panel(snap))
+    layout["vessels"].update(Panel(table, title="fleet", border_style="blue"))
+    lower_rows = max(height - 3 - vessels_rows, 5)
+    map_cols = width * 3 // 5
+    layout["map"].size = map_cols
+    layout["map"].update(map_panel(snap, map_cols, lower_rows))
+    layout["events"].update(events_panel(snap, rows=lower_rows))

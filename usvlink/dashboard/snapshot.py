@@ -17,7 +17,14 @@ from typing import Any
 from usvlink.bus.codec import ObstacleReport, VesselState
 from usvlink.companion.policy import LinkState
 from usvlink.control.geometry import control_point
-from usvlink.dashboard.model import FleetSnapshot, MavlinkView, RunState, VesselView, alarms
+from usvlink.dashboard.model import (
+    FleetSnapshot,
+    MavlinkView,
+    ObstacleMark,
+    RunState,
+    VesselView,
+    alarms,
+)
 from usvlink.scenario import FollowerVessel, LeaderVessel, Scenario
 
 #: The run's speed needs this much wall time of fleet-time history.
@@ -51,6 +58,7 @@ class Heard:
     alive: frozenset[int]
     mavlink: Mapping[int, MavHeard]
     state_rates_hz: Mapping[int, float]
+    trail: tuple[tuple[float, float], ...] = ()  # the leader's recent positions, oldest first
 
     @property
     def fleet_time_s(self) -> float | None:
@@ -156,7 +164,19 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
         loop_rate_hz=_number(d.get("telemetry_rate_hz")),
         latency_ms_p99=_number(d.get("latency_ms_p99")),
         outside=outside if isinstance(outside, int) and not isinstance(outside, bool) else 0,
+        north_m=state.north_m if state is not None else None,
+        east_m=state.east_m if state is not None else None,
+        psi_rad=state.psi_rad if state is not None else None,
     )
+
+
+def obstacle_marks(heard: Heard) -> tuple[ObstacleMark, ...]:
+    """Every obstacle any vessel's sensor reported, once (by id), in id order."""
+    seen: dict[int, ObstacleMark] = {}
+    for report in heard.obstacles.values():
+        for d in report.detections:
+            seen[d.obstacle_id] = ObstacleMark(d.obstacle_id, d.north_m, d.east_m, d.radius_m)
+    return tuple(seen[k] for k in sorted(seen))
 
 
 def build_snapshot(
@@ -169,5 +189,8 @@ def build_snapshot(
     """The fleet as the dashboard shows it; ``history`` is (wall, fleet time), oldest first."""
     state, speed = run_state(history, heard.now_s)
     views = tuple(vessel_view(scenario, v, heard) for v in scenario.vessels)
-    snap = FleetSnapshot(scenario.name, heard.fleet_time_s, speed, state, views, events, 0, notes)
+    snap = FleetSnapshot(
+        scenario.name, heard.fleet_time_s, speed, state, views, events, 0, notes,
+        heard.trail, obstacle_marks(heard),
+    )  # fmt: skip
     return FleetSnapshot(**{**snap.__dict__, "alarm_count": alarms(snap)})

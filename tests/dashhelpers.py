@@ -1,0 +1,88 @@
+"""Crafted dashboard snapshots and fixed-size renders, shared by the dashboard tests."""
+
+from __future__ import annotations
+
+from rich.console import Console
+
+from usvlink.dashboard.model import FleetSnapshot, MavlinkView, VesselView
+from usvlink.dashboard.render import build_layout, update_layout, vessel_table
+
+
+def fleet(**changes: object) -> FleetSnapshot:
+    ok = MavlinkView(0.4, 240.0, 0.0, "MANUAL", True, False)
+    vessels = (
+        VesselView(
+            0,
+            "leader",
+            None,
+            MavlinkView(0.2, 240.0, 0.0, "AUTO", True, False),
+            alive=True,
+            state_rate_hz=200.0,
+        ),
+        VesselView(
+            1,
+            "follower",
+            0,
+            ok,
+            alive=True,
+            link="OK",
+            leader_age_s=0.01,
+            in_radio_range=True,
+            distance_m=4.02,
+            min_separation_m=1.5,
+            comm_range_m=10.0,
+            funnel_margin=0.6,
+            obstacle_distance_m=6.2,
+            tau_u_n=1.2,
+            tau_r_nm=-0.3,
+            loop_rate_hz=200.0,
+            latency_ms_p99=1.1,
+        ),
+        VesselView(
+            2,
+            "follower",
+            0,
+            ok,
+            alive=True,
+            link="OK",
+            leader_age_s=0.01,
+            in_radio_range=True,
+            distance_m=5.0,
+            min_separation_m=1.5,
+            comm_range_m=10.0,
+            funnel_margin=0.5,
+            obstacle_distance_m=8.0,
+            tau_u_n=0.5,
+            tau_r_nm=0.1,
+            loop_rate_hz=200.0,
+            latency_ms_p99=1.0,
+        ),
+    )
+    snap = FleetSnapshot("paper_case2", 42.5, 1.0, "RUNNING", vessels)
+    return FleetSnapshot(**{**snap.__dict__, **changes})
+
+
+def replace_vessel(snap: FleetSnapshot, vid: int, **changes: object) -> FleetSnapshot:
+    vessels = tuple(
+        VesselView(**{**v.__dict__, **changes}) if v.vessel_id == vid else v for v in snap.vessels
+    )
+    return FleetSnapshot(**{**snap.__dict__, "vessels": vessels})
+
+
+def render(snap: FleetSnapshot, width: int = 120, height: int = 40) -> tuple[str, Console]:
+    console = Console(
+        width=width, height=height, record=True, force_terminal=True, color_system="truecolor"
+    )
+    layout = build_layout()
+    update_layout(layout, snap, width, height)
+    console.print(layout)
+    return console.export_text(), console
+
+
+def style_of(console: Console, snap: FleetSnapshot, text: str, width: int = 120) -> str:
+    """The style of the table segment that holds ``text``."""
+    for line in console.render_lines(vessel_table(snap, width), console.options):
+        for seg in line:
+            if text in seg.text:
+                return str(seg.style)
+    raise AssertionError(f"{text!r} not rendered")
