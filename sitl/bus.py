@@ -61,7 +61,21 @@ DIAG_COLUMNS = [
     "tau_u_n",
     "tau_r_nm",
     "distance_m",
+    # the formation errors and their funnels (the diagnostics' errors and bounds lists)
+    "e1",
+    "e2",
+    "rho_upper_m",
+    "rho_lower_m",
+    "rho2",
 ]
+#: (column, diagnostics list, index) of the columns taken from lists
+_LISTED = (
+    ("e1", "errors", 0),
+    ("e2", "errors", 1),
+    ("rho_upper_m", "bounds", 0),
+    ("rho_lower_m", "bounds", 1),
+    ("rho2", "bounds", 2),
+)
 _LINK_CODES: dict[str, float] = {LinkState.OK.value: 1.0, LinkState.LOST.value: 0.0}
 
 
@@ -70,8 +84,22 @@ def diag_row(d: dict[str, Any]) -> tuple[float, ...]:
         value = d.get(key)
         return float(value) if isinstance(value, int | float) else float("nan")
 
+    def listed(key: str, index: int) -> float:
+        values = d.get(key)
+        if not isinstance(values, list) or len(values) <= index:
+            return float("nan")
+        value = values[index]
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        return float(value) if ok else float("nan")
+
     link = _LINK_CODES.get(str(d.get("link")), float("nan"))
-    return (num("t_s"), link, *(num(k) for k in DIAG_COLUMNS[2:]))
+    plain = DIAG_COLUMNS[2 : len(DIAG_COLUMNS) - len(_LISTED)]
+    return (
+        num("t_s"),
+        link,
+        *(num(k) for k in plain),
+        *(listed(key, index) for _, key, index in _LISTED),
+    )
 
 
 class SimBus:

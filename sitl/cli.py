@@ -241,6 +241,10 @@ def _fleet(args: argparse.Namespace) -> int:
     return _finish(summary, out)
 
 
+#: ``sitl fleet`` with no scenario: the paper's Case 2 from the checkout this package runs from,
+#: whatever the working directory.
+DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "paper_case2.toml"
+
 SEED_HELP = "the radio's seed (default: [sim.radio] seed)"
 
 PARAMS_HELP = (
@@ -288,7 +292,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--secure", action="store_true", help=SECURE_HELP)
     run.set_defaults(func=_run)
     fl = sub.add_parser("fleet", help="simulator plus one usvlink controller process per vessel")
-    fl.add_argument("config", nargs="?", default="configs/paper_case2.toml", help="scenario TOML")
+    fl.add_argument(
+        "config",
+        nargs="?",
+        default=str(DEFAULT_SCENARIO),
+        help="scenario TOML (default: the paper's Case 2, configs/paper_case2.toml)",
+    )
     fl.add_argument("--headless", action="store_true", help="no dashboard")
     fl.add_argument("--duration", type=float, help="simulated seconds after the start")
     fl.add_argument("--speedup", type=float, default=1.0, help="simulated time per wall time")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from rich.console import Console
 
 from usvlink.dashboard.model import FleetSnapshot, MavlinkView, VesselView
@@ -86,3 +88,18 @@ def style_of(console: Console, snap: FleetSnapshot, text: str, width: int = 120)
             if text in seg.text:
                 return str(seg.style)
     raise AssertionError(f"{text!r} not rendered")
+
+
+def unlabelled_axes(figure: Any) -> list[str]:
+    """Axes of a matplotlib figure whose x or y label lacks a quantity and a unit in
+    brackets (only the bottom row of a shared-x column names time)."""
+    bad = []
+    for ax in figure.axes:
+        y = ax.get_ylabel()
+        if not y or "[" not in y or y.startswith("["):
+            bad.append(f"y {y!r}")
+        x = ax.get_xlabel()
+        bottom = ax.get_subplotspec() is None or ax.get_subplotspec().is_last_row()
+        if bottom and (not x or "[" not in x or x.startswith("[")):
+            bad.append(f"x {x!r}")
+    return bad

@@ -115,6 +115,7 @@ def _dashboard(args: argparse.Namespace) -> int:
         session,
         mavlink_url,
         lambda: bool(stop),
+        export_svg=Path(args.export_svg) if args.export_svg else None,
     )
     return 0
 
@@ -206,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     dash.add_argument(
         "--zenoh-credentials", help="bus credentials file (user:password; waited for)"
     )
+    dash.add_argument("--export-svg", help="on exit, save the last frame as an SVG picture")
     dash.set_defaults(func=_dashboard)
     bus = sub.add_parser("bus", help="read the fleet's Zenoh bus")
     bus_sub = bus.add_subparsers(dest="bus_command", required=True)

@@ -10,8 +10,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from dashhelpers import unlabelled_axes
 from mavhelpers import ROOT, free_port_block, until
 from pymavlink import mavutil
 
@@ -20,7 +22,7 @@ from usvlink.bus import keys
 from usvlink.bus.codec import decode_diag
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
-from usvlink.report.figures import write_report
+from usvlink.report.figures import FIGURE_BUILDERS, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
 #: networked runs paced by the wall clock
@@ -91,9 +93,17 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
             assert "MANUAL_CONTROL" in kinds
             assert s["controllers"][str(vid)]["link"] == "OK"
     assert s["loop_latency"]["1"]["samples"] > 4000  # 6000 at 200 Hz; fewer on a loaded machine
-    # the report works on a networked run and adds the link figure
-    written = {p.name for p in write_report(out)}
-    assert {"trajectories.png", "pair_distances.png", "link_ages.png"} <= written
+    # the report draws a networked run's figures as an offline run's (formation errors from the
+    # companions' diagnostics) and adds the link figure; every axis labelled
+    written = {p.stem for p in write_report(out)}
+    assert written == {*FIGURE_BUILDERS, "link_ages"}
+    figures = build_figures(out)
+    try:
+        for name, fig in figures:
+            assert not unlabelled_axes(fig), (name, unlabelled_axes(fig))
+    finally:
+        for _, fig in figures:
+            plt.close(fig)
 
 
 def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path: Path) -> None:

@@ -9,12 +9,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from dashhelpers import unlabelled_axes
 
 from sitl.offline import run_closed_loop, run_offline
 from sitl.scenario import load_world
-from usvlink.report.figures import FIGURE_BUILDERS, write_report
+from usvlink.report.figures import FIGURE_BUILDERS, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
 
@@ -67,6 +69,22 @@ def test_report_writes_every_figure(case2_run: tuple[Path, Any]) -> None:
     for p in written:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.stat().st_size > 10_000
+        assert p.with_suffix(".svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_every_figure_axis_names_its_quantity_and_unit(case2_run: tuple[Path, Any]) -> None:
+    out, _ = case2_run
+    figures = build_figures(out)
+    try:
+        assert {name for name, _ in figures} == set(FIGURE_BUILDERS)
+        for name, fig in figures:
+            assert not unlabelled_axes(fig), (name, unlabelled_axes(fig))
+            for ax in fig.axes:  # legends sit outside the data
+                legend = ax.get_legend()
+                assert legend is None or legend.get_bbox_to_anchor().x0 >= ax.bbox.x1 - 1
+    finally:
+        for _, fig in figures:
+            plt.close(fig)
 
 
 def test_case1_shows_the_papers_violations(tmp_path: Path, case1_path: Path) -> None:

@@ -210,3 +210,14 @@ def test_reference_example_in_docs_parses() -> None:
     w = parse_world(tomllib.loads(match.group(1)))
     assert [v.id for v in w.fleet.vessels] == [0, 1]
     check_funnel_conditions(w.fleet, w.initial_poses(), w.obstacle_table())
+
+
+def test_sitl_fleet_without_a_scenario_finds_the_papers_from_any_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sitl.cli import build_parser
+
+    monkeypatch.chdir(tmp_path)  # not the repository
+    config = Path(build_parser().parse_args(["fleet"]).config)
+    assert config.is_absolute() and config.name == "paper_case2.toml"
+    assert load_world(config).name == "paper_case2"

@@ -3,6 +3,8 @@ snapshots rendered on a fixed-size Console, read back cell by cell."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from dashhelpers import fleet, render, replace_vessel
 from rich.console import Console
@@ -112,3 +114,13 @@ def test_every_size_keeps_ids_and_states_whole_and_shows_the_map(width: int, hei
     assert f"alarms {alarms(snap)}" in text and alarms(snap) == 2  # link lost, failsafe
     if width < 120:
         assert "hidden:" in text  # whole columns dropped, and said so
+
+
+def test_a_frame_saves_as_an_svg_picture(tmp_path: Path) -> None:
+    from usvlink.dashboard.live import save_svg
+
+    path = tmp_path / "dashboard.svg"
+    save_svg(placed(), 100, 30, path)
+    svg = path.read_text()
+    assert svg.lstrip().startswith("<svg") and "usvlink&#160;dashboard:&#160;paper_case2" in svg
+    assert "north" in svg and "LINK" not in svg  # the map's title; a healthy fleet

@@ -8,6 +8,7 @@ layout built once, at 5 Hz, until stopped or ``q`` is pressed.
 from __future__ import annotations
 
 import contextlib
+import io
 import logging
 import math
 import select
@@ -17,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -266,7 +268,10 @@ def run_dashboard(
     mavlink_url: str | None,
     should_stop: Callable[[], bool],
     console: Console | None = None,
+    export_svg: Path | None = None,
 ) -> None:
+    """Show the fleet until ``should_stop()`` or ``q``; ``export_svg``: save the last frame
+    there as an SVG picture (rich's own export)."""
     collector = Collector(scenario)
     bus = _Bus(open_session, collector)
     stop = threading.Event()
@@ -305,3 +310,17 @@ def run_dashboard(
         if reader is not None:
             reader.join(timeout=1.0)
         bus.close()
+    if export_svg is not None and previous is not None:
+        save_svg(previous, console.width, console.height, export_svg)
+
+
+def save_svg(snap: FleetSnapshot, width: int, height: int, path: Path) -> None:
+    """One frame of the dashboard as an SVG picture of a ``width`` x ``height`` terminal."""
+    recorder = Console(
+        width=width, height=height, record=True, force_terminal=True, color_system="truecolor",
+        file=io.StringIO(),
+    )  # fmt: skip
+    layout = build_layout()
+    update_layout(layout, snap, width, height)
+    recorder.print(layout)
+    recorder.save_svg(str(path), title=f"usvlink dashboard: {snap.scenario}")
