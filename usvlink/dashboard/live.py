@@ -232,34 +232,55 @@ def _mavlink_reader(url: str, collector: Collector, stop: threading.Event) -> No
 
 
 class _Bus:
-    """Opens the Zenoh session in a thread (a client waits for its router) and subscribes."""
+    """Opens the Zenoh session in a thread (a client waits for its router) and subscribes.
+
+    ``close`` may come before the session is open (the dashboard quit while waiting): the
+    opening thread then closes what it opened itself. No session or subscriber outlives
+    ``close``, so no Zenoh thread calls into the interpreter while it shuts down."""
 
     def __init__(self, open_session: Callable[[], zenoh.Session], collector: Collector) -> None:
         self.session: zenoh.Session | None = None
         self.subs: list[Any] = []
         self.collector = collector
+        self._lock = threading.Lock()
+        self._closed = False
         collector.notes.append("connecting to Zenoh")
         self._thread = threading.Thread(target=self._open, args=(open_session,), daemon=True)
         self._thread.start()
 
     def _open(self, open_session: Callable[[], zenoh.Session]) -> None:
-        session = open_session()
+        try:
+            session = open_session()
+        except Exception as exc:  # no credentials, no router: say so on the screen
+            with self.collector.lock:
+                self.collector.notes.append(f"Zenoh: {exc}")
+            return
         c = self.collector
-        self.subs = [
-            session.declare_subscriber(keys.ALL_STATES, c.on_state),
-            session.declare_subscriber(keys.ALL_DIAG, c.on_diag),
-            session.declare_subscriber(keys.ALL_OBSTACLES, c.on_obstacles),
-            session.liveliness().declare_subscriber(keys.ALL_ALIVE, c.on_alive, history=True),
-        ]
-        self.session = session
+        with self._lock:
+            if self._closed:
+                session.close()
+                return
+            self.subs = [
+                session.declare_subscriber(keys.ALL_STATES, c.on_state),
+                session.declare_subscriber(keys.ALL_DIAG, c.on_diag),
+                session.declare_subscriber(keys.ALL_OBSTACLES, c.on_obstacles),
+                session.liveliness().declare_subscriber(keys.ALL_ALIVE, c.on_alive, history=True),
+            ]
+            self.session = session
         with c.lock:
-            c.notes.remove("connecting to Zenoh")
+            if "connecting to Zenoh" in c.notes:
+                c.notes.remove("connecting to Zenoh")
 
-    def close(self) -> None:
-        for sub in self.subs:
+    def close(self, timeout_s: float = 2.0) -> None:
+        with self._lock:
+            self._closed = True
+            subs, session = self.subs, self.session
+            self.subs, self.session = [], None
+        for sub in subs:
             sub.undeclare()
-        if self.session is not None:
-            self.session.close()
+        if session is not None:
+            session.close()
+        self._thread.join(timeout=timeout_s)
 
 
 def run_dashboard(
