@@ -5,6 +5,7 @@ from __future__ import annotations
 from dashhelpers import fleet, render, replace_vessel, style_of
 
 from usvlink.dashboard.model import (
+    AlarmLog,
     FleetSnapshot,
     MavlinkView,
     active_alarms,
@@ -125,3 +126,20 @@ def test_events_show_newest_first() -> None:
     lines = [line for line in text.splitlines() if "event " in line]
     assert "event 39" in lines[0]  # the newest on top, however many there are
     assert all("event 0 " not in line for line in lines)  # the oldest scrolled off
+
+
+def test_an_alarm_log_holds_a_flapping_alarm_and_knows_since_when() -> None:
+    """Raised at once; cleared only after a second without it; its since kept."""
+    ok, out = fleet(), replace_vessel(fleet(), 1, funnel_margin=-0.2)
+    log = AlarmLog()
+    assert log.update(ok, 10.0) == []
+    assert [e.split(": ", 1)[1] for e in log.update(out, 10.2)] == ["left a formation funnel"]
+    assert log.update(ok, 10.4) == [] and log.count() == 1  # back for 0.2 s: still raised
+    assert log.update(out, 10.6) == []  # out again: no second "left"
+    assert log.oldest_since() == 10.2
+    assert log.update(ok, 10.8) == [] and log.count() == 1
+    cleared = log.update(ok, 11.9)  # gone for 1.1 s
+    assert [e.split(": ", 1)[1] for e in cleared] == ["back in the funnels"] and log.count() == 0
+    snap = FleetSnapshot(**{**out.__dict__, "alarm_count": 1, "alarm_since_s": 10.2})
+    text, _ = render(snap)
+    assert "alarms 1 (oldest since 10.2 s)" in text

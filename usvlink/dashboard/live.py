@@ -8,6 +8,7 @@ layout built once, at 5 Hz, until stopped or ``q`` is pressed.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import logging
 import math
@@ -34,7 +35,7 @@ from usvlink.bus.codec import (
     decode_obstacles,
     decode_state,
 )
-from usvlink.dashboard.model import FleetSnapshot, events_between
+from usvlink.dashboard.model import AlarmLog, FleetSnapshot, events_between
 from usvlink.dashboard.render import build_layout, update_layout
 from usvlink.dashboard.snapshot import Heard, MavHeard, build_snapshot
 from usvlink.mavlink.codec import MAV, mode_name
@@ -306,6 +307,8 @@ def run_dashboard(
     layout = build_layout()
     events: deque[str] = deque(maxlen=200)
     previous: FleetSnapshot | None = None
+    log = AlarmLog()
+    started = time.monotonic()
     try:
         with (
             _cbreak() as keys_ok,
@@ -313,10 +316,18 @@ def run_dashboard(
         ):
             while not should_stop():
                 snap = collector.snapshot(tuple(events))
-                new_events = events_between(previous, snap)
-                if new_events:
-                    events.extend(new_events)
-                    snap = collector.snapshot(tuple(events))
+                t_now = snap.sim_time_s
+                if t_now is None:
+                    t_now = time.monotonic() - started
+                events.extend(
+                    events_between(previous, snap, with_alarms=False) + log.update(snap, t_now)
+                )
+                snap = dataclasses.replace(
+                    snap,
+                    events=tuple(events),
+                    alarm_count=log.count(),
+                    alarm_since_s=log.oldest_since(),
+                )
                 previous = snap
                 update_layout(layout, snap, console.width, console.height)
                 live.refresh()

@@ -85,6 +85,7 @@ class FleetSnapshot:
     notes: tuple[str, ...] = field(default=())
     trail: tuple[tuple[float, float], ...] = ()  # the leader's recent (north, east), oldest first
     obstacles: tuple[ObstacleMark, ...] = ()
+    alarm_since_s: float | None = None  # when the longest-standing active alarm was raised
 
 
 def distance_alarm(v: VesselView) -> bool:
@@ -163,8 +164,12 @@ def vessel_alarms(snap: FleetSnapshot, vessel_id: int) -> tuple[Alarm, ...]:
     return tuple(a for a in active_alarms(snap) if a.vessel_id == vessel_id)
 
 
-def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
-    """Mode and arming changes, companions gone or back, and every alarm raised or cleared."""
+def events_between(
+    old: FleetSnapshot | None, new: FleetSnapshot, with_alarms: bool = True
+) -> list[str]:
+    """Mode and arming changes, companions gone or back, and (``with_alarms``) every alarm
+    raised or cleared between the two snapshots, as they are, with no hold (``AlarmLog``
+    holds them)."""
     if old is None:
         return []
     t = f"{new.sim_time_s:7.2f}s" if new.sim_time_s is not None else "   --  "
@@ -181,6 +186,8 @@ def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
             out.append(f"{t} {name}: {'armed' if v.mavlink.armed else 'disarmed'}")
         if p.alive != v.alive:
             out.append(f"{t} {name}: {'companion back' if v.alive else 'companion GONE'}")
+    if not with_alarms:
+        return out
     was = {(a.vessel_id, a.kind): a for a in active_alarms(old)}
     now = {(a.vessel_id, a.kind): a for a in active_alarms(new)}
     for key, alarm in now.items():
@@ -190,3 +197,47 @@ def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
         if key not in now and alarm.kind not in ("companion", "heartbeat"):
             out.append(f"{t} vessel {alarm.vessel_id}: {alarm.cleared}")
     return out
+
+
+#: An alarm clears only once its condition has been gone this long (seconds of fleet time), so
+#: a vessel riding a funnel's edge does not flap raised-cleared-raised every refresh.
+CLEAR_AFTER_S = 1.0
+AlarmKey = tuple[int, str]
+
+
+@dataclass
+class AlarmLog:
+    """Alarms over time: raised at once, cleared after ``CLEAR_AFTER_S`` without the condition,
+    each with the fleet time it was raised at (its "since")."""
+
+    active: dict[AlarmKey, tuple[Alarm, float]] = field(default_factory=dict)
+    _gone_since: dict[AlarmKey, float] = field(default_factory=dict)
+
+    def update(self, snap: FleetSnapshot, now_s: float) -> list[str]:
+        """Take the snapshot's alarms at ``now_s``; the events of alarms raised and cleared."""
+        t = f"{now_s:7.2f}s"
+        out: list[str] = []
+        now = {(a.vessel_id, a.kind): a for a in active_alarms(snap)}
+        for key, alarm in now.items():
+            self._gone_since.pop(key, None)
+            if key not in self.active:
+                self.active[key] = (alarm, now_s)
+                if alarm.kind != "companion":  # said by events_between
+                    out.append(f"{t} vessel {alarm.vessel_id}: {alarm.raised}")
+            else:
+                self.active[key] = (alarm, self.active[key][1])  # newest words, same since
+        for key in [k for k in self.active if k not in now]:
+            gone = self._gone_since.setdefault(key, now_s)
+            if now_s - gone >= CLEAR_AFTER_S:
+                alarm, _ = self.active.pop(key)
+                del self._gone_since[key]
+                if alarm.kind not in ("companion", "heartbeat"):
+                    out.append(f"{t} vessel {alarm.vessel_id}: {alarm.cleared}")
+        return out
+
+    def count(self) -> int:
+        return len(self.active)
+
+    def oldest_since(self) -> float | None:
+        """The fleet time the longest-standing active alarm was raised at."""
+        return min((since for _, since in self.active.values()), default=None)

@@ -58,6 +58,8 @@ def header(snap: FleetSnapshot) -> Text:
     t.append(snap.run_state, style=state_style)
     t.append("  alarms ")
     t.append(str(snap.alarm_count), style=ALARM if snap.alarm_count else OK)
+    if snap.alarm_count and snap.alarm_since_s is not None:
+        t.append(f" (oldest since {snap.alarm_since_s:.1f} s)", style=ALARM)
     return t
 
 
