@@ -282,14 +282,9 @@ class FleetSim(Closing):
             ap = ep.autopilot
             i = ep.index
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()
-            if ap.follows_route:
-                # kinematic on its waypoints: the guidance's surge speed and yaw rate
-                self.model.commands[i, 0], self.model.commands[i, 1] = ep.route_velocity(
-                    self.t_s, self.x
-                )
-                self.model.kinds[i] = KIND_VELOCITY
-            elif ap.navigates:
-                # GUIDED, RTL, LOITER: kinematic on the navigation's speed and turn rate
+            if ap.navigates:
+                # GUIDED, RTL, LOITER, AUTO on a route: kinematic on the navigation's speed
+                # and turn rate
                 self.model.commands[i, 0], self.model.commands[i, 1] = ep.nav_velocity(
                     self.t_s, self.x
                 )

@@ -10,7 +10,6 @@ changes and status texts on the right link; telemetry leaves on each link at its
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +19,9 @@ import numpy.typing as npt
 from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
 import usvlink
-from sitl.autopilot.guided import LOS_HEADING_GAIN_PER_S, LOS_LOOKAHEAD_M, Pose
+from sitl.autopilot.guided import Pose
 from sitl.autopilot.link import UdpChannel
-from sitl.autopilot.mission import GLOBAL_FRAMES, MissionItem, Send
+from sitl.autopilot.mission import MissionItem, Send
 from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
 from sitl.autopilot.streams import DATA_STREAMS, RateTable
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
@@ -45,9 +44,8 @@ from sitl.autopilot.vehicle import (
     StreamRequest,
     stream_effect,
 )
-from sitl.guidance import Leg, los_command, reached
 from sitl.scenario import World
-from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
+from usvlink.geodesy import Datum, ned_to_geodetic
 from usvlink.mavlink.codec import (
     LATENCY_TAG_MODULUS,
     MAV,
@@ -73,7 +71,6 @@ SIGNING_SYNC_PERIOD_S = 1.0
 #: packed as ArduPilot packs its own.
 _MAJOR, _MINOR, _PATCH = (int(part) for part in usvlink.__version__.split(".")[:3])
 SIMULATOR_VERSION = (_MAJOR << 24) | (_MINOR << 16) | (_PATCH << 8)
-#: LOS guidance of a leader on waypoints: lookahead distance and heading gain (sitl.guidance).
 #: STATUSTEXT carries at most 50 characters.
 STATUSTEXT_CHARS = 50
 
@@ -124,10 +121,6 @@ class AutopilotEndpoint(Closing):
         leader = vessel.follower is None
         route = world.sim.leader_waypoints if leader else ()
         self._mission_link: VehicleLink | None = None
-        self._route_version = -1
-        self._route_ned: list[tuple[float, float] | None] = []
-        #: (the item a leg goes to, where it starts)
-        self._leg: tuple[int, tuple[float, float]] | None = None
         self.own = VehicleLink(
             channel,
             _packer(self.sysid),
@@ -266,7 +259,8 @@ class AutopilotEndpoint(Closing):
         return Pose(float(row[0]), float(row[1]), float(row[2]))
 
     def nav_velocity(self, t_s: float, truth: npt.NDArray[np.float64]) -> tuple[float, float]:
-        """(surge speed, yaw rate) of a vessel navigating in GUIDED, RTL or LOITER."""
+        """(surge speed, yaw rate) of a vessel its autopilot navigates: GUIDED, RTL, LOITER,
+        or AUTO on a route."""
         ap = self.autopilot
         ap.pose = self.pose(truth)
         speed, rate, actions = ap.navigate(t_s)
@@ -421,53 +415,6 @@ class AutopilotEndpoint(Closing):
             peer_sys, peer_comp, send.seq, it.frame, it.command, current, it.autocontinue,
             *it.params, it.lat_e7, it.lon_e7, it.alt_m, 0,
         )  # fmt: skip
-
-    # ---- navigation in AUTO ------------------------------------------------------------------
-    def route_velocity(self, t_s: float, truth: npt.NDArray[np.float64]) -> tuple[float, float]:
-        """(surge speed, yaw rate) of a leader sailing its mission in AUTO: the leg to the
-        current waypoint by LOS guidance (``sitl.guidance``); MISSION_ITEM_REACHED on the way;
-        stopped once the last is reached (Rover's MIS_DONE_BEHAVE 0, hold in place).
-
-        A leg starts at the waypoint just reached; the first leg of a mission (a new one, or
-        after a jump with MISSION_SET_CURRENT) starts where the vessel is, as Rover's
-        ``AR_WPNav`` sets its origin."""
-        ap = self.autopilot
-        mission = ap.mission
-        row = truth[self.index]
-        if mission.version != self._route_version:
-            self._route_version = mission.version
-            self._route_ned = [self._ned(it) for it in mission.items]
-            self._leg = None
-        p = ap.params
-        while mission.current < mission.count:
-            end = self._route_ned[mission.current]
-            if end is None:  # not a waypoint: skipped
-                mission.advance()
-                continue
-            if self._leg is None or self._leg[0] != mission.current:
-                self._leg = (mission.current, (float(row[0]), float(row[1])))
-            start = self._leg[1]
-            leg = Leg(start[0], start[1], end[0], end[1])
-            if reached(leg, row[0], row[1], p["WP_RADIUS"]):
-                self.act(self.own, ap.waypoint_reached(), truth, t_s)
-                self._leg = (mission.current, end)  # the next leg starts here
-                continue
-            return los_command(
-                leg,
-                row[0],
-                row[1],
-                row[2],
-                p["WP_SPEED"],
-                LOS_LOOKAHEAD_M,
-                LOS_HEADING_GAIN_PER_S,
-                math.radians(p["ATC_STR_RAT_MAX"]),
-            )
-        return 0.0, 0.0
-
-    def _ned(self, item: MissionItem) -> tuple[float, float] | None:
-        if item.command != MAV.MAV_CMD_NAV_WAYPOINT or item.frame not in GLOBAL_FRAMES:
-            return None
-        return geodetic_to_ned(item.lat_e7 * 1e-7, item.lon_e7 * 1e-7, self.datum)
 
     def save_parameters(self, path: Path) -> None:
         """The vessel's parameters as they are now, as a MAVProxy ``.parm`` file."""

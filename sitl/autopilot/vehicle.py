@@ -27,8 +27,8 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   heading and turn-rate targets (SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT with Rover's
   type_mask rules, SET_ATTITUDE_TARGET, a MISSION_ITEM with current = 2) and loiters when a
   target is reached or lapses; RTL sails home (``RTL_SPEED``, else ``WP_SPEED``) and loiters
-  there; LOITER holds station (``LOIT_RADIUS``). AUTO sails the mission (the endpoint's LOS
-  guidance) or the scripted path.
+  there; LOITER holds station (``LOIT_RADIUS``). AUTO sails the mission leg by leg with the
+  same LOS guidance, or the scripted path.
 """
 
 from __future__ import annotations
@@ -255,6 +255,10 @@ class Autopilot:
     nav: NavTarget = STOP
     #: DO_CHANGE_SPEED, until the mode changes (``set_desired_speed``)
     speed_mps: float | None = None
+    #: AUTO on a route: (mission version, item) of the leg in ``nav``; the waypoint just
+    #: reached, and the (version, item) whose leg starts there
+    _leg_key: tuple[int, int] | None = None
+    _next_origin: tuple[tuple[int, int], tuple[float, float]] | None = None
     params: ParameterTable = field(init=False)
     mission: MissionStore = field(init=False)
 
@@ -609,6 +613,7 @@ class Autopilot:
         self.mode = mode
         self.counters["mode_changes"] += 1
         self.speed_mps = None  # the navigation library starts again at its default speed
+        self._leg_key = self._next_origin = None  # AUTO's first leg starts where the vessel is
         if mode == RoverMode.MANUAL:
             self.manual_since_s = t_s
         if mode == RoverMode.AUTO:
@@ -669,13 +674,16 @@ class Autopilot:
 
     @property
     def navigates(self) -> bool:
-        """Armed in GUIDED, RTL or LOITER: ``navigate`` gives the vessel's speed and turn rate."""
-        return self.armed and self.mode in NAVIGATION_MODES
+        """Armed in GUIDED, RTL or LOITER, or in AUTO on a route: ``navigate`` gives the
+        vessel's speed and turn rate."""
+        return self.armed and (self.mode in NAVIGATION_MODES or self.follows_route)
 
     def navigate(self, t_s: float) -> tuple[float, float, list[Action]]:
         """(surge speed, yaw rate) toward the navigation target from ``pose``, and what
         reaching it or its lapse says: GUIDED reports MISSION_ITEM_REACHED 0, RTL "Reached
-        destination"; either way the boat loiters there."""
+        destination"; either way the boat loiters there. In AUTO: the route, leg by leg."""
+        if self.mode == RoverMode.AUTO:
+            return self._sail_route(t_s)
         out = steer(self.nav, self.pose, t_s, self.limits())
         actions: list[Action] = []
         if out.reached:
@@ -692,6 +700,48 @@ class Autopilot:
             )
             self.nav = loiter_at(self.pose, t_s)
         return out.speed_mps, out.yaw_rate_radps, actions
+
+    def _sail_route(self, t_s: float) -> tuple[float, float, list[Action]]:
+        """AUTO on a mission: the leg to the current waypoint by LOS guidance, on to the next
+        once it is reached (MISSION_ITEM_REACHED on every link); stopped after the last
+        (Rover's MIS_DONE_BEHAVE 0, hold in place). A leg starts at the waypoint just reached;
+        the first leg of a mission, or after a jump (MISSION_SET_CURRENT) or a mode change,
+        starts where the vessel is, as ``AR_WPNav`` sets its origin."""
+        actions: list[Action] = []
+        limits = self.limits()
+        while self._route_leg(t_s):
+            out = steer(self.nav, self.pose, t_s, limits)
+            if not out.reached:
+                return out.speed_mps, out.yaw_rate_radps, actions
+            actions.extend(self.waypoint_reached())
+            next_key = (self.mission.version, self.mission.current)
+            self._next_origin = (next_key, (self.nav.north_m, self.nav.east_m))
+        self.nav = STOP
+        return 0.0, 0.0, actions
+
+    def _route_leg(self, t_s: float) -> bool:
+        """Put the leg to the current waypoint in ``nav`` (items that are not waypoints are
+        passed over); False after the last."""
+        m = self.mission
+        while m.current < m.count:
+            item = m.items[m.current]
+            if item.command == MAV.MAV_CMD_NAV_WAYPOINT and item.frame in GLOBAL_FRAMES:
+                break
+            m.advance()
+        else:
+            return False
+        key = (m.version, m.current)
+        if key == self._leg_key:
+            return True
+        after = self._next_origin
+        origin = after[1] if after is not None and after[0] == key else self.pose[:2]
+        self._leg_key = key
+        north, east = self._ne(item.lat_e7, item.lon_e7)
+        self.nav = NavTarget(
+            "wp", north, east, self.speed_default(), set_s=t_s,
+            start_north_m=origin[0], start_east_m=origin[1],
+        )  # fmt: skip
+        return True
 
     def _guided_target(self, msg: MAVLink_message, kind: str, t_s: float) -> list[Action]:
         """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT and SET_ATTITUDE_TARGET, as

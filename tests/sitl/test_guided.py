@@ -336,3 +336,25 @@ def test_stream_and_throttle_parameters_take_effect_at_once() -> None:
     assert ap.actuator_commands()[0] == 500.0  # full throttle
     ap.handle(frame(lambda m: m.param_set_encode(SYSID, 1, b"MOT_THR_MAX", 40, 6)), 0.0)
     assert ap.actuator_commands()[0] == pytest.approx(200.0)  # AP_MotorsUGV's limit: 40 %
+
+
+def test_auto_sails_its_route_leg_by_leg_and_stops_after_the_last() -> None:
+    """The same navigation in AUTO: MISSION_ITEM_REACHED 1, 2, 3 in order, each within
+    WP_RADIUS (or past it along its leg), then stopped in place."""
+    points = [(6.0, 0.0), (10.0, 3.0), (14.0, 3.0)]
+
+    def item(n: float, e: float) -> MissionItem:
+        lat, lon = ned_to_geodetic(n, e, DATUM)
+        frame_id = int(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        return MissionItem(int(MAV.MAV_CMD_NAV_WAYPOINT), frame_id, deg_e7(lat), deg_e7(lon))
+
+    ap = Autopilot(dataclasses.replace(CONFIG, route=tuple(item(*p) for p in points)))
+    ap.pose = Pose(0.0, 0.0, 0.0)
+    ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    ap.handle(command(MAV.MAV_CMD_MISSION_START), 0.0)
+    assert ap.mode == RoverMode.AUTO and ap.navigates
+    said = sail(ap, 0.0, 120.0)
+    reached = [a.send.seq for a in said if isinstance(a, MissionSend) and a.send.kind == "reached"]
+    assert reached == [1, 2, 3] and ap.counters["waypoints_reached"] == 3
+    assert math.dist(ap.pose[:2], points[-1]) <= LIMITS.wp_radius_m + 0.05
+    assert ap.navigate(200.0)[:2] == (0.0, 0.0)  # done: hold in place
