@@ -146,6 +146,7 @@ class AutopilotEndpoint(Closing):
                     monitor_channel, _packer(self.sysid), RateTable(ap.gcs_rates_hz), gcs=True
                 )
             )
+        streams = self._stream_rates()
         self.autopilot = Autopilot(
             AutopilotConfig(
                 sysid=self.sysid,
@@ -159,14 +160,14 @@ class AutopilotEndpoint(Closing):
                     for w in route
                 ),
                 datum=self.datum,
-                streams=tuple(self._stream_rates().items()),
+                streams=tuple(streams.items()),
             )
         )
         # stream rates from the vessel's parameter file (SRn_) apply from the start
-        assigned = dict(ap.params)
-        for name in self._stream_rates():
-            if name in assigned:
-                self.act(None, stream_effect(name, assigned[name]), np.zeros((1, 6)), 0.0)
+        for name, rate_hz in ap.params.items():
+            if name in streams:
+                for request in stream_effect(name, rate_hz):
+                    self._port_stream(request, 0.0)
         self.signing_key = signing_key
         if signing_key is not None:
             for link_id, link in enumerate(self.links):
@@ -292,10 +293,7 @@ class AutopilotEndpoint(Closing):
                     self._send(each, each.mav.statustext_encode(action.severity, text))
                 log.info("vessel %d: %s", self.vessel_id, action.text)
             elif isinstance(action, StreamRequest) and action.link is not None:
-                # an SRn_ parameter: the group's rate on the link of that serial port
-                target = self.own if action.link == "own" else self.gcs_link
-                if target is not None:
-                    target.rates.request_stream(action.stream_id, action.rate_hz, action.start, t_s)
+                self._port_stream(action, t_s)
             elif isinstance(action, MissionSend) and link is None:
                 # the upload's own retries, from the timers: on the transfer's link
                 if self._mission_link is not None or action.everyone:
@@ -353,6 +351,12 @@ class AutopilotEndpoint(Closing):
                 link.rates.set_interval(action.message_name, action.interval_s, t_s)
             elif isinstance(action, StreamRequest):
                 link.rates.request_stream(action.stream_id, action.rate_hz, action.start, t_s)
+
+    def _port_stream(self, request: StreamRequest, t_s: float) -> None:
+        """An SRn_ parameter's request: the group's rate on the link of that serial port."""
+        target = self.own if request.link == "own" else self.gcs_link
+        if target is not None:
+            target.rates.request_stream(request.stream_id, request.rate_hz, request.start, t_s)
 
     def _stream_rates(self) -> dict[str, float]:
         """The SRn_ parameters as the links' rate tables have them: each group at the highest

@@ -162,10 +162,11 @@ class PositionTarget(NamedTuple):
 
 
 def position_target(
-    msg: PositionTarget, pose: Pose, speed_max_mps: float, speed_mps: float, t_s: float
+    msg: PositionTarget, pose: Pose, speed_default_mps: float, t_s: float
 ) -> NavTarget | str | None:
     """``handle_set_position_target_local_ned`` / ``_global_int``: the new target; a string
-    when Rover refuses with a text (acceleration not ignored); None when it ignores the mask."""
+    when Rover refuses with a text (acceleration not ignored); None when it ignores the mask.
+    ``speed_default_mps`` (``get_speed_default``) caps a velocity and is a point's speed."""
     mask = msg.type_mask
     pos_ignore = (mask & POS_IGNORE) != 0
     vel_ignore = (mask & VEL_IGNORE) != 0
@@ -175,7 +176,7 @@ def position_target(
     speed = 0.0
     yaw = 0.0
     if not vel_ignore:
-        speed = min(math.hypot(msg.vx, msg.vy), speed_max_mps)
+        speed = min(math.hypot(msg.vx, msg.vy), speed_default_mps)
         yaw = math.atan2(msg.vy, msg.vx)
         if msg.body_frame:
             yaw = wrap(yaw + pose.yaw_rad)
@@ -189,7 +190,7 @@ def position_target(
     if not pos_ignore:
         if msg.north_m is None or msg.east_m is None:
             return None
-        return to_point(msg.north_m, msg.east_m, speed_mps, pose, t_s)
+        return to_point(msg.north_m, msg.east_m, speed_default_mps, pose, t_s)
     if not vel_ignore and rate_ignore:
         return NavTarget("heading", speed_mps=direction * speed, yaw_rad=yaw, set_s=t_s)
     if not vel_ignore and yaw_ignore:

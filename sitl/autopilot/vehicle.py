@@ -779,9 +779,7 @@ class Autopilot:
                 int(msg.type_mask), north, east, float(msg.vx), float(msg.vy),
                 float(msg.yaw), float(msg.yaw_rate), frame in BODY_FRAMES,
             )  # fmt: skip
-            target = position_target(
-                request, self.pose, self.speed_default(), self.speed_default(), t_s
-            )
+            target = position_target(request, self.pose, self.speed_default(), t_s)
         if target == "acc":
             self.counters["targets_refused"] += 1
             return [StatusText(MAV.MAV_SEVERITY_INFO, f"Ignoring {kind}; set ACC_IGNORE in mask")]
@@ -1009,7 +1007,7 @@ def _valid_latlon(lat_e7: int, lon_e7: int) -> bool:
     return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
 
 
-def stream_effect(name: str, rate_hz: float) -> list[Action]:
+def stream_effect(name: str, rate_hz: float) -> list[StreamRequest]:
     """What setting parameter ``name`` does at once to the streams: an SRn_ group's rate on its
     link (``sitl.autopilot.params.STREAM_PORTS``), nothing for any other parameter."""
     for port, link in STREAM_PORTS.items():

@@ -99,6 +99,9 @@ def test_malformed_obstacles_and_diag_are_refused() -> None:
         decode_diag(b"{not json")
     with pytest.raises(PayloadError):
         decode_diag(b"[1, 2]")
+    for non_finite in (b'{"a": NaN}', b'{"a": 1e999}', b'{"a": -Infinity}'):
+        with pytest.raises(PayloadError):
+            decode_diag(non_finite)
 
 
 def test_keys() -> None:

@@ -64,6 +64,9 @@ def test_what_does_not_decode_is_a_line_with_its_error() -> None:
     # a non-finite number in a state is refused by the codec, not printed as NaN
     bad = encode_state(STATE._replace(north_m=math.inf))
     assert "non-finite" in json.loads(echo_line("usv/1/state", STATE_ENCODING, bad))["error"]
+    # nor is one in diagnostics: a line with its error, the echo still printing JSON
+    line = json.loads(echo_line("usv/1/diag", DIAG_ENCODING, b'{"a": 1e999}'))
+    assert "not a finite number" in line["error"]
 
 
 @pytest.mark.realtime

@@ -166,9 +166,18 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not JSON")
 
 
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):  # 1e999 parses to infinity
+        raise ValueError(f"{text} is not a finite number")
+    return value
+
+
 def decode_diag(data: bytes) -> dict[str, Any]:
+    """A diagnostics object; NaN, infinities and numbers beyond a double are refused, as the
+    binary payloads refuse non-finite numbers."""
     try:
-        value = json.loads(data.decode(), parse_constant=_no_constant)
+        value = json.loads(data.decode(), parse_constant=_no_constant, parse_float=_finite_float)
     except (UnicodeDecodeError, ValueError) as exc:
         raise PayloadError(f"diagnostics are not JSON: {exc}") from exc
     if not isinstance(value, dict):

@@ -10,7 +10,6 @@ line with ``error`` and the payload's size: nothing a publisher sends can stop t
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
 
 from usvlink.bus.codec import (
@@ -53,22 +52,11 @@ def decode_sample(key: str, encoding: str, payload: bytes) -> dict[str, Any]:
     raise PayloadError(f"no decoder for encoding {encoding!r} on {key}")
 
 
-def _finite(value: Any) -> Any:
-    """JSON has no NaN or infinity: they become null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
-
-
 def echo_line(key: str, encoding: str, payload: bytes) -> str:
     """One line of JSON: ``key``, ``encoding`` and ``value``, or ``error`` and ``bytes``."""
     line: dict[str, Any] = {"key": key, "encoding": encoding}
     try:
-        line["value"] = _finite(decode_sample(key, encoding, payload))
+        line["value"] = decode_sample(key, encoding, payload)  # finite: the codec refuses others
     except PayloadError as exc:
         line.update(error=str(exc), bytes=len(payload))
     return json.dumps(line, separators=(",", ":"), allow_nan=False)
