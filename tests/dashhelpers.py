@@ -10,56 +10,37 @@ from usvlink.dashboard.model import FleetSnapshot, MavlinkView, VesselView
 from usvlink.dashboard.render import build_layout, update_layout, vessel_table
 
 
+def follower(vessel_id: int, **readings: object) -> VesselView:
+    """A healthy follower of vessel 0 (link ok, inside its bounds), with ``readings`` over."""
+    base: dict[str, object] = {
+        "mavlink": MavlinkView(0.4, 240.0, 0.0, "MANUAL", True, False),
+        "alive": True,
+        "link": "OK",
+        "leader_age_s": 0.01,
+        "in_radio_range": True,
+        "min_separation_m": 1.5,
+        "comm_range_m": 10.0,
+        "loop_rate_hz": 200.0,
+    }
+    return VesselView(vessel_id, "follower", 0, **{**base, **readings})
+
+
 def fleet(**changes: object) -> FleetSnapshot:
-    ok = MavlinkView(0.4, 240.0, 0.0, "MANUAL", True, False)
-    vessels = (
-        VesselView(
-            0,
-            "leader",
-            None,
-            MavlinkView(0.2, 240.0, 0.0, "AUTO", True, False),
-            alive=True,
-            state_rate_hz=200.0,
-        ),
-        VesselView(
-            1,
-            "follower",
-            0,
-            ok,
-            alive=True,
-            link="OK",
-            leader_age_s=0.01,
-            in_radio_range=True,
-            distance_m=4.02,
-            min_separation_m=1.5,
-            comm_range_m=10.0,
-            funnel_margin=0.6,
-            obstacle_distance_m=6.2,
-            tau_u_n=1.2,
-            tau_r_nm=-0.3,
-            loop_rate_hz=200.0,
-            latency_ms_p99=1.1,
-        ),
-        VesselView(
-            2,
-            "follower",
-            0,
-            ok,
-            alive=True,
-            link="OK",
-            leader_age_s=0.01,
-            in_radio_range=True,
-            distance_m=5.0,
-            min_separation_m=1.5,
-            comm_range_m=10.0,
-            funnel_margin=0.5,
-            obstacle_distance_m=8.0,
-            tau_u_n=0.5,
-            tau_r_nm=0.1,
-            loop_rate_hz=200.0,
-            latency_ms_p99=1.0,
-        ),
+    leader = VesselView(
+        0,
+        "leader",
+        None,
+        MavlinkView(0.2, 240.0, 0.0, "AUTO", True, False),
+        alive=True,
+        state_rate_hz=200.0,
     )
+    vessels = (
+        leader,
+        follower(1, distance_m=4.02, funnel_margin=0.6, obstacle_distance_m=6.2,
+                 tau_u_n=1.2, tau_r_nm=-0.3, latency_ms_p99=1.1),
+        follower(2, distance_m=5.0, funnel_margin=0.5, obstacle_distance_m=8.0,
+                 tau_u_n=0.5, tau_r_nm=0.1, latency_ms_p99=1.0),
+    )  # fmt: skip
     snap = FleetSnapshot("paper_case2", 42.5, 1.0, "RUNNING", vessels)
     return FleetSnapshot(**{**snap.__dict__, **changes})
 

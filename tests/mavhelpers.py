@@ -151,3 +151,31 @@ def pair_fleet_run(tmp_path: Path, *flags: str, seconds: float = 8.0) -> dict[st
     assert proc.returncode == 0, proc.stderr
     summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
     return summary
+
+
+def mavproxy_tool() -> str:
+    """The MAVProxy installed beside this interpreter; the test is skipped without it."""
+    import shutil
+
+    import pytest
+
+    pytest.importorskip("pexpect")
+    tool = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
+    if tool is None:
+        pytest.skip("MAVProxy is not installed (pip install -e '.[test]')")
+    return tool
+
+
+def spawn_mavproxy(tool: str, port: int, sysid: int, home: Path, cwd: Path, *extra: str) -> Any:
+    """MAVProxy in a pseudo-terminal on a vessel's own port, talking to ``sysid``, with its
+    own HOME (its settings and keys) and working directory (where it writes way.txt)."""
+    import pexpect
+
+    return pexpect.spawn(
+        tool,
+        [f"--master=udpout:127.0.0.1:{port}", "--mav20", f"--target-system={sysid}", *extra],
+        env={**os.environ, "HOME": str(home), "TERM": "dumb"},
+        cwd=str(cwd),
+        encoding="utf-8",
+        timeout=30,
+    )

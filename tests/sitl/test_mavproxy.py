@@ -4,13 +4,10 @@ the boat in MANUAL."""
 
 from __future__ import annotations
 
-import os
-import shutil
-import sys
 from pathlib import Path
 
 import pytest
-from mavhelpers import SitlProcess, free_port_block, until
+from mavhelpers import SitlProcess, free_port_block, mavproxy_tool, spawn_mavproxy, until
 
 from sitl.autopilot.params import parse_parm
 from sitl.synthetic import line_fleet_toml
@@ -21,10 +18,7 @@ pytestmark = pytest.mark.realtime
 
 
 def test_mavproxy_parameters_and_rc_override(tmp_path: Path) -> None:
-    pexpect = pytest.importorskip("pexpect")
-    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-    if mavproxy is None:
-        pytest.skip("MAVProxy is not installed (pip install -e '.[test]')")
+    mavproxy = mavproxy_tool()
     base = free_port_block(2)
     scenario = tmp_path / "line.toml"
     # MAVProxy's rc command repeats its override once a second: the firmware's 3 s lifetime
@@ -36,14 +30,7 @@ def test_mavproxy_parameters_and_rc_override(tmp_path: Path) -> None:
     child = None
     try:
         until(lambda: (tmp_path / "run" / "vessel-1.tlog").exists(), 60.0, "the simulator up")
-        child = pexpect.spawn(
-            mavproxy,
-            [f"--master=udpout:127.0.0.1:{base + 1}", "--mav20", "--target-system=2"],
-            env={**os.environ, "HOME": str(home), "TERM": "dumb"},
-            cwd=str(tmp_path),
-            encoding="utf-8",
-            timeout=30,
-        )
+        child = spawn_mavproxy(mavproxy, base + 1, 2, home, tmp_path)
         # the parameters arrive without waiting for MAVLink FTP (it is refused at once)
         child.expect(r"Received \d+ parameters", timeout=10)
         child.sendline("param set FS_TIMEOUT 2")

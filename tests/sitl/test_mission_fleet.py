@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 import subprocess
 import sys
 import warnings
 from pathlib import Path
 
 import pytest
-from mavhelpers import ROOT, free_port_block, until
+from mavhelpers import ROOT, free_port_block, mavproxy_tool, spawn_mavproxy, until
 
 from sitl.synthetic import pair_toml
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
@@ -53,10 +51,7 @@ def _sailed(run: Path) -> float:
 
 
 def test_a_route_loaded_during_a_run_is_sailed_and_the_formation_kept(tmp_path: Path) -> None:
-    pexpect = pytest.importorskip("pexpect")
-    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-    if mavproxy is None:
-        pytest.skip("MAVProxy is not installed (pip install -e '.[test]')")
+    mavproxy = mavproxy_tool()
     base = free_port_block(3)
     config = tmp_path / "pair.toml"
     config.write_text(pair_toml(base, base + 2, params={"WP_SPEED": 0.4}))
@@ -70,14 +65,7 @@ def test_a_route_loaded_during_a_run_is_sailed_and_the_formation_kept(tmp_path: 
     child = None
     try:
         until(lambda: _sailed(run) > 6.0, 120.0, "the leader on its scripted path")
-        child = pexpect.spawn(
-            mavproxy,
-            [f"--master=udpout:127.0.0.1:{base}", "--mav20", "--target-system=1"],
-            env={**os.environ, "HOME": str(tmp_path), "TERM": "dumb"},
-            cwd=str(tmp_path),
-            encoding="utf-8",
-            timeout=30,
-        )
+        child = spawn_mavproxy(mavproxy, base, 1, tmp_path, tmp_path)
         child.expect(r"Received \d+ parameters", timeout=15)
         child.sendline("wp load route.txt")
         child.expect("Sent all 5 waypoints", timeout=10)

@@ -8,10 +8,7 @@ its telemetry.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import stat
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +18,9 @@ from mavhelpers import (
     drain,
     free_port_block,
     heartbeat_from,
+    mavproxy_tool,
     pair_fleet_run,
+    spawn_mavproxy,
     until,
     wait_for,
 )
@@ -119,10 +118,8 @@ def test_a_signed_fleet_keeps_its_formation(tmp_path: Path) -> None:
 def test_mavproxy_signing(tmp_path: Path, with_key: bool) -> None:
     """MAVProxy 1.8 with the fleet's passphrase (``~/.mavproxy/signing.keys``) arms a vessel;
     the same MAVProxy without it is refused, and the refusal counted."""
+    mavproxy = mavproxy_tool()
     pexpect = pytest.importorskip("pexpect")
-    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-    if mavproxy is None:
-        pytest.skip("MAVProxy is not installed (pip install -e '.[test]')")
     base = free_port_block(2)
     key = key_from_passphrase("fleet-secret")
     for vid in (0, 1):
@@ -138,14 +135,7 @@ def test_mavproxy_signing(tmp_path: Path, with_key: bool) -> None:
     child = None
     try:
         until(lambda: (tmp_path / "run" / "vessel-1.tlog").exists(), 60.0, "the simulator up")
-        child = pexpect.spawn(
-            mavproxy,
-            [f"--master=udpout:127.0.0.1:{base + 1}", "--mav20", "--target-system=2", "--nowait"],
-            env={**os.environ, "HOME": str(home), "TERM": "dumb"},
-            cwd=str(tmp_path),
-            encoding="utf-8",
-            timeout=30,
-        )
+        child = spawn_mavproxy(mavproxy, base + 1, 2, home, tmp_path, "--nowait")
         child.expect("MAV>")
         child.sendline("arm throttle")
         accepted = child.expect(["COMPONENT_ARM_DISARM: ACCEPTED", pexpect.TIMEOUT], timeout=8)

@@ -55,7 +55,9 @@ def test_events_listed_for_mode_changes_failsafe_link_and_constraints() -> None:
         distance_m=1.2,
         outside=1,
     )
-    events = events_between(before, after)
+    log = AlarmLog()
+    log.update(before, 42.0)
+    events = events_between(before, after) + log.update(after, 42.5)
     joined = "\n".join(events)
     for needle in (
         "mode MANUAL -> HOLD",
@@ -68,7 +70,7 @@ def test_events_listed_for_mode_changes_failsafe_link_and_constraints() -> None:
     snap = FleetSnapshot(**{**after.__dict__, "events": tuple(events)})
     text, _ = render(snap)
     assert "vessel 1: FAILSAFE" in text
-    assert events_between(after, after) == []
+    assert events_between(after, after) == [] and log.update(after, 43.0) == []
 
 
 def test_narrow_terminal_drops_columns_but_keeps_the_essentials() -> None:
@@ -94,10 +96,11 @@ def test_a_funnel_left_is_an_alarm_the_header_counts() -> None:
     text, console = render(FleetSnapshot(**{**after.__dict__, "alarm_count": alarms(after)}))
     assert "alarms 1" in text and "-1.17" in text
     assert "red" in style_of(console, after, ">0")  # vessel 1's id in the alarm colour
-    assert [e.split(": ", 1)[1] for e in events_between(before, after)] == [
-        "left a formation funnel"
-    ]
-    assert [e.split(": ", 1)[1] for e in events_between(after, before)] == ["back in the funnels"]
+    log = AlarmLog()
+    log.update(before, 0.0)
+    assert [e.split(": ", 1)[1] for e in log.update(after, 1.0)] == ["left a formation funnel"]
+    log.update(before, 2.0)
+    assert [e.split(": ", 1)[1] for e in log.update(before, 3.0)] == ["back in the funnels"]
 
 
 def test_every_alarm_kind_is_counted_once() -> None:

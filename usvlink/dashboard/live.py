@@ -319,9 +319,7 @@ def run_dashboard(
                 t_now = snap.sim_time_s
                 if t_now is None:
                     t_now = time.monotonic() - started
-                events.extend(
-                    events_between(previous, snap, with_alarms=False) + log.update(snap, t_now)
-                )
+                events.extend(events_between(previous, snap) + log.update(snap, t_now))
                 snap = dataclasses.replace(
                     snap,
                     events=tuple(events),

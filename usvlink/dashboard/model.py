@@ -160,16 +160,8 @@ def alarms(snap: FleetSnapshot) -> int:
     return len(active_alarms(snap))
 
 
-def vessel_alarms(snap: FleetSnapshot, vessel_id: int) -> tuple[Alarm, ...]:
-    return tuple(a for a in active_alarms(snap) if a.vessel_id == vessel_id)
-
-
-def events_between(
-    old: FleetSnapshot | None, new: FleetSnapshot, with_alarms: bool = True
-) -> list[str]:
-    """Mode and arming changes, companions gone or back, and (``with_alarms``) every alarm
-    raised or cleared between the two snapshots, as they are, with no hold (``AlarmLog``
-    holds them)."""
+def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
+    """Mode and arming changes and companions gone or back (``AlarmLog`` says the alarms)."""
     if old is None:
         return []
     t = f"{new.sim_time_s:7.2f}s" if new.sim_time_s is not None else "   --  "
@@ -186,16 +178,6 @@ def events_between(
             out.append(f"{t} {name}: {'armed' if v.mavlink.armed else 'disarmed'}")
         if p.alive != v.alive:
             out.append(f"{t} {name}: {'companion back' if v.alive else 'companion GONE'}")
-    if not with_alarms:
-        return out
-    was = {(a.vessel_id, a.kind): a for a in active_alarms(old)}
-    now = {(a.vessel_id, a.kind): a for a in active_alarms(new)}
-    for key, alarm in now.items():
-        if key not in was and alarm.kind != "companion":  # that one is said above
-            out.append(f"{t} vessel {alarm.vessel_id}: {alarm.raised}")
-    for key, alarm in was.items():
-        if key not in now and alarm.kind not in ("companion", "heartbeat"):
-            out.append(f"{t} vessel {alarm.vessel_id}: {alarm.cleared}")
     return out
 
 

@@ -23,9 +23,9 @@ from usvlink.dashboard.model import (
     FleetSnapshot,
     RunState,
     VesselView,
+    active_alarms,
     distance_alarm,
     obstacle_alarm,
-    vessel_alarms,
 )
 from usvlink.scenario import Role
 
@@ -167,10 +167,11 @@ def p99_cell(v: VesselView) -> Text:
     return Text(_num(v.latency_ms_p99, ".1f", "ms"))
 
 
-def name_cell(snap: FleetSnapshot, v: VesselView) -> Text:
+def name_cell(v: VesselView, alarmed: bool = False) -> Text:
+    """The vessel's id and its leader's; in the alarm colour while it has an alarm."""
     name = Text(f"{v.vessel_id}", style="bold")
     name.append(" L" if v.role == Role.LEADER else f">{v.leader_id}", style=DIM)
-    if vessel_alarms(snap, v.vessel_id):
+    if alarmed:
         name.stylize(ALARM)
     return name
 
@@ -209,7 +210,7 @@ COLUMNS = (
 def fitting_columns(snap: FleetSnapshot, width: int) -> tuple[list[Column], list[Column]]:
     """(shown, dropped): whole columns dropped, most droppable first, until the rest fit in
     ``width`` at their widest cell; ids and states are never cut."""
-    names = [name_cell(snap, v).cell_len for v in snap.vessels] or [3]
+    names = [name_cell(v).cell_len for v in snap.vessels] or [3]
     need = {
         c.heading: max([len(c.heading), *(c.cell(v).cell_len for v in snap.vessels)])
         for c in COLUMNS
@@ -240,8 +241,9 @@ def vessel_table(snap: FleetSnapshot, width: int = 120) -> Table:
     table.add_column("USV", no_wrap=True)
     for c in shown:
         table.add_column(c.heading, no_wrap=True, justify=c.justify)
+    alarmed = {a.vessel_id for a in active_alarms(snap)}
     for v in snap.vessels:
-        table.add_row(name_cell(snap, v), *(c.cell(v) for c in shown))
+        table.add_row(name_cell(v, v.vessel_id in alarmed), *(c.cell(v) for c in shown))
     return table
 
 
