@@ -179,3 +179,39 @@ def spawn_mavproxy(tool: str, port: int, sysid: int, home: Path, cwd: Path, *ext
         encoding="utf-8",
         timeout=30,
     )
+
+
+#: Telemetry rates of the endpoint tests: ODOMETRY at 200 Hz, the rest ArduPilot-like.
+FAST_RATES = {
+    "HEARTBEAT": 2.0,
+    "SYS_STATUS": 2.0,
+    "GLOBAL_POSITION_INT": 20.0,
+    "LOCAL_POSITION_NED": 25.0,
+    "ATTITUDE": 50.0,
+    "ODOMETRY": 200.0,
+    "VFR_HUD": 5.0,
+    "HOME_POSITION": 1.0,
+    "GPS_GLOBAL_ORIGIN": 1.0,
+    "SYSTEM_TIME": 2.0,
+}
+
+
+def arm_manual(conn: Any, sysid: int) -> None:
+    assert (
+        command(conn, sysid, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result
+        == mavutil.mavlink.MAV_RESULT_ACCEPTED
+    )
+    ack = command(
+        conn,
+        sysid,
+        mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+        mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        0,
+    )
+    assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+
+
+def odometry(conn: Any, sysid: int) -> Any:
+    return wait_for(
+        conn, lambda m: m.get_type() == "ODOMETRY" and m.get_srcSystem() == sysid, 2.0, "ODOMETRY"
+    )

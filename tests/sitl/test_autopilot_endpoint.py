@@ -14,12 +14,15 @@ from typing import Any
 
 import pytest
 from mavhelpers import (
+    FAST_RATES,
     SitlProcess,
+    arm_manual,
     command,
     connect,
     drain,
     free_port_block,
     heartbeat_from,
+    odometry,
     wait_for,
 )
 from pymavlink import mavutil
@@ -30,18 +33,7 @@ from sitl.synthetic import line_fleet_toml
 pytestmark = pytest.mark.realtime
 
 MAV = mavutil.mavlink
-RATES = {
-    "HEARTBEAT": 2.0,
-    "SYS_STATUS": 2.0,
-    "GLOBAL_POSITION_INT": 20.0,
-    "LOCAL_POSITION_NED": 25.0,
-    "ATTITUDE": 50.0,
-    "ODOMETRY": 200.0,
-    "VFR_HUD": 5.0,
-    "HOME_POSITION": 1.0,
-    "GPS_GLOBAL_ORIGIN": 1.0,
-    "SYSTEM_TIME": 2.0,
-}
+RATES = FAST_RATES
 VESSELS = 11
 
 
@@ -66,20 +58,6 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
 
 def port(fleet: dict[str, Any], vessel: int) -> int:
     return int(fleet["base"]) + vessel
-
-
-def arm_manual(conn: Any, sysid: int) -> None:
-    assert (
-        command(conn, sysid, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == MAV.MAV_RESULT_ACCEPTED
-    )
-    ack = command(conn, sysid, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0)
-    assert ack.result == MAV.MAV_RESULT_ACCEPTED
-
-
-def odometry(conn: Any, sysid: int) -> Any:
-    return wait_for(
-        conn, lambda m: m.get_type() == "ODOMETRY" and m.get_srcSystem() == sysid, 2.0, "ODOMETRY"
-    )
 
 
 def test_heartbeat_looks_like_a_rover_boat(fleet: dict[str, Any]) -> None:
@@ -518,56 +496,3 @@ def test_sigint_stops_fast_and_leaves_complete_logs(tmp_path: Path) -> None:
     csv_rows = (run / "vessel-0.csv").read_text().strip().splitlines()
     assert float(csv_rows[-1].split(",")[0]) > 1.0
     assert not math.isnan(summary["pairs"]["1-0"]["min_distance_m"])
-
-
-@pytest.mark.realtime
-def test_a_flood_does_not_starve_the_companions_setpoints(tmp_path: Path) -> None:
-    """Junk floods a vessel's port while its controller sends setpoints at 200 Hz: at least 99 %
-    of them arrive; senders of junk never become telemetry peers."""
-    vessels = 2
-    base = free_port_block(vessels)
-    scenario = tmp_path / "line.toml"
-    scenario.write_text(line_fleet_toml(vessels, base, "", RATES, params={"FS_GCS_ENABLE": 0}))
-    sim = SitlProcess(scenario, tmp_path / "run")
-    sent = flooded = 0
-    try:
-        controller = connect(base + 1, sysid=255, compid=191)  # as the vessel's companion
-        heartbeat_from(controller, 2, timeout_s=60.0)
-        arm_manual(controller, 2)
-        junk_senders = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(20)]
-        for s in junk_senders:
-            s.bind(("127.0.0.2", 0))
-            s.setblocking(False)
-            s.sendto(b"\x00", ("127.0.0.1", base + 1))  # one byte: not a peer
-        target = ("127.0.0.1", base + 1)
-        payloads = [os.urandom(n) for n in (1, 9, 60, 280)]
-        end = time.monotonic() + 2.0
-        next_setpoint = time.monotonic()
-        while time.monotonic() < end:
-            if time.monotonic() >= next_setpoint:
-                controller.mav.manual_control_send(2, 0, 0, 300, 0, 0)
-                sent += 1
-                next_setpoint += 0.005
-            for p in payloads:
-                try:
-                    junk_senders[flooded % len(junk_senders)].sendto(p, target)
-                    flooded += 1
-                except BlockingIOError:
-                    pass
-        heard_by_junk = 0
-        for s in junk_senders:
-            try:
-                while s.recv(2048):
-                    heard_by_junk += 1
-            except BlockingIOError:
-                pass
-            s.close()
-        odometry(controller, 2)  # still streaming
-    finally:
-        rc, *_ = sim.stop()
-    assert rc == 0
-    assert flooded > 20_000 and sent > 350
-    counters = json.loads((tmp_path / "run" / "summary.json").read_text())["autopilots"]["1"]
-    print(f"setpoints {counters['counters']['setpoints']}/{sent} under {flooded} junk datagrams")
-    assert counters["counters"]["setpoints"] >= 0.99 * sent, (counters, sent, flooded)
-    assert heard_by_junk == 0
