@@ -71,6 +71,8 @@ class OfflineRecord:
     follower_rows: npt.NDArray[np.int64]  # fleet row of each follower
     leader_rows: npt.NDArray[np.int64]  # fleet row of each follower's leader
     leader_index: npt.NDArray[np.int64]  # (n_followers, samples): leader_schedule
+    actuation_delays: npt.NDArray[np.int64]  # (n_followers, samples or 0): actuation_delays
+    physics_rate_hz: float
     final_states: list[ControllerState]
     wall_time_s: float
 
@@ -377,6 +379,8 @@ def run_closed_loop(
         follower_rows=follower_rows,
         leader_rows=leader_rows,
         leader_index=leader_index,
+        actuation_delays=delays,
+        physics_rate_hz=world.sim.physics_rate_hz,
         final_states=list(states),
         wall_time_s=wall,
     )
@@ -390,6 +394,26 @@ def outside_masks(world: World, record: OfflineRecord) -> dict[int, npt.NDArray[
     }
 
 
+#: Per-sample link columns an offline follower's time series adds to the controller's, named as
+#: a networked companion's diagnostics name them
+LINK_COLUMNS = ("leader_age_s", "actuation_delay_s")
+
+
+def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
+    """(m, n_followers, 2) at each log sample: the age of the newest leader state the follower
+    had heard (``leader_schedule``; NaN before any) and the delay from its sample to its
+    command's action (``actuation_delays``), in seconds."""
+    rate = world.control_rate_hz
+    log_every = round(rate / world.log_rate_hz)
+    ks = np.arange(len(record.t_s)) * log_every
+    out = np.zeros((len(ks), len(world.fleet.followers), len(LINK_COLUMNS)))
+    idx = record.leader_index[:, ks]
+    out[:, :, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan).T
+    if record.actuation_delays.shape[1]:
+        out[:, :, 1] = record.actuation_delays[:, ks].T / record.physics_rate_hz
+    return out
+
+
 def write_run_directory(
     world: World, record: OfflineRecord, out_dir: Path, extra: dict[str, object]
 ) -> dict[str, object]:
@@ -397,13 +421,15 @@ def write_run_directory(
     create_run_directory(out_dir)
     write_scenario(out_dir, world.fleet.source, world.resolved())
     write_obstacles(out_dir, world.obstacle_table(), [o.id for o in world.obstacles])
-    with Recorder(world, out_dir, follower_extra=list(DIAGNOSTIC_COLUMNS)) as recorder:
+    columns = [*DIAGNOSTIC_COLUMNS, *LINK_COLUMNS]
+    extra_series = np.concatenate([record.diagnostics, link_series(world, record)], axis=2)
+    with Recorder(world, out_dir, follower_extra=columns) as recorder:
         recorder.append(
             record.t_s,
             record.truth,
             record.applied,
             record.saturated,
-            follower_extra=record.diagnostics,
+            follower_extra=extra_series,
         )
     summary = summarise(
         world, "offline", record.t_s, record.truth, outside_masks(world, record), extra

@@ -22,7 +22,7 @@ from usvlink.bus import keys
 from usvlink.bus.codec import decode_diag
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
-from usvlink.report.figures import FIGURE_BUILDERS, build_figures, write_report
+from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
 #: networked runs paced by the wall clock
@@ -96,7 +96,7 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
     # the report draws a networked run's figures as an offline run's (formation errors from the
     # companions' diagnostics) and adds the link figure; every axis labelled
     written = {p.stem for p in write_report(out)}
-    assert written == {*FIGURE_BUILDERS, "link_ages"}
+    assert written == set(FIGURE_NAMES)
     figures = build_figures(out)
     try:
         for name, fig in figures:

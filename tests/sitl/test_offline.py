@@ -16,8 +16,8 @@ from dashhelpers import unlabelled_axes
 
 from sitl.offline import run_closed_loop, run_offline
 from sitl.scenario import load_world
-from usvlink.report.figures import FIGURE_BUILDERS, build_figures, write_report
-from usvlink.rundir import read_timeseries
+from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
+from usvlink.rundir import read_timeseries, timeseries_path
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +65,7 @@ def test_case2_run_directory(case2_run: tuple[Path, Any]) -> None:
 def test_report_writes_every_figure(case2_run: tuple[Path, Any]) -> None:
     out, _ = case2_run
     written = write_report(out)
-    assert {p.stem for p in written} == set(FIGURE_BUILDERS)
+    assert {p.stem for p in written} == set(FIGURE_NAMES)
     for p in written:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.stat().st_size > 10_000
@@ -76,7 +76,7 @@ def test_every_figure_axis_names_its_quantity_and_unit(case2_run: tuple[Path, An
     out, _ = case2_run
     figures = build_figures(out)
     try:
-        assert {name for name, _ in figures} == set(FIGURE_BUILDERS)
+        assert {name for name, _ in figures} == set(FIGURE_NAMES)
         for name, fig in figures:
             assert not unlabelled_axes(fig), (name, unlabelled_axes(fig))
             for ax in fig.axes:  # legends sit outside the data
@@ -336,3 +336,33 @@ def test_float32_telemetry_rounds_what_the_controllers_see(case2_path: Path) -> 
     assert np.abs(seen_minus_true(world)).max() < 1e-9
     rounded = np.abs(seen_minus_true(world.variant({"sim.offline.float32_telemetry": True})))
     assert 1e-8 < rounded.max() < 1e-5
+
+
+def test_offline_time_series_carry_the_link_ages_the_summary_reports(tmp_path: Path) -> None:
+    """An offline run over the realistic radio writes each follower's leader state age and
+    actuation delay per sample, so its report draws the link figure a networked run has: the
+    ages are whole control samples, at least the pipeline's, their spread the comms model's."""
+    world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
+    world = world.variant({"scenario.duration_s": 40.0})
+    assert world.log_rate_hz == world.control_rate_hz
+    s = run_offline(world, tmp_path)
+    rate = world.control_rate_hz
+    for v in world.fleet.followers:
+        d = read_timeseries(timeseries_path(tmp_path, v.id))
+        age = d["leader_age_s"]
+        # the initial state at the first sample, none until the first broadcast lands, then
+        # always one
+        heard = np.flatnonzero(np.isfinite(age[1:]))[0] + 1
+        assert age[0] == 0.0 and np.isfinite(age[heard:]).all()
+        assert d["t_s"][heard] <= 0.5
+        age = age[heard:]
+        assert np.allclose(age * rate, np.round(age * rate), atol=1e-6)
+        assert age.min() >= world.sim.offline.leader_age_s - 1e-9
+        used = age[age <= world.fleet.companion.leader_max_age_s + 1e-9] * 1e3
+        reported = s["leader_age_used_ms"][str(v.id)]
+        # logged at every sample here (50 Hz), so the same ages as the summary's
+        assert np.percentile(used, 50) == pytest.approx(reported["p50"])
+        assert used.max() == pytest.approx(reported["max"])
+        assert (d["actuation_delay_s"] >= 0).all()
+    names = {name for name, fig in build_figures(tmp_path) if plt.close(fig) is None}
+    assert names == set(FIGURE_NAMES)

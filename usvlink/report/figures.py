@@ -8,7 +8,8 @@ pair_distances    each l_ij with R_m and L (Fig. 3c-d/4c-d)
 formation_errors  e_ij,1 inside (-rhoL, rhoU) and e_ij,2 inside +-rho_2 (Fig. 5); networked runs
                   from the companions' diagnostics (DIR/diag-<id>.csv)
 control_inputs    tau_u [N] and tau_r [N m] per follower, on axes of their own (Fig. 6)
-link_ages         networked runs: leader state age and companion latency per follower
+link_ages         leader state age per follower, and the companion's latency (networked) or the
+                  modelled actuation delay (offline)
 
 Every axis names its quantity and unit, symbols in maths text, legends outside the data.
 """
@@ -191,29 +192,42 @@ def control_inputs(scenario: Scenario, data: dict[int, Series]) -> Figure:
     return fig
 
 
-def link_ages(run_dir: Path, scenario: Scenario) -> Figure | None:
-    """Age of the leader state each follower's controller used (networked runs)."""
-    series = {v.id: run_dir / f"diag-{v.id}.csv" for v in scenario.followers}
-    series = {k: p for k, p in series.items() if p.exists()}
+def link_ages(run_dir: Path, scenario: Scenario, data: dict[int, Series]) -> Figure | None:
+    """Age of the leader state each follower had, and the delay from its sample to its command:
+    a networked run's from its companions' diagnostics (DIR/diag-<id>.csv, the telemetry-to-
+    setpoint latency measured), an offline run's from its time series (the comms model's ages,
+    the modelled actuation delay)."""
+    diag = {v.id: run_dir / f"diag-{v.id}.csv" for v in scenario.followers}
+    networked = {k: read_timeseries(p) for k, p in diag.items() if p.exists()}
+    offline = {v.id: data[v.id] for v in scenario.followers if "leader_age_s" in data[v.id]}
+    series = networked or offline
     if not series:
         return None
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, layout="constrained")
-    for vid, path in series.items():
-        d = read_timeseries(path)
+    for vid, d in series.items():
         ax.plot(d["t_s"], d["leader_age_s"] * 1e3, label=f"vessel {vid}")
-        bx.plot(d["t_s"], d["latency_ms_p99"], label=f"vessel {vid} p99")
-        bx.plot(d["t_s"], d["latency_ms_p50"], ls=":", color=bx.lines[-1].get_color())
+        if networked:
+            bx.plot(d["t_s"], d["latency_ms_p99"], label=f"vessel {vid} p99")
+            bx.plot(d["t_s"], d["latency_ms_p50"], ls=":", color=bx.lines[-1].get_color())
+        else:
+            bx.plot(d["t_s"], d["actuation_delay_s"] * 1e3, label=f"vessel {vid}")
     ax.axhline(scenario.companion.leader_max_age_s * 1e3, color="r", ls="--", label="max age")
     ax.set_ylabel("leader state age [ms]")
     ax.set_ylim(bottom=0.0)
     _legend_outside(ax)
     ax.grid(True, alpha=0.3)
-    bx.plot([], [], "k:", label="p50")
-    bx.set_ylabel("telemetry to setpoint [ms]")
-    bx.set_xlabel("time $t$ [s] (telemetry clock)")
+    if networked:
+        bx.plot([], [], "k:", label="p50")
+        bx.set_ylabel("telemetry to setpoint [ms]")
+        bx.set_xlabel("time $t$ [s] (telemetry clock)")
+        fig.suptitle("links: leader state age and companion latency")
+    else:
+        bx.set_ylabel("sample to command acting [ms]")
+        bx.set_xlabel("time $t$ [s]")
+        fig.suptitle("links (offline, modelled): leader state age and actuation delay")
+    bx.set_ylim(bottom=0.0)
     _legend_outside(bx)
     bx.grid(True, alpha=0.3)
-    fig.suptitle("links: leader state age and companion latency")
     return fig
 
 
@@ -242,6 +256,9 @@ FIGURE_BUILDERS = {
     "control_inputs": control_inputs,
 }
 
+#: Every figure a run with the data writes, offline and networked alike
+FIGURE_NAMES = (*FIGURE_BUILDERS, "link_ages")
+
 
 def build_figures(run_dir: Path) -> list[tuple[str, Figure]]:
     """Every figure a run directory has the data for, by name (open: close them). A networked
@@ -268,7 +285,7 @@ def build_figures(run_dir: Path) -> list[tuple[str, Figure]]:
             )
             continue
         figures.append((name, build(scenario, source)))
-    links = link_ages(run_dir, scenario)
+    links = link_ages(run_dir, scenario, data)
     if links is not None:
         figures.append(("link_ages", links))
     return figures
