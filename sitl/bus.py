@@ -31,6 +31,7 @@ from usvlink.bus.codec import (
     encode_obstacles,
 )
 from usvlink.bus.session import BusConfig, open_session
+from usvlink.bus.subscriptions import Subscriptions
 from usvlink.companion.policy import LinkState
 from usvlink.errors import EndpointError
 
@@ -134,13 +135,10 @@ class SimBus:
         except zenoh.ZError as exc:
             where = ", ".join(listen)
             raise EndpointError(f"zenoh router cannot listen on {where}: {exc}") from exc
-        self._subs = [
-            self.session.declare_subscriber(keys.ALL_STATES, self._on_state),
-            self.session.declare_subscriber(keys.ALL_DIAG, self._on_diag),
-            self.session.liveliness().declare_subscriber(
-                keys.ALL_ALIVE, self._on_alive, history=True
-            ),
-        ]
+        self._subs = Subscriptions(self.session)
+        self._subs.subscribe(keys.ALL_STATES, self._on_state)
+        self._subs.subscribe(keys.ALL_DIAG, self._on_diag)
+        self._subs.liveliness(keys.ALL_ALIVE, self._on_alive)
 
     # zenoh threads -----------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -224,6 +222,5 @@ class SimBus:
         }
 
     def close(self) -> None:
-        for s in self._subs:
-            s.undeclare()
+        self._subs.close()
         self.session.close()

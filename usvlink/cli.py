@@ -130,6 +130,7 @@ def _bus_echo(args: argparse.Namespace) -> int:
     from usvlink.bus.access import load_credentials
     from usvlink.bus.echo import echo_line
     from usvlink.bus.session import BusConfig, open_session
+    from usvlink.bus.subscriptions import Subscriptions
     from usvlink.scenario import load_scenario
 
     if args.connect:
@@ -146,8 +147,8 @@ def _bus_echo(args: argparse.Namespace) -> int:
     deadline = time.monotonic() + args.duration if args.duration else None
     printed = 0
     config = BusConfig(mode="client", connect=connect, credentials=creds)
-    with open_session(config) as session:
-        session.declare_subscriber(
+    with open_session(config) as session, Subscriptions(session) as subs:
+        subs.subscribe(
             args.key,
             lambda s: inbox.put((str(s.key_expr), str(s.encoding), s.payload.to_bytes())),
         )

@@ -85,6 +85,8 @@ def test_fleet_with_dashboard_updates_and_ctrl_c_stops_everything(
     child.close()
     assert child.exitstatus == 0
     assert elapsed < 3.0
+    # no process, the dashboard's or a companion's, aborted on its way out
+    assert b"FATAL" not in child.before and b"rethrown" not in child.before
     summary = json.loads((out / "summary.json").read_text())
     assert summary["constraints_held"] is True
     assert set(summary["pairs"]) == {"1-0", "2-0", "3-2"}
@@ -107,6 +109,25 @@ def test_fleet_with_dashboard_updates_and_ctrl_c_stops_everything(
     s.close()
 
 
+def test_a_fleet_run_with_its_dashboard_ends_by_itself_cleanly(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """At the natural end of a run (once printed ``FATAL: exception not rethrown``): exit 0,
+    no fatal message from any process, the summary written."""
+    config, _ = paper_fleet_config(tmp_path, case2_path)
+    out = tmp_path / "run"
+    child = spawn(
+        ["-m", "sitl", "fleet", str(config), "--out", str(out), "--duration", "8",
+         "--speedup", "2"]
+    )  # fmt: skip
+    child.expect(rb"RUNNING", timeout=120)
+    child.expect(pexpect.EOF, timeout=60)
+    child.close()
+    assert child.exitstatus == 0
+    assert b"FATAL" not in child.before and b"rethrown" not in child.before
+    assert json.loads((out / "summary.json").read_text())["constraints_held"] is True
+
+
 def test_dashboard_alone_waits_and_q_quits(tmp_path: Path, case2_path: Path) -> None:
     config, _ = paper_fleet_config(tmp_path, case2_path)
     child = spawn(["-m", "usvlink", "dashboard", str(config), "--mavlink", "none"])
@@ -116,6 +137,7 @@ def test_dashboard_alone_waits_and_q_quits(tmp_path: Path, case2_path: Path) -> 
     child.expect(pexpect.EOF, timeout=5)
     child.close()
     assert child.exitstatus == 0
+    assert b"FATAL" not in child.before
 
 
 def qgc_startup(conn: Any, sysid: int, timeout_s: float) -> float:

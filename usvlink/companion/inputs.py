@@ -24,6 +24,7 @@ from usvlink.bus.codec import (
     decode_obstacles,
     decode_state,
 )
+from usvlink.bus.subscriptions import Subscriptions
 from usvlink.companion.judge import Limits, Verdict, judge_report, judge_state
 from usvlink.companion.policy import CLOCK_RESTART_S
 from usvlink.resources import Closing
@@ -107,12 +108,9 @@ class NeighbourInputs(Closing):
         self.obstacles: Slot[ObstacleReport] = Slot(
             lambda r, last, now: judge_report(limits, r, vessel_id, last, now), clock
         )
-        self._subs = [
-            session.declare_subscriber(keys.heard(prefix, keys.state(leader_id)), self._on_leader),
-            session.declare_subscriber(
-                keys.heard(prefix, keys.obstacles(vessel_id)), self._on_obstacles
-            ),
-        ]
+        self._subs = Subscriptions(session)
+        self._subs.subscribe(keys.heard(prefix, keys.state(leader_id)), self._on_leader)
+        self._subs.subscribe(keys.heard(prefix, keys.obstacles(vessel_id)), self._on_obstacles)
 
     def _on_leader(self, sample: zenoh.Sample) -> None:
         try:
@@ -144,6 +142,4 @@ class NeighbourInputs(Closing):
         self.obstacles.clear()
 
     def close(self) -> None:
-        for s in self._subs:
-            s.undeclare()
-        self._subs = []
+        self._subs.close()

@@ -35,7 +35,8 @@ from usvlink.bus.codec import (
     decode_obstacles,
     decode_state,
 )
-from usvlink.dashboard.model import AlarmLog, FleetSnapshot, events_between
+from usvlink.bus.subscriptions import Subscriptions
+from usvlink.dashboard.model import AlarmLog, FleetSnapshot, Severity, events_between
 from usvlink.dashboard.render import build_layout, update_layout
 from usvlink.dashboard.snapshot import Heard, MavHeard, build_snapshot
 from usvlink.mavlink.codec import MAV, mode_name
@@ -236,12 +237,13 @@ class _Bus:
     """Opens the Zenoh session in a thread (a client waits for its router) and subscribes.
 
     ``close`` may come before the session is open (the dashboard quit while waiting): the
-    opening thread then closes what it opened itself. No session or subscriber outlives
-    ``close``, so no Zenoh thread calls into the interpreter while it shuts down."""
+    opening thread then closes what it opened itself. No session, subscriber or callback
+    outlives ``close`` (``usvlink.bus.subscriptions``), so no Zenoh thread calls into the
+    interpreter while it shuts down."""
 
     def __init__(self, open_session: Callable[[], zenoh.Session], collector: Collector) -> None:
         self.session: zenoh.Session | None = None
-        self.subs: list[Any] = []
+        self.subs: Subscriptions | None = None
         self.collector = collector
         self._lock = threading.Lock()
         self._closed = False
@@ -261,12 +263,12 @@ class _Bus:
             if self._closed:
                 session.close()
                 return
-            self.subs = [
-                session.declare_subscriber(keys.ALL_STATES, c.on_state),
-                session.declare_subscriber(keys.ALL_DIAG, c.on_diag),
-                session.declare_subscriber(keys.ALL_OBSTACLES, c.on_obstacles),
-                session.liveliness().declare_subscriber(keys.ALL_ALIVE, c.on_alive, history=True),
-            ]
+            subs = Subscriptions(session)
+            subs.subscribe(keys.ALL_STATES, c.on_state)
+            subs.subscribe(keys.ALL_DIAG, c.on_diag)
+            subs.subscribe(keys.ALL_OBSTACLES, c.on_obstacles)
+            subs.liveliness(keys.ALL_ALIVE, c.on_alive)
+            self.subs = subs
             self.session = session
         with c.lock:
             if "connecting to Zenoh" in c.notes:
@@ -276,9 +278,9 @@ class _Bus:
         with self._lock:
             self._closed = True
             subs, session = self.subs, self.session
-            self.subs, self.session = [], None
-        for sub in subs:
-            sub.undeclare()
+            self.subs, self.session = None, None
+        if subs is not None:
+            subs.close()
         if session is not None:
             session.close()
         self._thread.join(timeout=timeout_s)
@@ -324,6 +326,7 @@ def run_dashboard(
                     snap,
                     events=tuple(events),
                     alarm_count=log.count(),
+                    warning_count=log.count(Severity.WARNING),
                     alarm_since_s=log.oldest_since(),
                 )
                 previous = snap
