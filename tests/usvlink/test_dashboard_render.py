@@ -8,11 +8,12 @@ from usvlink.dashboard.model import (
     AlarmLog,
     FleetSnapshot,
     MavlinkView,
+    Severity,
     active_alarms,
     alarms,
     events_between,
 )
-from usvlink.dashboard.render import distance_bar
+from usvlink.dashboard.render import distance_bar, events_panel
 
 
 def test_a_healthy_fleet_renders_every_vessel() -> None:
@@ -146,3 +147,38 @@ def test_an_alarm_log_holds_a_flapping_alarm_and_knows_since_when() -> None:
     snap = FleetSnapshot(**{**out.__dict__, "alarm_count": 1, "alarm_since_s": 10.2})
     text, _ = render(snap)
     assert "alarms 1 (oldest since 10.2 s)" in text
+
+
+def test_a_follower_near_a_bound_is_a_warning_not_an_alarm() -> None:
+    """1.8 m from its leader (0.3 m above R_m = 1.5): one warning; the header counts it apart
+    from the alarms, the id keeps its colour, the event is in the warning colour and clears
+    once the follower is clear again (after the hold)."""
+    ok = fleet()
+    near = replace_vessel(ok, 1, distance_m=1.8)
+    assert alarms(near) == 0 and alarms(near, Severity.WARNING) == 1
+    (warning,) = active_alarms(near)
+    assert (warning.vessel_id, warning.kind, warning.severity) == (1, "near", Severity.WARNING)
+    log = AlarmLog()
+    raised = log.update(near, 20.0)
+    assert [e.split(": ", 1)[1] for e in raised] == ["near a bound"]
+    assert log.count() == 0 and log.count(Severity.WARNING) == 1
+    assert log.oldest_since() is None  # the header's "since" is the alarms'
+    shown = FleetSnapshot(
+        **{**near.__dict__, "events": tuple(raised), "warning_count": 1, "alarm_count": 0}
+    )
+    text, console = render(shown)
+    assert "alarms 0" in text and "warnings 1" in text
+    event_styles = [
+        str(seg.style)
+        for line in console.render_lines(events_panel(shown), console.options)
+        for seg in line
+        if "near a bound" in seg.text
+    ]
+    assert event_styles and all("yellow" in st for st in event_styles)
+    assert "red" not in style_of(console, shown, ">0")  # vessel 1, the first follower
+    # across the bound it is an alarm instead, never both
+    crossed = replace_vessel(ok, 1, distance_m=1.4)
+    assert [a.severity for a in active_alarms(crossed)] == [Severity.ALARM]
+    log.update(ok, 20.5)
+    cleared = log.update(ok, 21.6)
+    assert [e.split(": ", 1)[1] for e in cleared] == ["clear of the bounds"]

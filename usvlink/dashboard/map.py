@@ -23,7 +23,13 @@ from dataclasses import dataclass
 from rich.text import Text
 
 from usvlink.companion.policy import LinkState
-from usvlink.dashboard.model import FleetSnapshot, VesselView, distance_alarm
+from usvlink.dashboard.model import (
+    FleetSnapshot,
+    VesselView,
+    distance_alarm,
+    funnel_alarm,
+    near_bound,
+)
 
 #: Braille dot bits by (column, row) within a cell (Unicode's 8-dot braille order).
 _BITS = ((0x01, 0x02, 0x04, 0x40), (0x08, 0x10, 0x20, 0x80))
@@ -32,8 +38,6 @@ BRAILLE = 0x2800
 MIN_SPAN_M = 8.0
 MARGIN = 0.08  # of the span, on each side
 HEADING_TICK_M = 1.2
-DISTANCE_WARN_M = 0.5
-FUNNEL_WARN = 0.1
 OK, WARN, LOST = "green", "yellow", "bold red"
 STYLE_TRAIL = "blue"
 STYLE_OBSTACLE = "magenta"
@@ -133,13 +137,7 @@ def link_style(v: VesselView) -> str:
     """A follower's link to its leader: lost, near a bound, or ok."""
     if v.link == LinkState.LOST or distance_alarm(v):
         return LOST
-    near = False
-    if v.distance_m is not None and v.min_separation_m is not None and v.comm_range_m is not None:
-        margin = min(v.distance_m - v.min_separation_m, v.comm_range_m - v.distance_m)
-        near = margin < DISTANCE_WARN_M
-    if v.funnel_margin is not None and v.funnel_margin < FUNNEL_WARN:
-        near = True
-    return WARN if near else OK
+    return WARN if near_bound(v) or funnel_alarm(v) else OK
 
 
 def _placed(snap: FleetSnapshot) -> dict[int, VesselView]:

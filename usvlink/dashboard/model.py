@@ -86,6 +86,7 @@ class FleetSnapshot:
     trail: tuple[tuple[float, float], ...] = ()  # the leader's recent (north, east), oldest first
     obstacles: tuple[ObstacleMark, ...] = ()
     alarm_since_s: float | None = None  # when the longest-standing active alarm was raised
+    warning_count: int = 0
 
 
 def distance_alarm(v: VesselView) -> bool:
@@ -93,6 +94,28 @@ def distance_alarm(v: VesselView) -> bool:
     if v.distance_m is None or v.min_separation_m is None or v.comm_range_m is None:
         return False
     return not v.min_separation_m < v.distance_m < v.comm_range_m
+
+
+#: A follower this close to R_m or L, or with a funnel margin below ``FUNNEL_WARN``, is near
+#: a bound: a warning, and its link is drawn in the warning colour.
+DISTANCE_WARN_M = 0.5
+FUNNEL_WARN = 0.1
+
+
+def distance_margin_m(v: VesselView) -> float | None:
+    """How far the distance to the leader is from the nearer of R_m and L (negative: beyond)."""
+    if v.distance_m is None or v.min_separation_m is None or v.comm_range_m is None:
+        return None
+    return min(v.distance_m - v.min_separation_m, v.comm_range_m - v.distance_m)
+
+
+def near_bound(v: VesselView) -> bool:
+    """Inside every bound, but within the warning margins of a distance bound or a funnel."""
+    if distance_alarm(v) or funnel_alarm(v):
+        return False
+    margin = distance_margin_m(v)
+    near_distance = margin is not None and margin < DISTANCE_WARN_M
+    return near_distance or (v.funnel_margin is not None and v.funnel_margin < FUNNEL_WARN)
 
 
 def obstacle_alarm(v: VesselView) -> bool:
@@ -129,11 +152,14 @@ class Alarm:
 def active_alarms(snap: FleetSnapshot) -> tuple[Alarm, ...]:
     """Every alarm the snapshot shows: a bound crossed (distance, obstacle), a formation funnel
     left, the link to the leader lost, an autopilot silent or in failsafe, a companion gone
-    while the fleet runs."""
+    while the fleet runs; and, at warning severity, a follower near a bound."""
     out: list[Alarm] = []
     a = Severity.ALARM
     for v in snap.vessels:
         i = v.vessel_id
+        if near_bound(v):
+            text = "near a bound"
+            out.append(Alarm(i, "near", Severity.WARNING, text, "clear of the bounds"))
         if distance_alarm(v):
             text = f"distance {v.distance_m:.2f} m outside (R_m, L)"
             out.append(Alarm(i, "distance", a, text, "distance back inside (R_m, L)"))
@@ -155,9 +181,9 @@ def active_alarms(snap: FleetSnapshot) -> tuple[Alarm, ...]:
     return tuple(out)
 
 
-def alarms(snap: FleetSnapshot) -> int:
-    """How many alarms are active: what the header counts."""
-    return len(active_alarms(snap))
+def alarms(snap: FleetSnapshot, severity: Severity = Severity.ALARM) -> int:
+    """How many alarms of ``severity`` are active: what the header counts."""
+    return sum(a.severity == severity for a in active_alarms(snap))
 
 
 def events_between(old: FleetSnapshot | None, new: FleetSnapshot) -> list[str]:
@@ -217,9 +243,12 @@ class AlarmLog:
                     out.append(f"{t} vessel {alarm.vessel_id}: {alarm.cleared}")
         return out
 
-    def count(self) -> int:
-        return len(self.active)
+    def count(self, severity: Severity = Severity.ALARM) -> int:
+        return sum(a.severity == severity for a, _ in self.active.values())
 
     def oldest_since(self) -> float | None:
-        """The fleet time the longest-standing active alarm was raised at."""
-        return min((since for _, since in self.active.values()), default=None)
+        """The fleet time the longest-standing active alarm (not warning) was raised at."""
+        return min(
+            (since for a, since in self.active.values() if a.severity == Severity.ALARM),
+            default=None,
+        )

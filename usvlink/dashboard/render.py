@@ -19,12 +19,16 @@ from rich.text import Text
 from usvlink.companion.policy import LinkState
 from usvlink.dashboard.map import fleet_map
 from usvlink.dashboard.model import (
+    DISTANCE_WARN_M,
+    FUNNEL_WARN,
     HEARTBEAT_STALE_S,
     FleetSnapshot,
     RunState,
+    Severity,
     VesselView,
     active_alarms,
     distance_alarm,
+    distance_margin_m,
     obstacle_alarm,
 )
 from usvlink.scenario import Role
@@ -37,10 +41,10 @@ DIM = "dim"
 #: A panel's border and padding, in columns.
 PANEL_FRAME = 4
 #: Warn when a distance comes this close (metres) to R_m or L, or a funnel margin below this.
-DISTANCE_WARN_M = 0.5
-FUNNEL_WARN = 0.1
 #: Events with these words show in the alarm colour.
 ALARM_WORDS = ("lost", "FAIL", "outside", "within", "GONE", "left", "no autopilot")
+#: ... and these in the warning colour.
+WARN_WORDS = ("near a bound",)
 #: Warn above this MAVLink loss (per cent).
 LOSS_WARN_PCT = 1.0
 
@@ -60,6 +64,8 @@ def header(snap: FleetSnapshot) -> Text:
     t.append(str(snap.alarm_count), style=ALARM if snap.alarm_count else OK)
     if snap.alarm_count and snap.alarm_since_s is not None:
         t.append(f" (oldest since {snap.alarm_since_s:.1f} s)", style=ALARM)
+    t.append("  warnings ")
+    t.append(str(snap.warning_count), style=WARN if snap.warning_count else OK)
     return t
 
 
@@ -123,10 +129,10 @@ def distance_bar(distance: float, low: float, high: float, width: int = 8) -> st
 
 
 def distance_cell(v: VesselView) -> Text:
-    if v.distance_m is None or v.min_separation_m is None or v.comm_range_m is None:
-        return Text("--", style=DIM)
+    margin = distance_margin_m(v)
     d, low, high = v.distance_m, v.min_separation_m, v.comm_range_m
-    margin = min(d - low, high - d)
+    if margin is None or d is None or low is None or high is None:
+        return Text("--", style=DIM)
     style = ALARM if distance_alarm(v) else WARN if margin < DISTANCE_WARN_M else OK
     t = Text(f"{d:5.2f} m ", style=style)
     t.append(distance_bar(d, low, high), style=style)
@@ -241,18 +247,21 @@ def vessel_table(snap: FleetSnapshot, width: int = 120) -> Table:
     table.add_column("USV", no_wrap=True)
     for c in shown:
         table.add_column(c.heading, no_wrap=True, justify=c.justify)
-    alarmed = {a.vessel_id for a in active_alarms(snap)}
+    alarmed = {a.vessel_id for a in active_alarms(snap) if a.severity == Severity.ALARM}
     for v in snap.vessels:
         table.add_row(name_cell(v, v.vessel_id in alarmed), *(c.cell(v) for c in shown))
     return table
 
 
+def _event_style(event: str) -> str:
+    if any(w in event for w in ALARM_WORDS):
+        return ALARM
+    return WARN if any(w in event for w in WARN_WORDS) else ""
+
+
 def events_panel(snap: FleetSnapshot, rows: int = 24) -> Panel:
     """Newest first: what just happened is always in view, older events scroll off the end."""
-    lines = [
-        Text(e, style=ALARM if any(w in e for w in ALARM_WORDS) else "")
-        for e in reversed(snap.events[-rows:])
-    ]
+    lines = [Text(e, style=_event_style(e)) for e in reversed(snap.events[-rows:])]
     body = Group(*lines) if lines else Text("no events yet", style=DIM)
     return Panel(body, title="events", border_style=DIM)
 

@@ -9,6 +9,7 @@ non-finite number is shown as unknown, never trusted.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from usvlink.dashboard.model import (
     MavlinkView,
     ObstacleMark,
     RunState,
+    Severity,
     VesselView,
     alarms,
 )
@@ -193,4 +195,6 @@ def build_snapshot(
         scenario.name, heard.fleet_time_s, speed, state, views, events, 0, notes,
         heard.trail, obstacle_marks(heard),
     )  # fmt: skip
-    return FleetSnapshot(**{**snap.__dict__, "alarm_count": alarms(snap)})
+    return dataclasses.replace(
+        snap, alarm_count=alarms(snap), warning_count=alarms(snap, Severity.WARNING)
+    )
