@@ -784,7 +784,7 @@ def account(flood: dict[str, Any], reboot: dict[str, Any] | None) -> dict[str, A
             "lost": sent_setpoints - got_setpoints,
             "loss_fraction": (sent_setpoints - got_setpoints) / max(sent_setpoints, 1),
         },
-        "loop_latency": s.get("loop_latency"),
+        "loop_latency": s.get("wall_clock", {}).get("loop_latency"),
         "cpu_share_quiet": flood.get("cpu_share_quiet"),
         "cpu_share_flood": flood.get("cpu_share_flood"),
         "worker_cpu_s": {k: flood[k].get("cpu_s") for k in ("mavlink", "insider", "forger")},

@@ -80,7 +80,7 @@ def ports_config(path: Path, base: int) -> str:
 
 
 def latency_row(summary: dict, vessels: list[str]) -> tuple[float, float]:
-    lat = summary["loop_latency"]
+    lat = summary["wall_clock"]["loop_latency"]
     p50 = max(lat[v]["p50_ms"] for v in vessels)
     p99 = max(lat[v]["p99_ms"] for v in vessels)
     return p50, p99
@@ -168,8 +168,8 @@ def main() -> int:
 
     f50, f99 = latency_row(fleet, followers)
     b50, b99 = latency_row(floor, followers)
-    n_fleet = sum(fleet["loop_latency"][v]["samples"] for v in followers)
-    n_floor = sum(floor["loop_latency"][v]["samples"] for v in followers)
+    n_fleet = sum(fleet["wall_clock"]["loop_latency"][v]["samples"] for v in followers)
+    n_floor = sum(floor["wall_clock"]["loop_latency"][v]["samples"] for v in followers)
     print(
         f"paper fleet: {len(fleet['controllers'])} vessels, controller "
         f"{fleet['control_rate_hz']:.0f} Hz, {args.duration:.0f} s simulated in {wall:.0f} s wall"
@@ -183,7 +183,8 @@ def main() -> int:
         f"CPU of the fleet run (simulator + {len(fleet['controllers'])} companions): "
         f"{cpu:.1f} s = {100 * cpu / wall:.0f} % of one core over {wall:.0f} s"
     )
-    print(f"constraints held: {fleet['constraints_held']}; lag events: {fleet['lag_events']}")
+    lags = fleet["wall_clock"]["lag_events"]
+    print(f"constraints held: {fleet['constraints_held']}; lag events: {lags}")
     return 0
 
 

@@ -157,7 +157,7 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
         "odometry_hz_min": min(rates),
         "odometry_hz_mean": sum(rates) / n,
         "cpu_percent": 100.0 * cpu / wall,
-        "lag_events": float(summary["lag_events"]),
+        "lag_events": float(summary["wall_clock"]["lag_events"]),
     }
 
 

@@ -7,7 +7,9 @@ publishes it, and publishes the sensors' detections at their rate.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import queue
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,10 +27,14 @@ from usvlink.bus.access import Credentials, fleet_acl
 from usvlink.bus.codec import (
     OBSTACLES_ENCODING,
     STATE_ENCODING,
+    TICK_ENCODING,
+    LockstepTick,
     ObstacleReport,
     PayloadError,
     decode_diag,
+    decode_tick,
     encode_obstacles,
+    encode_tick,
 )
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.bus.subscriptions import Subscriptions
@@ -104,9 +110,20 @@ def diag_row(d: dict[str, Any]) -> tuple[float, ...]:
 
 
 class SimBus:
-    def __init__(self, world: World, security: BusSecurity | None = None) -> None:
-        """``security``: authenticate every session and apply the fleet's access control."""
+    def __init__(
+        self, world: World, security: BusSecurity | None = None, lockstep: bool = False
+    ) -> None:
+        """``security``: authenticate every session and apply the fleet's access control.
+        ``lockstep``: take samples in Zenoh's receiving thread (a companion's state before its
+        done tick), hear the companions' done ticks, and publish the simulator's clock after
+        each ``tick``; ``wake_fd`` becomes readable when a tick or a liveliness change comes."""
         self.world = world
+        self.lockstep = lockstep
+        #: lockstep: the newest sample time each companion said it is done with
+        self.done_s: dict[int, float] = {}
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
         self.ids = [v.id for v in world.fleet.vessels]
         self.index = {vid: k for k, vid in enumerate(self.ids)}
         r = world.sim.radio
@@ -135,10 +152,15 @@ class SimBus:
         except zenoh.ZError as exc:
             where = ", ".join(listen)
             raise EndpointError(f"zenoh router cannot listen on {where}: {exc}") from exc
-        self._subs = Subscriptions(self.session)
+        self._subs = Subscriptions(self.session, in_order=lockstep)
         self._subs.subscribe(keys.ALL_STATES, self._on_state)
         self._subs.subscribe(keys.ALL_DIAG, self._on_diag)
         self._subs.liveliness(keys.ALL_ALIVE, self._on_alive)
+        if lockstep:
+            self._subs.subscribe(keys.ALL_LOCKSTEP_DONE, self._on_done)
+            self._pub_clock = self.session.declare_publisher(
+                keys.LOCKSTEP_CLOCK, encoding=zenoh.Encoding(TICK_ENCODING)
+            )
 
     # zenoh threads -----------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -163,6 +185,31 @@ class SimBus:
             self._alive.add(vid)
         else:
             self._alive.discard(vid)
+        self._wake()
+
+    def _on_done(self, sample: zenoh.Sample) -> None:
+        try:
+            tick = decode_tick(sample.payload.to_bytes())
+        except PayloadError:
+            return
+        if str(sample.key_expr) != keys.lockstep_done(tick.vessel_id):
+            return  # a tick for another vessel than its key names
+        self.done_s[tick.vessel_id] = max(self.done_s.get(tick.vessel_id, -1.0), tick.t_s)
+        self._wake()
+
+    def _wake(self) -> None:
+        with contextlib.suppress(BlockingIOError):  # already readable
+            os.write(self._wake_w, b"x")
+
+    def wake_fd(self) -> int:
+        return self._wake_r
+
+    def clear_wake(self) -> None:
+        try:
+            while os.read(self._wake_r, 4096):
+                pass
+        except BlockingIOError:
+            pass
 
     def alive(self) -> set[int]:
         return set(self._alive)
@@ -188,6 +235,9 @@ class SimBus:
         if t_s + 1e-9 >= self._next_sensor_s:
             self._next_sensor_s += self._sensor_dt
             self._publish_detections(t_s, truth)
+        if self.lockstep:
+            # after everything due up to t_s, on the same session: heard after them
+            self._pub_clock.put(encode_tick(LockstepTick(0, t_s)))
 
     def _publish_detections(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
         obstacles = self.world.obstacles
@@ -224,3 +274,5 @@ class SimBus:
     def close(self) -> None:
         self._subs.close()
         self.session.close()
+        os.close(self._wake_r)
+        os.close(self._wake_w)

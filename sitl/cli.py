@@ -177,11 +177,14 @@ def _run(args: argparse.Namespace) -> int:
     secure = bus_plan(world, out) if secure_bus else None
     with (
         stop_on_signals() as should_stop,
-        FleetSim(world, out, args.speedup, signing=signing, bus_plan=secure) as sim,
+        FleetSim(
+            world, out, args.speedup, signing=signing, bus_plan=secure, lockstep=args.lockstep
+        ) as sim,
     ):
         for line in sim.endpoint_lines():
             print(line, flush=True)
-        print(f"running {duration:g} s at {args.speedup:g}x; Ctrl-C stops", flush=True)
+        pace = "in lockstep with the companions" if args.lockstep else f"at {args.speedup:g}x"
+        print(f"running {duration:g} s {pace}; Ctrl-C stops", flush=True)
         sim.run(duration, should_stop)
         summary = sim.finish()
     return _finish(summary, out)
@@ -225,6 +228,7 @@ def _fleet(args: argparse.Namespace) -> int:
                 sign=sign,
                 secure=secure,
                 dashboard_stream=dashboard is not None,
+                lockstep=args.lockstep,
                 on_started=None
                 if dashboard is not None or show
                 else lambda sim: print("\n".join(sim.endpoint_lines()), flush=True),
@@ -262,6 +266,11 @@ SECURE_HELP = (
     "signing, and an authenticated bus: credentials made in DIR/credentials, each companion "
     'may publish only its own keys (as [sim] security = "secure")'
 )
+LOCKSTEP_HELP = (
+    "no wall clock: simulated time moves on once every companion has answered its latest "
+    "telemetry (companions run with usvlink control --lockstep); as fast as the processes go, "
+    "and the same scenario and seed give the same run"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -290,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--sign", action="store_true", help=SIGN_HELP)
     run.add_argument("--params", metavar="FILE", help=PARAMS_HELP)
     run.add_argument("--secure", action="store_true", help=SECURE_HELP)
+    run.add_argument("--lockstep", action="store_true", help=LOCKSTEP_HELP)
     run.set_defaults(func=_run)
     fl = sub.add_parser("fleet", help="simulator plus one usvlink controller process per vessel")
     fl.add_argument(
@@ -306,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--sign", action="store_true", help=SIGN_HELP)
     fl.add_argument("--params", metavar="FILE", help=PARAMS_HELP)
     fl.add_argument("--secure", action="store_true", help=SECURE_HELP)
+    fl.add_argument("--lockstep", action="store_true", help=LOCKSTEP_HELP)
     fl.set_defaults(func=_fleet)
     sw = sub.add_parser("sweep", help="a campaign of offline runs, on local processes or Dask")
     sw.add_argument("campaign", help="campaign TOML file (docs/campaigns.md)")

@@ -31,9 +31,11 @@ class FleetError(UsvlinkError):
     pass
 
 
-def companion_args(vid: int, signing: SigningPlan, secure: BusPlan | None) -> list[str]:
-    """What a companion is told of the run's secrets."""
-    args = []
+def companion_args(
+    vid: int, signing: SigningPlan, secure: BusPlan | None, lockstep: bool = False
+) -> list[str]:
+    """What a companion is told of the run's secrets, and whether it runs in lockstep."""
+    args = ["--lockstep"] if lockstep else []
     if vid in signing.files:
         args += ["--signing-key", str(signing.files[vid])]
     if secure is not None:
@@ -53,13 +55,16 @@ def run_fleet(
     sign: bool = False,
     secure: BusPlan | None = None,
     dashboard_stream: bool = False,
+    lockstep: bool = False,
 ) -> dict[str, object] | None:
     scenario = world.fleet
     start_s = scenario.companion.start_s
     duration = scenario.duration_s if duration_s is None else duration_s
     summary = None
     signing = plan_signing(world, out, sign)
-    with FleetSim(world, out, speedup, True, start_s, signing, secure, dashboard_stream) as sim:
+    with FleetSim(
+        world, out, speedup, True, start_s, signing, secure, dashboard_stream, lockstep
+    ) as sim:
         bus = sim.bus
         if bus is None:
             raise FleetError("sitl fleet needs the Zenoh bus: set [sim.router] listen")
@@ -69,7 +74,7 @@ def run_fleet(
             out,
             ids,
             restart=world.sim.restart_companions,
-            extra_args={vid: companion_args(vid, signing, secure) for vid in ids},
+            extra_args={vid: companion_args(vid, signing, secure, lockstep) for vid in ids},
         )
         try:
             with supervisor:

@@ -38,7 +38,7 @@ from sitl.dynamics.vessel import FleetModel
 from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import Recorder
 from sitl.scenario import World
-from sitl.summary import summarise
+from sitl.summary import WALL_CLOCK, summarise
 from usvlink._jit import HAVE_NUMBA, jitable, kernel
 from usvlink.control.build import follower_params
 from usvlink.control.conditions import check_funnel_conditions
@@ -449,7 +449,7 @@ def run_offline(
         str(v.id): float(record.saturated[:, i].mean()) for i, v in enumerate(fleet.vessels)
     }
     extra: dict[str, object] = {
-        "wall_time_s": record.wall_time_s,
+        WALL_CLOCK: {"wall_time_s": record.wall_time_s},
         "jit": HAVE_NUMBA,
         "hulls": {str(v.id): s.hull for v, s in zip(fleet.vessels, world.vessels, strict=True)},
         "saturated_fraction": saturation,

@@ -5,10 +5,20 @@
 Zenoh bus with the radio and sensors (``sitl.bus``) and the recorder (``sitl.recorder``).
 Simulated time follows the wall clock times the speed-up; telemetry is scheduled on simulated
 time and stamped with it. ``finish`` writes the summary; ``close`` releases every resource.
+
+In lockstep (``lockstep=True``) no wall clock paces the run. Simulated time holds at 0 until
+every companion is up and has asked for its ODOMETRY; from then on it moves to the next
+telemetry or log event only once every living companion has said it is done with the last
+ODOMETRY its vessel sent (``sim/lockstep/<id>``), or after ``lockstep_timeout_s`` of wall time
+(counted per vessel: a companion that stops answering cannot freeze the fleet). What the
+companions sent before saying so (setpoints, commands, states) is read first, and the radio
+and sensors publish at each event, followed by the simulator's clock (``sim/lockstep/clock``).
+Everything else is as in a paced run: endpoints, streams, logs.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import selectors
 import shutil
@@ -32,7 +42,7 @@ from sitl.keys import BusPlan, SigningPlan
 from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import AUTOPILOT_COLUMNS, Recorder
 from sitl.scenario import World
-from sitl.summary import mark_uncontrolled, summarise
+from sitl.summary import WALL_CLOCK, mark_uncontrolled, summarise
 from usvlink.bus.access import SIM_USER, load_credentials
 from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
@@ -47,11 +57,21 @@ from usvlink.rundir import (
 )
 from usvlink.scenario import Endpoint
 
+log = logging.getLogger(__name__)
+
 #: Recorded samples are written out about once a second of simulated time.
 FLUSH_EVERY_S = 1.0
 #: The progress callback runs about four times a second.
 PROGRESS_PERIOD_S = 0.25
 PERMILLE = 1000
+#: Lockstep: the longest wall wait for a companion's answer before time moves on without it.
+LOCKSTEP_TIMEOUT_S = 1.0
+#: Lockstep: the longest wall wait at t = 0 for every companion to ask for its telemetry.
+LOCKSTEP_READY_S = 30.0
+#: An answer names its sample by ODOMETRY's time_usec: up to a microsecond before the sample
+ANSWER_TOLERANCE_S = 2e-6
+#: the selector key of the bus's wake-up pipe
+WAKE_KEY = -2
 
 
 class FleetSim(Closing):
@@ -67,6 +87,8 @@ class FleetSim(Closing):
         signing: SigningPlan | None = None,
         bus_plan: BusPlan | None = None,
         dashboard_stream: bool = False,
+        lockstep: bool = False,
+        lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S,
     ) -> None:
         """``bus``: host the Zenoh router, radio and sensors (when the scenario has endpoints).
         ``dashboard_stream``: send the dashboard its own copy of the GCS stream
@@ -74,8 +96,16 @@ class FleetSim(Closing):
         ``summary_from_s``: the summary covers simulated time from here (the formation's start),
         with times shifted so that it reads 0. ``signing``: the vessels' MAVLink 2 keys (made
         in the run directory once it exists, when the plan says so). ``bus_plan``: secure the
-        bus (credentials made in the run directory, the fleet's access control)."""
+        bus (credentials made in the run directory, the fleet's access control).
+        ``lockstep``: advance on the companions' answers instead of the wall clock (above)."""
         self.world = world
+        self.lockstep = lockstep
+        self.lockstep_timeout_s = lockstep_timeout_s
+        #: lockstep, per vessel id: the ODOMETRY samples time moved on from without its
+        #: companion's answer (gone, or timed out), and the waits that timed out
+        self.lockstep_missed: dict[int, int] = {}
+        self.lockstep_timeouts: dict[int, int] = {}
+        self.lockstep_steps = 0
         self.out_dir = out_dir
         self.pacer = Pacer(speedup)
         self.want_bus = bus and bool(world.sim.router.listen)
@@ -163,7 +193,9 @@ class FleetSim(Closing):
                 files = self.bus_plan.make()
                 security = BusSecurity(load_credentials(files[SIM_USER]), files["dictionary"])
         if self.want_bus:
-            self.bus = SimBus(world, security)
+            self.bus = SimBus(world, security, lockstep=self.lockstep)
+            if self.lockstep:
+                self._selector.register(self.bus.wake_fd(), selectors.EVENT_READ, WAKE_KEY)
         keys = self.signing.keys()
         if self.gcs_channel is not None and out is not None:
             self.gcs_tlog = TlogWriter(gcs_tlog_path(out))
@@ -233,6 +265,9 @@ class FleetSim(Closing):
     ) -> None:
         """Run until ``duration_s`` of simulated time has passed or ``should_stop()``;
         ``progress(t_s, duration_s)`` about four times a second."""
+        if self.lockstep:
+            self._run_lockstep(duration_s, should_stop, progress)
+            return
         next_progress = 0.0
         self.pacer.start(self.t_s)
         unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
@@ -260,6 +295,107 @@ class FleetSim(Closing):
             self._busy_s += time.monotonic() - busy0
             events = self._selector.select(self.pacer.wait_s(self.t_s + self.dt))
             ready = [key.data for key, _ in events]
+
+    # ---- lockstep ---------------------------------------------------------------------------
+    def _run_lockstep(
+        self,
+        duration_s: float | None,
+        should_stop: Callable[[], bool],
+        progress: Callable[[float, float], None] | None = None,
+    ) -> None:
+        bus = self.bus
+        if bus is None:
+            raise RuntimeError("lockstep needs the Zenoh bus (its companions answer on it)")
+        self.pacer.start(self.t_s)  # only for the wall time the summary reports
+        unix_start_s = time.time() - self.t_s
+        for ep in self.endpoints:
+            ep.unix_start_s = unix_start_s
+        self._await_telemetry_requests(should_stop)
+        self._emit_and_record()
+        next_progress = 0.0
+        end = math.inf if duration_s is None else duration_s
+        while not should_stop() and self.t_s < end - 1e-9:
+            busy0 = time.monotonic()
+            self._await_answers(should_stop)
+            for ep in self.endpoints:
+                ep.update(self.t_s, self.x)
+            # at least one physics step: the next event, or the end
+            steps = max(1, math.ceil((min(self._next_event, end) - self.t_s) / self.dt - 1e-9))
+            self._advance_to(self.t_s + steps * self.dt)
+            self.lockstep_steps += 1
+            bus.tick(self.t_s, self.x)
+            for ep in self.endpoints:
+                ep.flush()
+            if len(self._records) * self.log_dt >= FLUSH_EVERY_S:
+                self._flush_records()
+            if progress is not None and time.monotonic() >= next_progress:
+                next_progress = time.monotonic() + PROGRESS_PERIOD_S
+                progress(self.t_s, end)
+            self._busy_s += time.monotonic() - busy0
+
+    def _all_keys(self) -> list[int]:
+        return [*range(len(self.endpoints)), -1]
+
+    def _await_telemetry_requests(self, should_stop: Callable[[], bool]) -> None:
+        """Hold t = 0 until every living companion has asked for its ODOMETRY."""
+        deadline = time.monotonic() + LOCKSTEP_READY_S
+        while not should_stop() and time.monotonic() < deadline:
+            self._receive(self._all_keys())
+            alive = self.bus.alive() if self.bus is not None else set()
+            waiting = [
+                ep
+                for ep in self.endpoints
+                if ep.vessel_id in alive and not math.isfinite(ep.own.rates.interval_s["ODOMETRY"])
+            ]
+            if alive and not waiting:
+                return
+            self._selector.select(0.05)
+            if self.bus is not None:
+                self.bus.clear_wake()
+        log.warning("lockstep: not every companion asked for its telemetry; starting anyway")
+
+    def _unanswered(self) -> list[int]:
+        """Vessel ids whose living companion has not said it is done with its last ODOMETRY."""
+        assert self.bus is not None
+        alive, done = self.bus.alive(), self.bus.done_s
+        return [
+            ep.vessel_id
+            for ep in self.endpoints
+            if ep.last_odometry_s >= 0.0
+            and ep.vessel_id in alive
+            # ODOMETRY carries whole microseconds (truncated), so the answer may be 1 us early
+            and done.get(ep.vessel_id, -1.0) < ep.last_odometry_s - ANSWER_TOLERANCE_S
+        ]
+
+    def _await_answers(self, should_stop: Callable[[], bool]) -> None:
+        """Until every living companion answered the last ODOMETRY (or the timeout); then what
+        they sent before answering, which is already in the sockets, is read."""
+        assert self.bus is not None
+        deadline = time.monotonic() + self.lockstep_timeout_s
+        while not should_stop():
+            self.bus.clear_wake()
+            missing = self._unanswered()
+            if not missing:
+                break
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                for vid in missing:
+                    self.lockstep_timeouts[vid] = self.lockstep_timeouts.get(vid, 0) + 1
+                log.warning(
+                    "lockstep: t = %.3f s: no answer from %s within %.1f s",
+                    self.t_s,
+                    missing,
+                    self.lockstep_timeout_s,
+                )
+                break
+            self._selector.select(left)
+        self._receive(self._all_keys())
+        done = self.bus.done_s
+        for ep in self.endpoints:
+            last = ep.last_odometry_s
+            if last >= 0.0 and done.get(ep.vessel_id, -1.0) < last - ANSWER_TOLERANCE_S:
+                self.lockstep_missed[ep.vessel_id] = self.lockstep_missed.get(ep.vessel_id, 0) + 1
+                done[ep.vessel_id] = last  # counted once
 
     def _load_permille(self) -> int:
         return min(PERMILLE, round(PERMILLE * self._busy_s / self.pacer.elapsed_s))
@@ -304,6 +440,8 @@ class FleetSim(Closing):
         for k in ready:
             if k >= 0:
                 self.endpoints[k].receive(t, self.x, load)
+            elif k == WAKE_KEY:
+                continue  # lockstep: an answer or a liveliness change, seen by the loop
             elif self.gcs_channel is not None:
                 for addr, data in self.gcs_channel.receive():
                     for msg in self.gcs_parser.parse(data):
@@ -398,14 +536,18 @@ class FleetSim(Closing):
         channels = [ep.own.channel for ep in self.endpoints]
         if self.gcs_channel is not None:
             channels.append(self.gcs_channel)
+        wall: dict[str, Any] = {
+            "wall_time_s": self.pacer.elapsed_s,
+            "sim_per_wall": self.t_s / self.pacer.elapsed_s,
+            "lag_events": self.lag_events,
+            "loop_latency": self.latency_stats(),
+        }
         extra: dict[str, object] = {
             "speedup": self.pacer.speedup,
-            "wall_time_s": self.pacer.elapsed_s,
-            "lag_events": self.lag_events,
+            WALL_CLOCK: wall,
             "autopilots": {str(ep.vessel_id): ep.stats() for ep in self.endpoints},
             "flood_dropped_datagrams": sum(ch.dropped_flood for ch in channels),
             "summary_from_s": self.summary_from_s,
-            "loop_latency": self.latency_stats(),
             "actuation_delay_ms": {
                 str(ep.vessel_id): stats
                 for ep in self.endpoints
@@ -417,12 +559,25 @@ class FleetSim(Closing):
                 if rows:
                     write_timeseries(self.out_dir / f"diag-{vid}.csv", DIAG_COLUMNS, np.array(rows))
             extra["radio"] = self.bus.stats()
-            extra["controllers"] = {str(k): d for k, d in sorted(self.bus.diag.items())}
+            controllers = {str(k): dict(d) for k, d in sorted(self.bus.diag.items())}
+            # the companions' own latency measurements are wall-clock figures
+            wall["controller_latency_ms"] = {
+                k: {q: d.pop(f"latency_ms_{q}", None) for q in ("p50", "p99")}
+                for k, d in controllers.items()
+            }
+            extra["controllers"] = controllers
             # as the offline summary has it: per follower, from the companions' diagnostics
             extra["leader_age_used_ms"] = {
                 str(k): d.get("leader_age_used_ms")
                 for k, d in sorted(self.bus.diag.items())
                 if d.get("role") != "leader"
+            }
+        if self.lockstep:
+            extra["lockstep"] = {
+                "events": self.lockstep_steps,
+                "missed_answers": {str(k): n for k, n in sorted(self.lockstep_missed.items())},
+                "timeouts": {str(k): n for k, n in sorted(self.lockstep_timeouts.items())},
+                "timeout_s": self.lockstep_timeout_s,
             }
         if supervision is not None:
             extra.update(supervision)

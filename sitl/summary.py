@@ -133,6 +133,17 @@ def summarise(
     return json_ready(summary)
 
 
+#: The one place in summary.json for what depends on the wall clock: how long the run took,
+#: how far it fell behind, loop latencies. Everything else follows from the scenario and its
+#: seed, and in lockstep (``sitl fleet --lockstep``) from nothing else.
+WALL_CLOCK = "wall_clock"
+
+
+def reproducible(summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary without its wall-clock part: what two lockstep runs share to the byte."""
+    return {k: v for k, v in summary.items() if k != WALL_CLOCK}
+
+
 def mark_uncontrolled(summary: dict[str, Any]) -> None:
     """Say in the summary when a vessel was without its companion: ``all_vessels_controlled``
     false, one violation line per span; ``constraints_held`` stays what truth says, and

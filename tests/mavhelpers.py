@@ -134,7 +134,7 @@ class SitlProcess:
 
 
 def pair_fleet_run(tmp_path: Path, *flags: str, seconds: float = 8.0) -> dict[str, Any]:
-    """``sitl fleet --headless`` on the paper's pair for ``seconds`` at 2x; its summary."""
+    """``sitl fleet --headless --lockstep`` on the paper's pair for ``seconds``; its summary."""
     import json
 
     from sitl.synthetic import pair_toml
@@ -145,7 +145,7 @@ def pair_fleet_run(tmp_path: Path, *flags: str, seconds: float = 8.0) -> dict[st
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", *flags,
-         "--duration", str(seconds), "--speedup", "2", "--out", str(out)],
+         "--duration", str(seconds), "--lockstep", "--out", str(out)],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

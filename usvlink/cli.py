@@ -78,7 +78,7 @@ def _control(args: argparse.Namespace) -> int:
                 credentials=creds,
             )
         ) as session,
-        Companion(scenario, vessel.id, link, session, prefix) as companion,
+        Companion(scenario, vessel.id, link, session, prefix, args.lockstep) as companion,
     ):
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
@@ -197,6 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--prefix", help="Zenoh receive prefix ('' = direct keys)")
     ctl.add_argument("--signing-key", help="MAVLink 2 signing key file (64 hex digits)")
     ctl.add_argument("--zenoh-credentials", help="bus credentials file (user:password)")
+    ctl.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="simulation only: run on the simulator's lockstep clock (sitl fleet --lockstep)",
+    )
     ctl.set_defaults(func=_control)
     dash = sub.add_parser("dashboard", help="live terminal view of the fleet (q quits)")
     dash.add_argument("config", help="scenario TOML file")

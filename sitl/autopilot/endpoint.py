@@ -183,6 +183,8 @@ class AutopilotEndpoint(Closing):
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
         #: measured against)
         self.companion_setpoints = 0
+        #: when ODOMETRY last went out on the vessel's own link (what lockstep waits on)
+        self.last_odometry_s = -1.0
         self._next_signing_sync_s = 0.0
 
     # ---- inbound ----------------------------------------------------------------------------
@@ -441,6 +443,7 @@ class AutopilotEndpoint(Closing):
                 data = encode_frame(name, link.mav, snap, self.datum, self.unix_start_s)
                 self._send_frame(link, data)
                 if name == "ODOMETRY" and not link.gcs:
+                    self.last_odometry_s = t_s
                     sent = self._odom_sent
                     sent[latency_tag(int(t_s * 1e6) * 1e-6)] = time.monotonic()
                     if len(sent) > MAX_PENDING_TAGS:

@@ -66,7 +66,7 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
     assert s["pairs"]["2-0"]["final_distance_error_m"] < 0.2, s["pairs"]["2-0"]
     assert s["pairs"]["3-2"]["min_distance_m"] > 3.0
     # wall-clock pacing: on a loaded machine the simulator may skip ahead; it must say so
-    assert isinstance(s["lag_events"], int) and s["lag_events"] >= 0
+    assert isinstance(s["wall_clock"]["lag_events"], int) and s["wall_clock"]["lag_events"] >= 0
     for vid in range(4):
         c = s["controllers"][str(vid)]
         assert c["bad_payloads"] == 0
@@ -92,7 +92,8 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
         if vid:
             assert "MANUAL_CONTROL" in kinds
             assert s["controllers"][str(vid)]["link"] == "OK"
-    assert s["loop_latency"]["1"]["samples"] > 4000  # 6000 at 200 Hz; fewer on a loaded machine
+    # 6000 at 200 Hz; fewer on a loaded machine
+    assert s["wall_clock"]["loop_latency"]["1"]["samples"] > 4000
     # the report draws a networked run's figures as an offline run's (formation errors from the
     # companions' diagnostics) and adds the link figure; every axis labelled
     written = {p.stem for p in write_report(out)}

@@ -113,12 +113,13 @@ def test_a_fleet_run_with_its_dashboard_ends_by_itself_cleanly(
     tmp_path: Path, case2_path: Path
 ) -> None:
     """At the natural end of a run (once printed ``FATAL: exception not rethrown``): exit 0,
-    no fatal message from any process, the summary written."""
+    no fatal message from any process, the summary written. In lockstep, so that a busy
+    machine cannot change the run."""
     config, _ = paper_fleet_config(tmp_path, case2_path)
     out = tmp_path / "run"
     child = spawn(
         ["-m", "sitl", "fleet", str(config), "--out", str(out), "--duration", "8",
-         "--speedup", "2"]
+         "--lockstep"]
     )  # fmt: skip
     child.expect(rb"RUNNING", timeout=120)
     child.expect(pexpect.EOF, timeout=60)

@@ -110,7 +110,8 @@ def fleet_acl(vessel_ids: list[int]) -> dict[str, Any]:
     for vid in vessel_ids:
         user = vessel_user(vid)
         own = f"{keys.ROOT}/{vid}/**"
-        rules.append(_rule(f"own keys {vid}", ["ingress"], write, [own]))
+        # its own keys, and its lockstep answer when the simulator runs in lockstep
+        rules.append(_rule(f"own keys {vid}", ["ingress"], write, [own, keys.lockstep_done(vid)]))
         rules.append(
             _rule(f"own token {vid}", ["ingress"], ["liveliness_token"], [keys.alive(vid)])
         )

@@ -8,6 +8,9 @@ Wire format version 1, little-endian, every payload starting with a 4-byte heade
   u_mps f32, v_mps f32, r_radps f32. 70 bytes.
 - kind 2, ObstacleReport: header, vessel_id u16, seq u32, stamp_s f64, count u16, then count
   times (obstacle_id u16, north_m f64, east_m f64, radius_m f32, range_m f32, bearing_rad f32).
+- kind 3, LockstepTick (simulation only, ``sitl --lockstep``): header, vessel_id u16 (0 from
+  the simulator), t_s f64. The simulator's says it has published everything due up to t_s;
+  a companion's says it has done everything it does for its telemetry sample at t_s.
 
 Diagnostics are plain UTF-8 JSON of an object, no header (for people, the dashboard and any
 JSON tool).
@@ -34,16 +37,19 @@ MAGIC = b"UV"
 VERSION = 1
 KIND_STATE = 1
 KIND_OBSTACLES = 2
+KIND_TICK = 3
 
 #: Zenoh encodings: a MIME type, then the schema and its version.
 STATE_ENCODING = f"application/octet-stream;usvlink.VesselState/{VERSION}"
 OBSTACLES_ENCODING = f"application/octet-stream;usvlink.ObstacleReport/{VERSION}"
+TICK_ENCODING = f"application/octet-stream;usvlink.LockstepTick/{VERSION}"
 DIAG_ENCODING = "application/json;usvlink.Diagnostics/1"
 
 _HEADER = struct.Struct("<2sBB")
 _STATE = struct.Struct("<2sBBHIdddddd3f")
 _OBS_HEAD = struct.Struct("<2sBBHIdH")
 _OBS_ITEM = struct.Struct("<Hdd3f")
+_TICK = struct.Struct("<2sBBHd")
 MAX_OBSTACLES = 1024
 
 
@@ -124,6 +130,26 @@ def decode_state(data: bytes) -> VesselState:
     fields = _STATE.unpack(data)[3:]
     _finite(fields)
     return VesselState(*fields)
+
+
+class LockstepTick(NamedTuple):
+    """Lockstep's progress marker: who (0: the simulator) is done up to which simulated time."""
+
+    vessel_id: int
+    t_s: float
+
+
+def encode_tick(tick: LockstepTick) -> bytes:
+    return _TICK.pack(MAGIC, VERSION, KIND_TICK, tick.vessel_id, tick.t_s)
+
+
+def decode_tick(data: bytes) -> LockstepTick:
+    _check_header(data, KIND_TICK)
+    if len(data) != _TICK.size:
+        raise PayloadError(f"tick of {len(data)} bytes, expected {_TICK.size}")
+    fields = _TICK.unpack(data)[3:]
+    _finite(fields)
+    return LockstepTick(*fields)
 
 
 def encode_obstacles(r: ObstacleReport) -> bytes:

@@ -13,6 +13,11 @@ The simulated radio re-publishes what a receiver may hear under a receiver prefi
 
 A controller is configured with the prefix it listens on: ``sim/radio/<rx>`` in simulation,
 empty on a real fleet (then it listens to the direct keys).
+
+Lockstep (``sitl --lockstep``, simulation only; codec.LockstepTick):
+
+    sim/lockstep/clock  the simulator: everything due up to t has been published
+    sim/lockstep/<id>   vessel <id>'s companion: done with its telemetry sample at t
 """
 
 from __future__ import annotations
@@ -41,6 +46,15 @@ ALL_STATES = f"{ROOT}/*/state"
 ALL_DIAG = f"{ROOT}/*/diag"
 ALL_OBSTACLES = f"{ROOT}/*/obstacles"
 ALL_ALIVE = f"{ROOT}/*/alive"
+
+
+LOCKSTEP_ROOT = "sim/lockstep"
+LOCKSTEP_CLOCK = f"{LOCKSTEP_ROOT}/clock"
+ALL_LOCKSTEP_DONE = f"{LOCKSTEP_ROOT}/*"
+
+
+def lockstep_done(vessel_id: int) -> str:
+    return f"{LOCKSTEP_ROOT}/{vessel_id}"
 
 
 def radio_prefix(receiver_id: int) -> str:

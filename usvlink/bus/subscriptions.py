@@ -32,15 +32,19 @@ DROP_TIMEOUT_S = 2.0
 class Subscriptions:
     """The subscribers one component declared, closed together (a context manager)."""
 
-    def __init__(self, session: zenoh.Session) -> None:
+    def __init__(self, session: zenoh.Session, in_order: bool = False) -> None:
+        """``in_order``: run the callbacks in Zenoh's receiving thread (``indirect=False``),
+        so that samples from one sender reach them in the order it sent them, across keys;
+        otherwise each subscriber's callbacks run in a thread of its own."""
         self._session = session
+        self._in_order = in_order
         self._subs: list[Any] = []
         self._dropped: list[threading.Event] = []
 
     def _handler(self, callback: Callable[[zenoh.Sample], Any]) -> zenoh.handlers.Callback:
         dropped = threading.Event()
         self._dropped.append(dropped)
-        return zenoh.handlers.Callback(callback, dropped.set)
+        return zenoh.handlers.Callback(callback, dropped.set, indirect=not self._in_order)
 
     def subscribe(self, key: str, callback: Callable[[zenoh.Sample], Any]) -> None:
         """Samples on ``key`` to ``callback`` (called in a Zenoh thread)."""

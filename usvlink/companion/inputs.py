@@ -100,7 +100,10 @@ class NeighbourInputs(Closing):
         leader_id: int,
         limits: Limits,
         clock: Clock,
+        in_order: bool = False,
     ) -> None:
+        """``in_order``: take samples in Zenoh's receiving thread, in the order sent (lockstep:
+        before the simulator's clock that follows them)."""
         self.limits = limits
         self.leader: Slot[VesselState] = Slot(
             lambda s, last, now: judge_state(limits, s, leader_id, last, now), clock
@@ -108,7 +111,7 @@ class NeighbourInputs(Closing):
         self.obstacles: Slot[ObstacleReport] = Slot(
             lambda r, last, now: judge_report(limits, r, vessel_id, last, now), clock
         )
-        self._subs = Subscriptions(session)
+        self._subs = Subscriptions(session, in_order=in_order)
         self._subs.subscribe(keys.heard(prefix, keys.state(leader_id)), self._on_leader)
         self._subs.subscribe(keys.heard(prefix, keys.obstacles(vessel_id)), self._on_obstacles)
 

@@ -9,6 +9,13 @@ restarted, is the pure ``usvlink.companion.policy``.
 
 ``Companion`` is a context manager: it declares its publishers, liveliness token and
 subscriptions on entry and undeclares every one of them on exit, after leaving the vessel safe.
+
+In lockstep with the simulator (``usvlink control --lockstep``, what ``sitl fleet --lockstep``
+starts) the companion runs on its telemetry's clock alone: before a sample at t it waits until
+the simulator says it has published everything due up to t (``sim/lockstep/clock``), its
+heartbeat and set-up requests follow the samples, arrivals are judged against the last
+sample's time, and after the sample it says it is done (``sim/lockstep/<id>``), last of all
+it does for that sample. A real autopilot never runs so: the flag is for simulation only.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from __future__ import annotations
 import logging
 import math
 import selectors
+import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -29,11 +37,17 @@ from usvlink.bus import keys
 from usvlink.bus.codec import (
     DIAG_ENCODING,
     STATE_ENCODING,
+    TICK_ENCODING,
+    LockstepTick,
     ObstacleReport,
+    PayloadError,
     VesselState,
+    decode_tick,
     encode_diag,
     encode_state,
+    encode_tick,
 )
+from usvlink.bus.subscriptions import Subscriptions
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
@@ -82,6 +96,9 @@ JUMP_CONFIRM_SAMPLES = 20
 #: Wall seconds without telemetry after which the autopilot counts as silent: the companion
 #: says so, keeps heartbeating and asks for its telemetry again until it returns.
 TELEMETRY_SILENT_S = 1.0
+#: In lockstep, the longest wall wait for the simulator's clock to reach a sample's time
+#: before the sample is taken anyway (counted).
+LOCKSTEP_WAIT_S = 2.0
 
 
 class Companion(Closing):
@@ -94,8 +111,10 @@ class Companion(Closing):
         link: AutopilotLink,
         session: zenoh.Session,
         prefix: str,
+        lockstep: bool = False,
     ) -> None:
         self.scenario = scenario
+        self.lockstep = lockstep
         self.vessel = scenario.vessel(vessel_id)
         self.link = link
         self.session = session
@@ -145,13 +164,21 @@ class Companion(Closing):
         self._next_setup = 0.0
         self._declared: list[Any] = []
         self.inputs: NeighbourInputs | None = None
+        # lockstep: the simulator's published time, the samples taken without it, and the
+        # heartbeat and set-up timers on the samples' clock
+        self._sim_clock = threading.Condition()
+        self._sim_time_s = -math.inf
+        self._clock_subs: Subscriptions | None = None
+        self.lockstep_timeouts = 0
+        self._next_beat_t = 0.0
+        self._next_setup_t = 0.0
 
     def clock(self) -> float | None:
         """The receiver's clock for judging arrivals: the latest telemetry time taken, advanced
         by the wall time since it arrived (at most ``leader_max_age_s``: a silent autopilot
-        does not let the clock run on). None before any telemetry."""
+        does not let the clock run on; in lockstep not at all). None before any telemetry."""
         last, wall = self.last_sample_s, self._taken_wall
-        if last is None or wall is None:
+        if last is None or wall is None or self.lockstep:
             return last
         return last + min(max(time.monotonic() - wall, 0.0), self.cc.leader_max_age_s)
 
@@ -172,10 +199,25 @@ class Companion(Closing):
         )
         self._declared.append(self.pub_diag)
         self._declared.append(self.session.liveliness().declare_token(keys.alive(vid)))
+        if self.lockstep:
+            self.pub_done = self.session.declare_publisher(
+                keys.lockstep_done(vid), encoding=zenoh.Encoding(TICK_ENCODING)
+            )
+            self._declared.append(self.pub_done)
+            # in Zenoh's receiving thread, so the radio's deliveries up to t are in before
+            # the clock that says t
+            self._clock_subs = Subscriptions(self.session, in_order=True)
+            self._clock_subs.subscribe(keys.LOCKSTEP_CLOCK, self._on_sim_clock)
         f = self.vessel.follower
         if f is not None:
             self.inputs = NeighbourInputs(
-                self.session, self.prefix, vid, f.leader_id, self.limits, self.clock
+                self.session,
+                self.prefix,
+                vid,
+                f.leader_id,
+                self.limits,
+                self.clock,
+                in_order=self.lockstep,
             )
 
     def close(self) -> None:
@@ -195,6 +237,9 @@ class Companion(Closing):
             if self.inputs is not None:
                 self.inputs.close()
                 self.inputs = None
+            if self._clock_subs is not None:
+                self._clock_subs.close()
+                self._clock_subs = None
             while self._declared:
                 self._declared.pop().undeclare()
 
@@ -204,6 +249,35 @@ class Companion(Closing):
             self.link.manual_control(0.0, 0.0)
             self.link.set_mode(RoverMode.HOLD)
             self.link.arm(False)
+
+    # ---- lockstep ---------------------------------------------------------------------------
+    def _on_sim_clock(self, sample: zenoh.Sample) -> None:
+        try:
+            tick = decode_tick(sample.payload.to_bytes())
+        except PayloadError:
+            return
+        with self._sim_clock:
+            self._sim_time_s = tick.t_s
+            self._sim_clock.notify_all()
+
+    def _await_sim_clock(self, t: float) -> None:
+        """Until the simulator has published everything due up to ``t`` (or the wait is
+        counted as timed out)."""
+        with self._sim_clock:
+            if not self._sim_clock.wait_for(
+                lambda: self._sim_time_s >= t - 1e-9, timeout=LOCKSTEP_WAIT_S
+            ):
+                self.lockstep_timeouts += 1
+                log.warning("vessel %d: no lockstep clock for t = %.3f s", self.vessel.id, t)
+
+    def _sample_timers(self, t: float) -> None:
+        """Lockstep: the heartbeat and the set-up requests on the samples' clock."""
+        if t >= self._next_beat_t:
+            self._next_beat_t = t + HEARTBEAT_PERIOD_S
+            self.link.heartbeat()
+        if t >= self._next_setup_t:
+            self._next_setup_t = t + SETUP_PERIOD_S
+            self._ask(silent=False)
 
     # ---- MAVLink ----------------------------------------------------------------------------
     def _setup(self, now: float) -> None:
@@ -218,6 +292,10 @@ class Companion(Closing):
                 "vessel %d: no telemetry for %.1f s: asking again", self.vessel.id, now - last
             )
         self.silent = silent and last is not None
+        self._ask(silent)
+
+    def _ask(self, silent: bool) -> None:
+        """The set-up requests still needed: the origin, the telemetry rate, arm and mode."""
         if self.origin_offset is None:
             self.link.request_message(MAV.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         want = self._want_rate_hz()
@@ -312,8 +390,11 @@ class Companion(Closing):
         self._publish_state(own, t)
         if not self.started and t >= self.cc.start_s:
             self.started = True
-            self._next_setup = 0.0
-            self._setup(time.monotonic())
+            self._next_setup = self._next_setup_t = 0.0
+            if self.lockstep:
+                self._sample_timers(t)
+            else:
+                self._setup(time.monotonic())
             log.info("vessel %d: run starts at t = %.3f s", self.vessel.id, t)
         if self.started and self.params is not None and self._engaged():
             self._control(own, t)
@@ -420,6 +501,7 @@ class Companion(Closing):
             "telemetry_rejected": dict(self.telemetry_rejected),
             "controller_errors": self.controller_errors,
             "samples_skipped": self.samples_skipped,
+            "lockstep_timeouts": self.lockstep_timeouts,
             "telemetry_silent": self.silent,
             "leader_age_used_ms": self.leader_ages.summary_ms(),
             "latency_ms_p50": lat[len(lat) // 2] if lat else None,
@@ -452,10 +534,13 @@ class Companion(Closing):
                 sel.register(fd, selectors.EVENT_READ)
             while not should_stop():
                 now = time.monotonic()
-                if now >= self._next_beat:
-                    self._next_beat = now + HEARTBEAT_PERIOD_S
-                    self.link.heartbeat()
-                self._setup(now)
+                last = self._last_telemetry_wall
+                # in lockstep the samples drive the timers, unless there are none
+                if not self.lockstep or last is None or now - last > TELEMETRY_SILENT_S:
+                    if now >= self._next_beat:
+                        self._next_beat = now + HEARTBEAT_PERIOD_S
+                        self.link.heartbeat()
+                    self._setup(now)
                 newest = None
                 for msg in self.link.poll():
                     kind = msg.get_type()
@@ -467,11 +552,25 @@ class Companion(Closing):
                         self._on_origin(msg)
                 if newest is not None:
                     # a backlog is not replayed: control acts on the freshest sample
-                    self._on_odometry(newest, now)
+                    if self.lockstep:
+                        self._lockstep_sample(newest, now)
+                    else:
+                        self._on_odometry(newest, now)
                 if fd >= 0:
                     sel.select(SELECT_TIMEOUT_S)
                 else:
                     time.sleep(0.001)
+
+    def _lockstep_sample(self, msg: Any, wall_s: float) -> None:
+        """One sample in lockstep: the simulator's clock first, the sample, then done."""
+        t = msg.time_usec * 1e-6
+        self._await_sim_clock(t)
+        self._on_odometry(msg, wall_s)
+        if self.last_sample_s is not None and self.origin_offset is not None:
+            self._sample_timers(t)
+        else:
+            self._setup(time.monotonic())  # still asking for the origin
+        self.pub_done.put(encode_tick(LockstepTick(self.vessel.id, t)))
 
 
 def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:

@@ -1,0 +1,142 @@
+"""``sitl fleet --lockstep``: the fleet on one clock with its companions, whatever the machine
+does meanwhile: the same run twice, to the byte; the offline loop's distances; a companion
+that dies does not stop the others."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mavhelpers import ROOT, free_port_block, until
+
+from sitl.offline import run_closed_loop
+from sitl.scenario import load_world
+from sitl.summary import WALL_CLOCK, reproducible, summarise
+from sitl.synthetic import with_ports
+from usvlink.bus import keys
+from usvlink.bus.codec import decode_diag
+from usvlink.bus.session import BusConfig, open_session
+
+SECONDS = 10.0
+VESSEL_FILES = ("vessel-0.csv", "vessel-1.csv", "vessel-2.csv", "vessel-3.csv")
+
+
+def lockstep_fleet(config: Path, out: Path, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--lockstep",
+         *args, "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def case2_config(tmp: Path, case2_path: Path, extra: str = "") -> tuple[Path, int]:
+    base = free_port_block(7)
+    config = tmp / "case2.toml"
+    text = with_ports(case2_path.read_text(), base)
+    config.write_text(text.replace("[sim]\n", f"[sim]\n{extra}", 1))
+    return config, base
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory: pytest.TempPathFactory, case2_path: Path) -> list[Path]:
+    """The paper's Case 2 in lockstep twice, one after the other, on the same ports."""
+    tmp = tmp_path_factory.mktemp("lockstep")
+    config, _ = case2_config(tmp, case2_path)
+    outs = []
+    for k in range(2):
+        out = tmp / f"run{k}"
+        proc = lockstep_fleet(config, out, "--duration", str(SECONDS))
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        outs.append(out)
+    return outs
+
+
+def summary_of(out: Path) -> dict[str, Any]:
+    s: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    return s
+
+
+def test_two_lockstep_runs_are_byte_identical(two_runs: list[Path]) -> None:
+    a, b = two_runs
+    for name in VESSEL_FILES:
+        assert digest(a / name) == digest(b / name), name
+    sa, sb = summary_of(a), summary_of(b)
+    canon = [json.dumps(reproducible(s), sort_keys=True).encode() for s in (sa, sb)]
+    assert hashlib.sha256(canon[0]).digest() == hashlib.sha256(canon[1]).digest()
+    for s in (sa, sb):
+        assert s["constraints_held"] is True
+        assert s["lockstep"]["timeouts"] == {} and s["lockstep"]["missed_answers"] == {}
+        assert s[WALL_CLOCK]["wall_time_s"] > 0.0  # what may differ, kept in one place
+
+
+def test_lockstep_distances_are_the_offline_loops(two_runs: list[Path], case2_path: Path) -> None:
+    """Offline with the lockstep loop's timing (the leader's state one sample old, ODOMETRY's
+    float32, Rover's reading of the setpoints, which act at their sample): the minimum distances
+    agree within 1 mm."""
+    world = load_world(case2_path).variant(
+        {
+            "scenario.duration_s": SECONDS,
+            "sim.offline.leader_age_s": 1.0 / load_world(case2_path).control_rate_hz,
+            "sim.offline.quantise_commands": True,
+            "sim.offline.float32_telemetry": True,
+        }
+    )
+    r = run_closed_loop(world)
+    offline = summarise(world, "offline", r.t_s, r.truth, None)
+    networked = summary_of(two_runs[0])
+    for pair, p in offline["pairs"].items():
+        got = networked["pairs"][pair]["min_distance_m"]
+        assert got == pytest.approx(p["min_distance_m"], abs=1e-3), pair
+
+
+def test_a_killed_companion_does_not_freeze_lockstep(tmp_path: Path, case2_path: Path) -> None:
+    """kill -9 of vessel 3's companion mid-run: time moves on for the others, the samples it
+    no longer answers are counted, its autopilot fails safe and the summary says so."""
+    config, base = case2_config(tmp_path, case2_path)
+    out = tmp_path / "run"
+    fleet = lockstep_fleet(config, out, "--duration", "12")
+    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{base + 5}",)))
+    started: list[float] = []
+
+    def on_diag(sample: Any) -> None:
+        d = decode_diag(sample.payload.to_bytes())
+        if d.get("started"):
+            started.append(d["t_s"])
+
+    sub = session.declare_subscriber(keys.diag(3), on_diag)
+    try:
+        until(lambda: bool(started) and started[-1] > 3.0, 90.0, "vessel 3 in formation")
+        pids = subprocess.run(
+            ["pgrep", "-f", f"{config} --vessel 3"], capture_output=True, text=True, check=True
+        ).stdout.split()
+        assert len(pids) == 1
+        os.kill(int(pids[0]), signal.SIGKILL)
+        _, err = fleet.communicate(timeout=120)
+    finally:
+        sub.undeclare()
+        session.close()
+        if fleet.poll() is None:
+            fleet.kill()
+    assert fleet.returncode == 0, err
+    s = summary_of(out)
+    assert s["duration_s"] == pytest.approx(12.0, abs=0.01)  # it ran to its end
+    missed = s["lockstep"]["missed_answers"]
+    assert set(missed) == {"3"} and missed["3"] > 100  # every sample after its death
+    (span,) = s["uncontrolled"]
+    assert span["vessel"] == 3 and span["to_s"] is None
+    assert s["all_vessels_controlled"] is False
+    # without setpoints, Rover's override lapses: its throttle failsafe or a stop
+    counters = s["autopilots"]["3"]["counters"]
+    assert counters.get("failsafe", 0) >= 1 or counters.get("overrides_expired", 0) >= 1, counters
