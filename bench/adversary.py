@@ -704,10 +704,11 @@ def account(flood: dict[str, Any], reboot: dict[str, Any] | None) -> dict[str, A
     """The campaign's figures from what the parties counted."""
     s = flood["summary"] or {}
     ap = (s.get("autopilots") or {}).get(str(FLOODED), {})
-    host = (ap.get("datagrams_by_host") or {}).get(ATTACKER_HOST, {})
+    traffic = ((s.get("wall_clock") or {}).get("link_traffic") or {}).get(str(FLOODED), {})
+    host = (traffic.get("datagrams_by_host") or {}).get(ATTACKER_HOST, {})
     mav_sent = sum(flood["mavlink"]["sent"].values())
     read = int(host.get("received", 0)) + int(host.get("drained", 0))
-    kernel = ap.get("kernel_drops")
+    kernel = traffic.get("kernel_drops")
     signing = ap.get("signing") or {}
     rows: dict[str, Any] = {}
     rows["mavlink"] = {

@@ -165,6 +165,30 @@ def security_of(args: argparse.Namespace, world: World) -> tuple[bool, bool]:
     return (secure or args.sign or level == Security.SIGNED, secure)
 
 
+def _await_companions(sim: Any, should_stop: Any) -> bool:
+    """Hold simulated time at 0 until every vessel's companion is on the bus (their
+    liveliness tokens), as ``sitl fleet`` does for the companions it starts; false if told to
+    stop or if they are not all up within ``sitl.fleet.READY_TIMEOUT_S``."""
+
+    from sitl.fleet import READY_POLL_S, READY_TIMEOUT_S
+
+    if sim.bus is None:
+        print("sitl: error: --await-companions needs the Zenoh bus", file=sys.stderr)
+        return False
+    ids = {v.id for v in sim.world.fleet.vessels}
+    print(f"waiting for the companions of vessels {sorted(ids)}", flush=True)
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while sim.bus.alive() != ids:
+        if should_stop():
+            return False
+        if time.monotonic() > deadline:
+            missing = sorted(ids - sim.bus.alive())
+            print(f"sitl: error: companions {missing} not up", file=sys.stderr)
+            return False
+        time.sleep(READY_POLL_S)
+    return True
+
+
 def _run(args: argparse.Namespace) -> int:
     from sitl.keys import bus_plan, plan_signing
     from sitl.run import FleetSim
@@ -183,6 +207,8 @@ def _run(args: argparse.Namespace) -> int:
     ):
         for line in sim.endpoint_lines():
             print(line, flush=True)
+        if args.await_companions and not _await_companions(sim, should_stop):
+            return 1
         pace = "in lockstep with the companions" if args.lockstep else f"at {args.speedup:g}x"
         print(f"running {duration:g} s {pace}; Ctrl-C stops", flush=True)
         sim.run(duration, should_stop)
@@ -300,6 +326,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--params", metavar="FILE", help=PARAMS_HELP)
     run.add_argument("--secure", action="store_true", help=SECURE_HELP)
     run.add_argument("--lockstep", action="store_true", help=LOCKSTEP_HELP)
+    run.add_argument(
+        "--await-companions",
+        action="store_true",
+        help="hold simulated time at 0 until every vessel's companion is on the bus",
+    )
     run.set_defaults(func=_run)
     fl = sub.add_parser("fleet", help="simulator plus one usvlink controller process per vessel")
     fl.add_argument(

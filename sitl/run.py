@@ -541,6 +541,7 @@ class FleetSim(Closing):
             "sim_per_wall": self.t_s / self.pacer.elapsed_s,
             "lag_events": self.lag_events,
             "loop_latency": self.latency_stats(),
+            "link_traffic": {str(ep.vessel_id): ep.traffic() for ep in self.endpoints},
         }
         extra: dict[str, object] = {
             "speedup": self.pacer.speedup,

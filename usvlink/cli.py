@@ -180,6 +180,44 @@ def _setup_signing(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bus_router(args: argparse.Namespace) -> int:
+    """A companion host's own Zenoh router, linked to the others, until Ctrl-C or SIGTERM."""
+    import signal
+    import threading
+
+    from usvlink.bus.access import fleet_acl, load_credentials
+    from usvlink.bus.session import BusConfig, open_session
+    from usvlink.scenario import load_scenario
+
+    scenario = load_scenario(args.config)
+    secure = args.dictionary is not None
+    if secure and args.credentials is None:
+        print(
+            "usvlink: error: --dictionary needs --credentials (the router's own)", file=sys.stderr
+        )
+        return 2
+    config = BusConfig(
+        mode="router",
+        connect=tuple(args.connect or ()),
+        listen=tuple(args.listen),
+        credentials=load_credentials(Path(args.credentials)) if args.credentials else None,
+        dictionary_file=args.dictionary,
+        access_control=fleet_acl(
+            [v.id for v in scenario.vessels], tuple(args.upstream_interface or ())
+        )
+        if secure
+        else None,
+    )
+    done = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    with open_session(config):
+        print(f"router on {', '.join(args.listen)}", flush=True)
+        while not done.wait(0.5):
+            pass
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="usvlink", description="USV formation companion")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
@@ -225,6 +263,23 @@ def build_parser() -> argparse.ArgumentParser:
     echo.add_argument("--duration", type=float, help="stop after this many seconds")
     echo.add_argument("--zenoh-credentials", help="bus credentials file (user:password)")
     echo.set_defaults(func=_bus_echo)
+    router = bus_sub.add_parser(
+        "router", help="a companion host's Zenoh router, linked to the simulator's"
+    )
+    router.add_argument("config", help="scenario TOML file (its vessels, for access control)")
+    router.add_argument("--listen", action="append", required=True, help="endpoint to serve")
+    router.add_argument("--connect", action="append", help="another host's router (repeatable)")
+    router.add_argument("--credentials", help="this router's own credentials file (relay)")
+    router.add_argument(
+        "--dictionary",
+        help="the fleet's users file: admit only them, with the fleet's access control",
+    )
+    router.add_argument(
+        "--upstream-interface",
+        action="append",
+        help="network interface of the link to the simulator's router (with --dictionary)",
+    )
+    router.set_defaults(func=_bus_router)
     sig = sub.add_parser("setup-signing", help="give a real autopilot a vessel's signing key")
     sig.add_argument("connection", help="MAVLink connection string (a trusted link, e.g. USB)")
     sig.add_argument("key_file", help="the vessel's key file (64 hex digits)")

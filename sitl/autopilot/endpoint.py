@@ -532,13 +532,7 @@ class AutopilotEndpoint(Closing):
             "counters": dict(ap.counters),
             "bad_frames": self.parser.stats.bad_frames,
             "unknown_ids": self.parser.stats.unknown_ids,
-            "messages_in": self.parser.stats.messages,
-            "tlog_records": self.own.tlog.records if self.own.tlog is not None else 0,
             "companion_setpoints": self.companion_setpoints,
-            "datagrams_by_host": {
-                host: tally.as_dict() for host, tally in self.own.channel.hosts.items()
-            },
-            "kernel_drops": self.own.channel.kernel_drops(),
             "signing": None
             if self.signing_key is None
             else {
@@ -548,6 +542,18 @@ class AutopilotEndpoint(Closing):
                 "unsigned_accepted": self.parser.signing.unsigned_count,
                 "replays": self.parser.stats.replays,
             },
+        }
+
+    def traffic(self) -> dict[str, object]:
+        """What crossed the vessel's own link: it includes whatever a companion sent on its
+        own timers (heartbeats, repeated requests), so it depends on the wall clock."""
+        return {
+            "messages_in": self.parser.stats.messages,
+            "tlog_records": self.own.tlog.records if self.own.tlog is not None else 0,
+            "datagrams_by_host": {
+                host: tally.as_dict() for host, tally in self.own.channel.hosts.items()
+            },
+            "kernel_drops": self.own.channel.kernel_drops(),
         }
 
     def close(self) -> None:

@@ -63,6 +63,17 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory, case2_path: Path) -> list
     return outs
 
 
+def differences(a: Any, b: Any, path: str = "") -> list[str]:
+    """Where two JSON values differ, as paths."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [
+            d
+            for k in sorted(set(a) | set(b))
+            for d in differences(a.get(k), b.get(k), f"{path}/{k}")
+        ]
+    return [] if a == b else [f"{path}: {a!r} != {b!r}"[:200]]
+
+
 def summary_of(out: Path) -> dict[str, Any]:
     s: dict[str, Any] = json.loads((out / "summary.json").read_text())
     return s
@@ -74,7 +85,8 @@ def test_two_lockstep_runs_are_byte_identical(two_runs: list[Path]) -> None:
         assert digest(a / name) == digest(b / name), name
     sa, sb = summary_of(a), summary_of(b)
     canon = [json.dumps(reproducible(s), sort_keys=True).encode() for s in (sa, sb)]
-    assert hashlib.sha256(canon[0]).digest() == hashlib.sha256(canon[1]).digest()
+    if hashlib.sha256(canon[0]).digest() != hashlib.sha256(canon[1]).digest():
+        pytest.fail(f"the summaries differ at {differences(reproducible(sa), reproducible(sb))}")
     for s in (sa, sb):
         assert s["constraints_held"] is True
         assert s["lockstep"]["timeouts"] == {} and s["lockstep"]["missed_answers"] == {}

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import secrets
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,8 @@ from usvlink.errors import EndpointError
 
 SIM_USER = "sim"
 DASHBOARD_USER = "dashboard"
+#: a companion host's own Zenoh router, linked to the simulator's (docs/deployment.md)
+RELAY_USER = "relay"
 PASSWORD_BYTES = 18
 
 
@@ -64,7 +67,7 @@ def wait_for_credentials(path: Path, timeout_s: float = 60.0) -> Credentials:
 def make_fleet_credentials(directory: Path, vessel_ids: list[int]) -> dict[str, Path]:
     """New credentials for every party, one file each, and the router's dictionary
     (``dictionary.txt``); returns the files by user."""
-    users = [SIM_USER, DASHBOARD_USER, *(vessel_user(v) for v in vessel_ids)]
+    users = [SIM_USER, DASHBOARD_USER, RELAY_USER, *(vessel_user(v) for v in vessel_ids)]
     files: dict[str, Path] = {}
     lines = []
     for user in users:
@@ -90,8 +93,11 @@ def _rule(rule_id: str, flows: list[str], messages: list[str], key_exprs: list[s
     }
 
 
-def fleet_acl(vessel_ids: list[int]) -> dict[str, Any]:
-    """The router's access control for a fleet (deny by default)."""
+def fleet_acl(vessel_ids: list[int], upstream_interfaces: Sequence[str] = ()) -> dict[str, Any]:
+    """The router's access control for a fleet (deny by default). ``upstream_interfaces``: a
+    companion host's router takes from its link to the simulator's router, on these network
+    interfaces, whatever that router sends (it has checked it; a router that opens the link
+    cannot tell the other's user), and serves its own companions on loopback only."""
     read = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
     write = ["put", "delete"]
     rules = [
@@ -107,6 +113,21 @@ def fleet_acl(vessel_ids: list[int]) -> dict[str, Any]:
         {"rules": ["read", "deliver"], "subjects": ["anyone authenticated"]},
         {"rules": ["simulator"], "subjects": [SIM_USER]},
     ]
+    # a companion host's router forwards its own companions' samples and tokens, which its own
+    # copy of this access control has checked vessel by vessel
+    rules.append(
+        _rule(
+            "relayed",
+            ["ingress"],
+            [*write, "liveliness_token"],
+            [f"{keys.ROOT}/*/**", keys.ALL_LOCKSTEP_DONE],
+        )
+    )
+    subjects.append({"id": RELAY_USER, "usernames": [RELAY_USER]})
+    policies.append({"rules": ["relayed"], "subjects": [RELAY_USER]})
+    if upstream_interfaces:
+        subjects.append({"id": "upstream", "interfaces": list(upstream_interfaces)})
+        policies.append({"rules": ["simulator"], "subjects": ["upstream"]})
     for vid in vessel_ids:
         user = vessel_user(vid)
         own = f"{keys.ROOT}/{vid}/**"
