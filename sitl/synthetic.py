@@ -41,7 +41,7 @@ sim = {{ initial = {{ x_m = {x}, y_m = {y}, psi_rad = 0.0 }} }}
 """
 
 _FOLLOWER = """\
-leader = 0
+leader = {leader}
 desired_distance_m = 4.0
 desired_bearing_deg = 45.0
 min_separation_m = 1.5
@@ -69,8 +69,12 @@ def line_fleet_toml(
     physics_rate_hz: float = 1000.0,
     params: dict[str, float] | None = None,
     zenoh_port: int | None = None,
+    control_rate_hz: float = 200.0,
+    spacing_m: float = 20.0,
+    chain: bool = False,
 ) -> str:
-    """A leader and ``vessels - 1`` followers 20 m apart along the east axis, at rest.
+    """A leader and ``vessels - 1`` followers ``spacing_m`` apart along the east axis, at rest;
+    each follows the leader, or with ``chain`` the vessel before it.
 
     The followers carry the paper's follower-1 design but do not start in formation, so the
     scenario marks the funnel conditions as deliberately unchecked. ``params``: autopilot
@@ -81,7 +85,7 @@ def line_fleet_toml(
         f'name = "line_{vessels}"',
         f"duration_s = {duration_s}",
         "[controller]",
-        "control_rate_hz = 200.0",
+        f"control_rate_hz = {control_rate_hz}",
         "[mavlink]",
         f"port_base = {port_base}",
         f'gcs_output = "{gcs_output}"',
@@ -113,11 +117,11 @@ def line_fleet_toml(
                 surge=10.0,
                 yaw=2.0,
                 x=0.0,
-                y=20.0 * k,
+                y=spacing_m * k,
             )
         )
         if k > 0:
-            lines.append(_FOLLOWER.format())
+            lines.append(_FOLLOWER.format(leader=k - 1 if chain else 0))
     return "\n".join(lines) + "\n"
 
 
@@ -172,7 +176,7 @@ def pair_toml(
                 x=0.0,
                 y=-5.0,
             ),
-            _FOLLOWER.format(),
+            _FOLLOWER.format(leader=0),
         ]
     )
 
