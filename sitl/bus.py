@@ -11,6 +11,7 @@ import contextlib
 import logging
 import os
 import queue
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -131,6 +132,7 @@ class SimBus:
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._alive: set[int] = set()
         self.diag: dict[int, dict[str, Any]] = {}
+        self._diag_changed = threading.Condition()
         self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
         self._sensor_dt = 1.0 / world.sim.sensors.obstacle_rate_hz
         self._next_sensor_s = 0.0
@@ -174,8 +176,21 @@ class SimBus:
             d = decode_diag(sample.payload.to_bytes())
         except PayloadError:
             return
-        self.diag[vid] = d
-        self.diag_rows.setdefault(vid, []).append(diag_row(d))
+        with self._diag_changed:
+            self.diag[vid] = d
+            self.diag_rows.setdefault(vid, []).append(diag_row(d))
+            self._diag_changed.notify_all()
+
+    def await_final_diagnostics(self, ids: set[int], timeout_s: float) -> set[int]:
+        """Wait until each companion of ``ids`` has said its last diagnostics (on its way out,
+        with the counters of its whole life); the ids still missing after ``timeout_s``."""
+
+        def missing() -> set[int]:
+            return {v for v in ids if not self.diag.get(v, {}).get("final")}
+
+        with self._diag_changed:
+            self._diag_changed.wait_for(lambda: not missing(), timeout_s)
+            return missing()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         vid = keys.vessel_of(str(sample.key_expr))
@@ -205,11 +220,9 @@ class SimBus:
         return self._wake_r
 
     def clear_wake(self) -> None:
-        try:
+        with contextlib.suppress(BlockingIOError):  # empty
             while os.read(self._wake_r, 4096):
                 pass
-        except BlockingIOError:
-            pass
 
     def alive(self) -> set[int]:
         return set(self._alive)

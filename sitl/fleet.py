@@ -25,6 +25,8 @@ from usvlink.errors import UsvlinkError
 log = logging.getLogger(__name__)
 READY_TIMEOUT_S = 90.0
 READY_POLL_S = 0.05
+#: How long the launcher waits for the stopped companions' last diagnostics.
+FINAL_DIAG_TIMEOUT_S = 3.0
 
 
 class FleetError(UsvlinkError):
@@ -101,6 +103,11 @@ def run_fleet(
                     return should_stop()
 
                 sim.run(start_s + duration, stop_or_watch, progress)
+                alive_at_end = bus.alive()
+            # the supervisor has stopped them: the summary takes their last diagnostics
+            silent = bus.await_final_diagnostics(alive_at_end, FINAL_DIAG_TIMEOUT_S)
+            if silent:
+                log.warning("no last diagnostics from the companions of %s", sorted(silent))
         finally:
             summary = sim.finish(supervisor.report(shift_s=start_s))
     return summary

@@ -269,10 +269,7 @@ class FleetSim(Closing):
             self._run_lockstep(duration_s, should_stop, progress)
             return
         next_progress = 0.0
-        self.pacer.start(self.t_s)
-        unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
-        for ep in self.endpoints:
-            ep.unix_start_s = unix_start_s
+        self._start_clock()
         self._emit_and_record()
         ready: list[int] = []
         while not should_stop():
@@ -283,18 +280,37 @@ class FleetSim(Closing):
             for ep in self.endpoints:
                 ep.update(self.t_s, self.x)
             self._advance_to(self.pacer.target_s(self.t_s, duration_s))
-            if self.bus is not None:
-                self.bus.tick(self.t_s, self.x)
-            for ep in self.endpoints:
-                ep.flush()
-            if len(self._records) * self.log_dt >= FLUSH_EVERY_S:
-                self._flush_records()
-            if progress is not None and time.monotonic() >= next_progress:
-                next_progress = time.monotonic() + PROGRESS_PERIOD_S
-                progress(self.t_s, duration_s if duration_s is not None else math.inf)
+            end = duration_s if duration_s is not None else math.inf
+            next_progress = self._publish_and_report(progress, end, next_progress)
             self._busy_s += time.monotonic() - busy0
             events = self._selector.select(self.pacer.wait_s(self.t_s + self.dt))
             ready = [key.data for key, _ in events]
+
+    def _start_clock(self) -> None:
+        """Simulated time starts now on the wall clock, and SYSTEM_TIME's epoch with it."""
+        self.pacer.start(self.t_s)
+        unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
+        for ep in self.endpoints:
+            ep.unix_start_s = unix_start_s
+
+    def _publish_and_report(
+        self,
+        progress: Callable[[float, float], None] | None,
+        end_s: float,
+        next_progress: float,
+    ) -> float:
+        """After a step: the bus's deliveries, the tlogs and records flushed, the progress
+        callback when due; the wall time it is next due."""
+        if self.bus is not None:
+            self.bus.tick(self.t_s, self.x)
+        for ep in self.endpoints:
+            ep.flush()
+        if len(self._records) * self.log_dt >= FLUSH_EVERY_S:
+            self._flush_records()
+        if progress is not None and time.monotonic() >= next_progress:
+            next_progress = time.monotonic() + PROGRESS_PERIOD_S
+            progress(self.t_s, end_s)
+        return next_progress
 
     # ---- lockstep ---------------------------------------------------------------------------
     def _run_lockstep(
@@ -303,13 +319,9 @@ class FleetSim(Closing):
         should_stop: Callable[[], bool],
         progress: Callable[[float, float], None] | None = None,
     ) -> None:
-        bus = self.bus
-        if bus is None:
+        if self.bus is None:
             raise RuntimeError("lockstep needs the Zenoh bus (its companions answer on it)")
-        self.pacer.start(self.t_s)  # only for the wall time the summary reports
-        unix_start_s = time.time() - self.t_s
-        for ep in self.endpoints:
-            ep.unix_start_s = unix_start_s
+        self._start_clock()  # in lockstep only for the wall time the summary reports
         self._await_telemetry_requests(should_stop)
         self._emit_and_record()
         next_progress = 0.0
@@ -323,15 +335,10 @@ class FleetSim(Closing):
             steps = max(1, math.ceil((min(self._next_event, end) - self.t_s) / self.dt - 1e-9))
             self._advance_to(self.t_s + steps * self.dt)
             self.lockstep_steps += 1
-            bus.tick(self.t_s, self.x)
-            for ep in self.endpoints:
-                ep.flush()
-            if len(self._records) * self.log_dt >= FLUSH_EVERY_S:
-                self._flush_records()
-            if progress is not None and time.monotonic() >= next_progress:
-                next_progress = time.monotonic() + PROGRESS_PERIOD_S
-                progress(self.t_s, end)
+            next_progress = self._publish_and_report(progress, end, next_progress)
             self._busy_s += time.monotonic() - busy0
+        if not should_stop():
+            self._await_answers(should_stop)  # the last sample too: every companion ends on it
 
     def _all_keys(self) -> list[int]:
         return [*range(len(self.endpoints)), -1]
@@ -354,15 +361,16 @@ class FleetSim(Closing):
                 self.bus.clear_wake()
         log.warning("lockstep: not every companion asked for its telemetry; starting anyway")
 
-    def _unanswered(self) -> list[int]:
-        """Vessel ids whose living companion has not said it is done with its last ODOMETRY."""
+    def _unanswered(self, alive: set[int] | None = None) -> list[AutopilotEndpoint]:
+        """Vessels whose companion (among ``alive``, when given) has not said it is done with
+        the last ODOMETRY the vessel sent."""
         assert self.bus is not None
-        alive, done = self.bus.alive(), self.bus.done_s
+        done = self.bus.done_s
         return [
-            ep.vessel_id
+            ep
             for ep in self.endpoints
             if ep.last_odometry_s >= 0.0
-            and ep.vessel_id in alive
+            and (alive is None or ep.vessel_id in alive)
             # ODOMETRY carries whole microseconds (truncated), so the answer may be 1 us early
             and done.get(ep.vessel_id, -1.0) < ep.last_odometry_s - ANSWER_TOLERANCE_S
         ]
@@ -374,7 +382,7 @@ class FleetSim(Closing):
         deadline = time.monotonic() + self.lockstep_timeout_s
         while not should_stop():
             self.bus.clear_wake()
-            missing = self._unanswered()
+            missing = [ep.vessel_id for ep in self._unanswered(self.bus.alive())]
             if not missing:
                 break
             left = deadline - time.monotonic()
@@ -390,12 +398,9 @@ class FleetSim(Closing):
                 break
             self._selector.select(left)
         self._receive(self._all_keys())
-        done = self.bus.done_s
-        for ep in self.endpoints:
-            last = ep.last_odometry_s
-            if last >= 0.0 and done.get(ep.vessel_id, -1.0) < last - ANSWER_TOLERANCE_S:
-                self.lockstep_missed[ep.vessel_id] = self.lockstep_missed.get(ep.vessel_id, 0) + 1
-                done[ep.vessel_id] = last  # counted once
+        for ep in self._unanswered():  # timed out or gone: time moves on without them
+            self.lockstep_missed[ep.vessel_id] = self.lockstep_missed.get(ep.vessel_id, 0) + 1
+            self.bus.done_s[ep.vessel_id] = ep.last_odometry_s  # counted once
 
     def _load_permille(self) -> int:
         return min(PERMILLE, round(PERMILLE * self._busy_s / self.pacer.elapsed_s))
