@@ -215,3 +215,39 @@ def odometry(conn: Any, sysid: int) -> Any:
     return wait_for(
         conn, lambda m: m.get_type() == "ODOMETRY" and m.get_srcSystem() == sysid, 2.0, "ODOMETRY"
     )
+
+
+def kill_companion_in_formation(
+    fleet: subprocess.Popen[str], config: Path, zenoh_port: int, vessel_id: int
+) -> str:
+    """Once vessel ``vessel_id``'s companion reports 3 s into the formation (its diagnostics on
+    the fleet's router at ``zenoh_port``), ``kill -9`` it; wait for the fleet's end and return
+    its stderr (the fleet is killed if it does not end)."""
+    from usvlink.bus import keys
+    from usvlink.bus.codec import decode_diag
+    from usvlink.bus.session import BusConfig, open_session
+
+    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{zenoh_port}",)))
+    started: list[float] = []
+
+    def on_diag(sample: Any) -> None:
+        d = decode_diag(sample.payload.to_bytes())
+        if d.get("started"):
+            started.append(d["t_s"])
+
+    sub = session.declare_subscriber(keys.diag(vessel_id), on_diag)
+    try:
+        until(lambda: bool(started) and started[-1] > 3.0, 90.0, f"vessel {vessel_id} started")
+        pids = subprocess.run(
+            ["pgrep", "-f", f"{config} --vessel {vessel_id}"],
+            capture_output=True, text=True, check=True,
+        ).stdout.split()  # fmt: skip
+        assert len(pids) == 1
+        os.kill(int(pids[0]), signal.SIGKILL)
+        _, err = fleet.communicate(timeout=120)
+    finally:
+        sub.undeclare()
+        session.close()
+        if fleet.poll() is None:
+            fleet.kill()
+    return err

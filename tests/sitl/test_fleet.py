@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -14,13 +13,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from dashhelpers import unlabelled_axes
-from mavhelpers import ROOT, free_port_block, until
+from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
 from pymavlink import mavutil
 
 from sitl.synthetic import with_ports
-from usvlink.bus import keys
-from usvlink.bus.codec import decode_diag
-from usvlink.bus.session import BusConfig, open_session
 from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
 from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries
@@ -120,28 +116,7 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
          "--speedup", "2", "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{base + 5}",)))
-    started: list[float] = []
-
-    def on_diag(sample: Any) -> None:
-        d = decode_diag(sample.payload.to_bytes())
-        if d.get("started"):
-            started.append(d["t_s"])
-
-    sub = session.declare_subscriber(keys.diag(3), on_diag)
-    try:
-        until(lambda: bool(started) and started[-1] > 3.0, 90.0, "vessel 3 in formation")
-        pids = subprocess.run(
-            ["pgrep", "-f", f"{config} --vessel 3"], capture_output=True, text=True, check=True
-        ).stdout.split()
-        assert len(pids) == 1
-        os.kill(int(pids[0]), signal.SIGKILL)
-        _, err = fleet.communicate(timeout=120)
-    finally:
-        sub.undeclare()
-        session.close()
-        if fleet.poll() is None:
-            fleet.kill()
+    err = kill_companion_in_formation(fleet, config, base + 5, 3)
     assert fleet.returncode == 0, err
     s = json.loads((out / "summary.json").read_text())
     exits = s["companions"]["3"]["exits"]

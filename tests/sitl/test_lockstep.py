@@ -6,23 +6,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
-from mavhelpers import ROOT, free_port_block, until
+from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
 
 from sitl.offline import run_closed_loop
 from sitl.scenario import load_world
 from sitl.summary import WALL_CLOCK, reproducible, summarise
 from sitl.synthetic import with_ports
-from usvlink.bus import keys
-from usvlink.bus.codec import decode_diag
-from usvlink.bus.session import BusConfig, open_session
 
 SECONDS = 10.0
 VESSEL_FILES = ("vessel-0.csv", "vessel-1.csv", "vessel-2.csv", "vessel-3.csv")
@@ -119,28 +114,7 @@ def test_a_killed_companion_does_not_freeze_lockstep(tmp_path: Path, case2_path:
     config, base = case2_config(tmp_path, case2_path)
     out = tmp_path / "run"
     fleet = lockstep_fleet(config, out, "--duration", "12")
-    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{base + 5}",)))
-    started: list[float] = []
-
-    def on_diag(sample: Any) -> None:
-        d = decode_diag(sample.payload.to_bytes())
-        if d.get("started"):
-            started.append(d["t_s"])
-
-    sub = session.declare_subscriber(keys.diag(3), on_diag)
-    try:
-        until(lambda: bool(started) and started[-1] > 3.0, 90.0, "vessel 3 in formation")
-        pids = subprocess.run(
-            ["pgrep", "-f", f"{config} --vessel 3"], capture_output=True, text=True, check=True
-        ).stdout.split()
-        assert len(pids) == 1
-        os.kill(int(pids[0]), signal.SIGKILL)
-        _, err = fleet.communicate(timeout=120)
-    finally:
-        sub.undeclare()
-        session.close()
-        if fleet.poll() is None:
-            fleet.kill()
+    err = kill_companion_in_formation(fleet, config, base + 5, 3)
     assert fleet.returncode == 0, err
     s = summary_of(out)
     assert s["duration_s"] == pytest.approx(12.0, abs=0.01)  # it ran to its end

@@ -11,15 +11,18 @@ from hypothesis import strategies as st
 from usvlink.bus import keys
 from usvlink.bus.codec import (
     Detection,
+    LockstepTick,
     ObstacleReport,
     PayloadError,
     VesselState,
     decode_diag,
     decode_obstacles,
     decode_state,
+    decode_tick,
     encode_diag,
     encode_obstacles,
     encode_state,
+    encode_tick,
 )
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
@@ -104,10 +107,28 @@ def test_malformed_obstacles_and_diag_are_refused() -> None:
             decode_diag(non_finite)
 
 
+@given(vid=st.integers(0, 65535), t=finite)
+def test_lockstep_tick_round_trip(vid: int, t: float) -> None:
+    assert decode_tick(encode_tick(LockstepTick(vid, t))) == LockstepTick(vid, t)
+
+
+def test_malformed_ticks_are_refused() -> None:
+    good = encode_tick(LockstepTick(2, 1.25))
+    assert len(good) == 14
+    for bad, reason in (
+        (good[:-1], "13 bytes"),
+        (encode_tick(LockstepTick(2, math.nan)), "non-finite"),
+        (GOOD, "kind 1, expected 3"),
+    ):
+        with pytest.raises(PayloadError, match=reason):
+            decode_tick(bad)
+
+
 def test_keys() -> None:
     assert keys.state(3) == "usv/3/state"
     assert keys.heard(keys.radio_prefix(2), keys.state(0)) == "sim/radio/2/usv/0/state"
     assert keys.heard("", keys.state(0)) == "usv/0/state"
+    assert keys.lockstep_done(3) == "sim/lockstep/3" and keys.LOCKSTEP_CLOCK == "sim/lockstep/clock"
     assert keys.vessel_of("sim/radio/2/usv/17/state") == 17
     assert keys.vessel_of("usv/4/alive") == 4
     assert keys.vessel_of("other/thing") is None

@@ -49,9 +49,9 @@ def test_close_waits_for_a_callback_in_flight(pair: tuple[zenoh.Session, zenoh.S
             break
     assert entered.is_set()
     # the callback is still running: Zenoh has not released it
-    assert subs.close(timeout_s=0.2) is False
+    assert subs.release(timeout_s=0.2) is False
     release.set()
-    assert subs.close() is True
+    assert subs.release(timeout_s=2.0) is True
     order.append("closed")
     assert order[0] == "callback returned" and order[-1] == "closed"
     pub.undeclare()
@@ -66,7 +66,7 @@ def test_liveliness_subscriptions_close_the_same_way(
         subs.liveliness("alive/**", lambda _s: seen.set())
         token = publisher.liveliness().declare_token("alive/1")
         assert seen.wait(10.0)
-        assert subs.close() is True
+        assert subs.release(timeout_s=2.0) is True
         token.undeclare()
 
 

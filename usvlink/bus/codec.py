@@ -123,13 +123,18 @@ def _finite(values: tuple[Any, ...]) -> None:
         raise PayloadError("non-finite number")
 
 
-def decode_state(data: bytes) -> VesselState:
-    _check_header(data, KIND_STATE)
-    if len(data) != _STATE.size:
-        raise PayloadError(f"state of {len(data)} bytes, expected {_STATE.size}")
-    fields = _STATE.unpack(data)[3:]
+def _fixed_fields(data: bytes, kind: int, layout: struct.Struct, what: str) -> tuple[Any, ...]:
+    """The fields after the header of a fixed-size payload, all finite."""
+    _check_header(data, kind)
+    if len(data) != layout.size:
+        raise PayloadError(f"{what} of {len(data)} bytes, expected {layout.size}")
+    fields = layout.unpack(data)[3:]
     _finite(fields)
-    return VesselState(*fields)
+    return fields
+
+
+def decode_state(data: bytes) -> VesselState:
+    return VesselState(*_fixed_fields(data, KIND_STATE, _STATE, "state"))
 
 
 class LockstepTick(NamedTuple):
@@ -144,12 +149,7 @@ def encode_tick(tick: LockstepTick) -> bytes:
 
 
 def decode_tick(data: bytes) -> LockstepTick:
-    _check_header(data, KIND_TICK)
-    if len(data) != _TICK.size:
-        raise PayloadError(f"tick of {len(data)} bytes, expected {_TICK.size}")
-    fields = _TICK.unpack(data)[3:]
-    _finite(fields)
-    return LockstepTick(*fields)
+    return LockstepTick(*_fixed_fields(data, KIND_TICK, _TICK, "tick"))
 
 
 def encode_obstacles(r: ObstacleReport) -> bytes:

@@ -7,9 +7,9 @@ interpreter is shutting down is ended by CPython with ``pthread_exit``; when tha
 runs through Rust's frames, which catch it, glibc prints ``FATAL: exception not rethrown`` and
 aborts the process as it exits.
 
-``Subscriptions.close`` undeclares every subscriber and then waits until Zenoh has dropped
-each callback, which it does after the callback's last call has returned: a process that closes
-its subscriptions before it exits has no Zenoh thread left to enter Python.
+``Subscriptions.close`` (``release``) undeclares every subscriber and then waits until Zenoh
+has dropped each callback, which it does after the callback's last call has returned: a
+process that closes its subscriptions before it exits has no Zenoh thread left to enter Python.
 """
 
 from __future__ import annotations
@@ -18,10 +18,11 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from types import TracebackType
 from typing import Any
 
 import zenoh
+
+from usvlink.resources import Closing
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +30,7 @@ log = logging.getLogger(__name__)
 DROP_TIMEOUT_S = 2.0
 
 
-class Subscriptions:
+class Subscriptions(Closing):
     """The subscribers one component declared, closed together (a context manager)."""
 
     def __init__(self, session: zenoh.Session, in_order: bool = False) -> None:
@@ -60,7 +61,10 @@ class Subscriptions:
             )
         )
 
-    def close(self, timeout_s: float = DROP_TIMEOUT_S) -> bool:
+    def close(self) -> None:
+        self.release(DROP_TIMEOUT_S)
+
+    def release(self, timeout_s: float) -> bool:
         """Undeclare every subscriber, then wait until each callback has been dropped; true
         when all were within ``timeout_s``. Safe to call twice."""
         subs, self._subs = self._subs, []
@@ -74,14 +78,3 @@ class Subscriptions:
         if pending:
             log.warning("%d Zenoh callbacks not dropped within %.1f s", len(pending), timeout_s)
         return not pending
-
-    def __enter__(self) -> Subscriptions:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
