@@ -1,14 +1,16 @@
 """How many vessels ``sitl run`` keeps in real time with 200 Hz controller telemetry.
 
-    python bench/sitl_scale.py [--counts 8 16 32 48 64] [--seconds 8]
+    python bench/sitl_scale.py [--counts 16 32 48 64 80] [--seconds 10] [--repeats 3]
 
 For each fleet size: a line fleet (sitl.synthetic) with 1 kHz physics and ODOMETRY at 200 Hz
 on every companion endpoint runs in its own process; this process plays one companion per
 vessel (heartbeat, arm, MANUAL, then MANUAL_CONTROL at 200 Hz) with raw UDP sockets and counts
 the ODOMETRY frames each vessel sends back, reading only frame headers so that the load
 generator stays cheap. Real time means: simulated time kept up with the wall clock (ratio >=
-0.99, no lag events) and every vessel's ODOMETRY arrived at >= 95 % of 200 Hz of wall time.
+0.99, no lag events) and every vessel's ODOMETRY arrived within 2 % of 200 Hz of wall time.
+Each size runs ``--repeats`` times; a size counts as real time only if every repeat was.
 CPU is the simulator process's user+system time over the measured window, in % of one core.
+The target (issue #13) is 64 vessels, three runs out of three.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import argparse
 import contextlib
 import json
 import os
+import platform
 import selectors
 import signal
 import socket
@@ -37,6 +40,8 @@ from sitl.synthetic import free_port_block, line_fleet_toml  # noqa: E402
 ODOMETRY_ID = mav2.MAVLINK_MSG_ID_ODOMETRY
 HEARTBEAT_ID = mav2.MAVLINK_MSG_ID_HEARTBEAT
 RATE_HZ = 200.0
+RATE_TOLERANCE = 0.02  # ODOMETRY within 2 % of its rate
+TARGET_VESSELS = 64
 
 
 def cpu_seconds(pid: int) -> float:
@@ -52,6 +57,7 @@ def frame_msgid(frame: bytes) -> int:
 
 def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
     base = free_port_block(n)
+    tmp.mkdir(parents=True, exist_ok=True)
     scenario = tmp / f"line{n}.toml"
     scenario.write_text(
         line_fleet_toml(
@@ -82,7 +88,7 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
         # wait for every autopilot to answer (the first start may compile the physics kernel)
         heard = [False] * n
         deadline = time.monotonic() + 120.0
-        while not all(heard) and time.monotonic() < deadline:
+        while not all(heard) and time.monotonic() < deadline and proc.poll() is None:
             for k, s in enumerate(socks):
                 with contextlib.suppress(ConnectionRefusedError):  # not bound yet
                     s.send(packers[k].heartbeat_encode(18, 8, 0, 0, 0).pack(packers[k]))
@@ -94,7 +100,10 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
                 except (BlockingIOError, ConnectionRefusedError):
                     pass
         if not all(heard):
-            raise RuntimeError(f"{heard.count(False)} autopilots did not answer")
+            proc.kill()
+            raise RuntimeError(
+                f"{heard.count(False)} autopilots did not answer: {proc.communicate()[1][-2000:]}"
+            )
         for k, s in enumerate(socks):
             p = packers[k]
             s.send(p.command_long_encode(k + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(p))
@@ -147,9 +156,7 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
         for s in socks:
             s.close()
     summary = json.loads((out / "summary.json").read_text())
-    sim_span = [
-        (last_usec[k] - first_usec[k]) * 1e-6 for k in range(n) if first_usec[k] is not None
-    ]
+    sim_span = [(last - first) * 1e-6 for first, last in zip(first_usec, last_usec) if first]
     rates = [c / wall for c in counts]
     return {
         "vessels": n,
@@ -163,35 +170,45 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--counts", type=int, nargs="+", default=[8, 16, 32, 48, 64])
-    parser.add_argument("--seconds", type=float, default=8.0)
+    parser.add_argument("--counts", type=int, nargs="+", default=[16, 32, 48, 64, 80])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     print(
-        f"{os.cpu_count()} cores; physics 1 kHz; ODOMETRY {RATE_HZ:.0f} Hz per vessel; "
-        f"MANUAL_CONTROL {RATE_HZ:.0f} Hz per vessel; {args.seconds:g} s per size"
+        f"machine {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"physics 1 kHz; ODOMETRY {RATE_HZ:.0f} Hz per vessel; "
+        f"MANUAL_CONTROL {RATE_HZ:.0f} Hz per vessel; {args.seconds:g} s per run, "
+        f"{args.repeats} runs per size"
     )
     print(
-        f"{'vessels':>7} {'sim/wall':>8} {'odom min Hz':>11} {'odom mean Hz':>12} "
+        f"{'vessels':>7} {'run':>3} {'sim/wall':>8} {'odom min Hz':>11} {'odom mean Hz':>12} "
         f"{'sitl CPU %':>10} {'lag events':>10} {'real time':>9}"
     )
     best = 0
     with tempfile.TemporaryDirectory() as tmpdir:
         for n in args.counts:
-            r = run_one(n, args.seconds, Path(tmpdir))
-            ok = (
-                r["sim_per_wall"] >= 0.99
-                and r["odometry_hz_min"] >= 0.95 * RATE_HZ
-                and r["lag_events"] == 0
-            )
-            if ok:
+            passed = 0
+            for run in range(1, args.repeats + 1):
+                r = run_one(n, args.seconds, Path(tmpdir) / f"{n}-{run}")
+                ok = (
+                    r["sim_per_wall"] >= 0.99
+                    and r["odometry_hz_min"] >= (1.0 - RATE_TOLERANCE) * RATE_HZ
+                    and r["lag_events"] == 0
+                )
+                passed += ok
+                print(
+                    f"{n:>7} {run:>3} {r['sim_per_wall']:>8.3f} {r['odometry_hz_min']:>11.1f} "
+                    f"{r['odometry_hz_mean']:>12.1f} {r['cpu_percent']:>10.1f} "
+                    f"{r['lag_events']:>10.0f} {'yes' if ok else 'NO':>9}",
+                    flush=True,
+                )
+            print(f"{n:>7} real time in {passed}/{args.repeats} runs", flush=True)
+            if passed == args.repeats:
                 best = max(best, n)
-            print(
-                f"{n:>7} {r['sim_per_wall']:>8.3f} {r['odometry_hz_min']:>11.1f} "
-                f"{r['odometry_hz_mean']:>12.1f} {r['cpu_percent']:>10.1f} "
-                f"{r['lag_events']:>10.0f} {'yes' if ok else 'NO':>9}",
-                flush=True,
-            )
-    print(f"largest fleet in real time: {best} vessels (target >= 32)")
+    print(
+        f"largest fleet in real time in every run: {best} vessels (target >= {TARGET_VESSELS}): "
+        f"{'met' if best >= TARGET_VESSELS else 'NOT met'}"
+    )
     return 0
 
 

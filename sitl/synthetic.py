@@ -4,14 +4,29 @@ from __future__ import annotations
 
 import random
 import socket
+from pathlib import Path
 
 from sitl.autopilot.streams import TELEMETRY_MESSAGES
 
 
+def _ephemeral_low() -> int:
+    """The lowest port the kernel hands out to unbound sockets (Linux's ip_local_port_range)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768  # Linux's default, and below the IANA dynamic range elsewhere
+
+
 def free_port_block(count: int) -> int:
-    """A base port with ``count`` consecutive UDP ports free on loopback right now."""
+    """A base port with ``count`` consecutive UDP ports free on loopback right now.
+
+    The block lies below the ephemeral range: a client socket that connects without binding
+    (a ground station, a load generator) is given an ephemeral port, and must not take one of
+    the block's ports before the simulator binds it.
+    """
+    high = max(_ephemeral_low(), 10000 + 2 * count) - count
     for _ in range(200):
-        base = random.randint(20000, 60000 - count)
+        base = random.randint(10000, high)
         socks = []
         try:
             for k in range(count):
