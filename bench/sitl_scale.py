@@ -156,7 +156,11 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
         for s in socks:
             s.close()
     summary = json.loads((out / "summary.json").read_text())
-    sim_span = [(last - first) * 1e-6 for first, last in zip(first_usec, last_usec) if first]
+    sim_span = [
+        (last - first) * 1e-6
+        for first, last in zip(first_usec, last_usec, strict=True)
+        if first is not None
+    ]
     rates = [c / wall for c in counts]
     return {
         "vessels": n,

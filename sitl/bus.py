@@ -33,6 +33,7 @@ from usvlink.bus.codec import (
     ObstacleReport,
     PayloadError,
     decode_diag,
+    decode_state,
     decode_tick,
     encode_obstacles,
     encode_tick,
@@ -43,6 +44,9 @@ from usvlink.companion.policy import LinkState
 from usvlink.errors import EndpointError
 
 log = logging.getLogger(__name__)
+
+#: ODOMETRY carries whole microseconds (truncated), so an answer may name its sample 1 us early
+ANSWER_TOLERANCE_S = 2e-6
 
 _STATE_ENCODING = zenoh.Encoding(STATE_ENCODING)
 _OBSTACLES_ENCODING = zenoh.Encoding(OBSTACLES_ENCODING)
@@ -122,6 +126,9 @@ class SimBus:
         self.lockstep = lockstep
         #: lockstep: the newest sample time each companion said it is done with
         self.done_s: dict[int, float] = {}
+        #: lockstep: the sample time each vessel's companion is awaited for (``expect``)
+        self._awaited: dict[int, float] = {}
+        self._answers = threading.Lock()  # done_s, _awaited and _alive, across Zenoh's threads
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
@@ -166,7 +173,16 @@ class SimBus:
 
     # zenoh threads -----------------------------------------------------------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
-        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        self._inbox.put((key, payload))
+        if self.lockstep:
+            # a companion's state is its last act for a sample: its answer to it
+            try:
+                state = decode_state(payload)
+            except PayloadError:
+                return  # relayed as it came (its receivers judge it); no answer
+            if key == keys.state(state.vessel_id):
+                self._answered(state.vessel_id, state.stamp_s)
 
     def _on_diag(self, sample: zenoh.Sample) -> None:
         vid = keys.vessel_of(str(sample.key_expr))
@@ -196,10 +212,11 @@ class SimBus:
         vid = keys.vessel_of(str(sample.key_expr))
         if vid is None:
             return
-        if sample.kind == zenoh.SampleKind.PUT:
-            self._alive.add(vid)
-        else:
-            self._alive.discard(vid)
+        with self._answers:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(vid)
+            else:
+                self._alive.discard(vid)
         self._wake()
 
     def _on_done(self, sample: zenoh.Sample) -> None:
@@ -209,8 +226,49 @@ class SimBus:
             return
         if str(sample.key_expr) != keys.lockstep_done(tick.vessel_id):
             return  # a tick for another vessel than its key names
-        self.done_s[tick.vessel_id] = max(self.done_s.get(tick.vessel_id, -1.0), tick.t_s)
-        self._wake()
+        self._answered(tick.vessel_id, tick.t_s)
+
+    def _answered(self, vid: int, t_s: float) -> None:
+        with self._answers:
+            self.done_s[vid] = max(self.done_s.get(vid, -1.0), t_s)
+            # one wake-up a sample, when the last awaited answer comes, not one per answer
+            complete = vid in self._awaited and not self._missing_locked()
+        if complete:
+            self._wake()
+
+    def expect(self, awaited: dict[int, float]) -> list[int]:
+        """Lockstep: await each vessel's companion's answer to its sample at ``awaited[id]``;
+        ``wake_fd`` becomes readable once every living one has answered. The ids whose living
+        companion has not answered yet."""
+        with self._answers:
+            self._awaited = dict(awaited)
+            return self._missing_locked()
+
+    def missing(self) -> list[int]:
+        """The awaited ids whose living companion has not answered yet."""
+        with self._answers:
+            return self._missing_locked()
+
+    def unanswered(self) -> list[int]:
+        """The awaited ids not answered, living or not."""
+        with self._answers:
+            done = self.done_s
+            return [
+                v for v, t in self._awaited.items() if done.get(v, -1.0) < t - ANSWER_TOLERANCE_S
+            ]
+
+    def mark_answered(self, vessel_id: int, t_s: float) -> None:
+        """Count vessel ``vessel_id`` as having answered up to ``t_s`` (time moved on)."""
+        with self._answers:
+            self.done_s[vessel_id] = max(self.done_s.get(vessel_id, -1.0), t_s)
+
+    def _missing_locked(self) -> list[int]:
+        done, alive = self.done_s, self._alive
+        return [
+            v
+            for v, t in self._awaited.items()
+            if v in alive and done.get(v, -1.0) < t - ANSWER_TOLERANCE_S
+        ]
 
     def _wake(self) -> None:
         with contextlib.suppress(BlockingIOError):  # already readable
@@ -225,7 +283,8 @@ class SimBus:
                 pass
 
     def alive(self) -> set[int]:
-        return set(self._alive)
+        with self._answers:
+            return set(self._alive)
 
     # simulator loop ----------------------------------------------------------------------
     def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:

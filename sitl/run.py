@@ -68,8 +68,6 @@ PERMILLE = 1000
 LOCKSTEP_TIMEOUT_S = 1.0
 #: Lockstep: the longest wall wait at t = 0 for every companion to ask for its telemetry.
 LOCKSTEP_READY_S = 30.0
-#: An answer names its sample by ODOMETRY's time_usec: up to a microsecond before the sample
-ANSWER_TOLERANCE_S = 2e-6
 #: the selector key of the bus's wake-up pipe
 WAKE_KEY = -2
 
@@ -301,7 +299,7 @@ class FleetSim(Closing):
     ) -> float:
         """After a step: the bus's deliveries, the tlogs and records flushed, the progress
         callback when due; the wall time it is next due."""
-        if self.bus is not None:
+        if self.bus is not None and not self.lockstep:  # lockstep ticks in _advance_to
             self.bus.tick(self.t_s, self.x)
         for ep in self.endpoints:
             ep.flush()
@@ -361,30 +359,21 @@ class FleetSim(Closing):
                 self.bus.clear_wake()
         log.warning("lockstep: not every companion asked for its telemetry; starting anyway")
 
-    def _unanswered(self, alive: set[int] | None = None) -> list[AutopilotEndpoint]:
-        """Vessels whose companion (among ``alive``, when given) has not said it is done with
-        the last ODOMETRY the vessel sent."""
-        assert self.bus is not None
-        done = self.bus.done_s
-        return [
-            ep
-            for ep in self.endpoints
-            if ep.last_odometry_s >= 0.0
-            and (alive is None or ep.vessel_id in alive)
-            # ODOMETRY carries whole microseconds (truncated), so the answer may be 1 us early
-            and done.get(ep.vessel_id, -1.0) < ep.last_odometry_s - ANSWER_TOLERANCE_S
-        ]
+    def _awaited(self) -> dict[int, float]:
+        """The last ODOMETRY time of every vessel that has sent one."""
+        return {
+            ep.vessel_id: ep.last_odometry_s for ep in self.endpoints if ep.last_odometry_s >= 0
+        }
 
     def _await_answers(self, should_stop: Callable[[], bool]) -> None:
         """Until every living companion answered the last ODOMETRY (or the timeout); then what
         they sent before answering, which is already in the sockets, is read."""
-        assert self.bus is not None
+        bus = self.bus
+        assert bus is not None
         deadline = time.monotonic() + self.lockstep_timeout_s
-        while not should_stop():
-            self.bus.clear_wake()
-            missing = [ep.vessel_id for ep in self._unanswered(self.bus.alive())]
-            if not missing:
-                break
+        bus.clear_wake()
+        missing = bus.expect(self._awaited())
+        while missing and not should_stop():
             left = deadline - time.monotonic()
             if left <= 0.0:
                 for vid in missing:
@@ -396,11 +385,16 @@ class FleetSim(Closing):
                     self.lockstep_timeout_s,
                 )
                 break
-            self._selector.select(left)
+            # the bus wakes this once every living companion answered, or one came or went;
+            # what the others sent meanwhile is read as it comes (all of it at simulated t,
+            # as it would be after the wait), so that the step after the last answer is short
+            self._receive([key.data for key, _ in self._selector.select(left)])
+            bus.clear_wake()
+            missing = bus.missing()
         self._receive(self._all_keys())
-        for ep in self._unanswered():  # timed out or gone: time moves on without them
-            self.lockstep_missed[ep.vessel_id] = self.lockstep_missed.get(ep.vessel_id, 0) + 1
-            self.bus.done_s[ep.vessel_id] = ep.last_odometry_s  # counted once
+        for vid in bus.unanswered():  # timed out or gone: time moves on without them
+            self.lockstep_missed[vid] = self.lockstep_missed.get(vid, 0) + 1
+            bus.mark_answered(vid, self._awaited()[vid])
 
     def _load_permille(self) -> int:
         return min(PERMILLE, round(PERMILLE * self._busy_s / self.pacer.elapsed_s))
@@ -416,6 +410,10 @@ class FleetSim(Closing):
             self._apply_commands()
             self.x = advance_compiled(self.t_s, self.x, self.dt, steps, self.model)
             self.steps += steps
+            if self.lockstep and self.bus is not None:
+                # the radio and the clock before the telemetry: a companion woken by its
+                # ODOMETRY finds the clock that says t already there, and does not sleep again
+                self.bus.tick(self.t_s, self.x)
             self._emit_and_record()
 
     def _apply_commands(self) -> None:

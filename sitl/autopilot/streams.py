@@ -40,6 +40,10 @@ DATA_STREAMS[int(MAV.MAV_DATA_STREAM_ALL)] = tuple(
 )
 
 
+#: ArduPilot's deferred messages among ours: a request restarts their schedule from now
+_RESTARTED = frozenset({"HEARTBEAT"})
+
+
 class RateTable:
     """When each telemetry message is next due, in simulated seconds."""
 
@@ -60,7 +64,7 @@ class RateTable:
 
     def due(self, t_s: float) -> list[str]:
         """Messages due at t_s; each is rescheduled one interval on (no bursts to catch up)."""
-        if t_s < self._earliest:
+        if t_s + 1e-9 < self._earliest:  # the same tolerance as each name's below
             return []
         out = []
         nxt_all = self._next
@@ -80,8 +84,17 @@ class RateTable:
         return out
 
     def set_interval(self, name: str, interval_s: float | None, t_s: float) -> None:
-        """None restores the default; inf stops the message."""
+        """None restores the default; inf stops the message.
+
+        As ArduPilot's ``GCS_MAVLINK::set_ap_message_interval``: a message asked for at the
+        interval it already streams at keeps its schedule ("don't need to move it": its
+        bucket's last send time stays), so a companion that repeats its request does not
+        shift its telemetry; a new interval starts one interval from now. HEARTBEAT, one of
+        ArduPilot's deferred messages, restarts from now either way."""
         interval = self._default[name] if interval_s is None else interval_s
+        current = self.interval_s[name]
+        if name not in _RESTARTED and math.isfinite(current) and abs(interval - current) < 1e-9:
+            return
         self.interval_s[name] = interval
         if math.isfinite(interval):
             self._next[name] = t_s + interval

@@ -58,3 +58,27 @@ def test_request_data_stream_groups_as_ardupilot() -> None:
     table.request_stream(int(MAV.MAV_DATA_STREAM_ALL), 0.0, False, 0.0)
     assert all(table.rate_hz(n) == 0.0 for n in DATA_STREAMS[int(MAV.MAV_DATA_STREAM_ALL)])
     assert set(DATA_STREAMS[int(MAV.MAV_DATA_STREAM_ALL)]) <= set(TELEMETRY_MESSAGES)
+
+
+def test_the_same_interval_again_keeps_the_schedule() -> None:
+    """A companion repeats its SET_MESSAGE_INTERVAL every few seconds; as in ArduPilot the
+    stream keeps its phase (a new interval, or HEARTBEAT, starts one interval from now)."""
+    table = RateTable({"HEARTBEAT": 1.0})
+    table.set_interval("ODOMETRY", 0.005, 0.0)
+    table.set_interval("ODOMETRY", 0.005, 0.0913)  # again, between two samples
+    due = [k for k in range(1000) if "ODOMETRY" in table.due(k * 0.001)]
+    assert all(k % 5 == 0 for k in due) and len(due) == 199  # 5 ms .. 995 ms
+    table.set_interval("ODOMETRY", 0.01, 1.0012)  # a new interval: from now
+    assert table.next_due_s() == pytest.approx(1.0, abs=1e-9)  # HEARTBEAT still on its own
+    due = [k for k in range(1001, 1100) if "ODOMETRY" in table.due(k * 0.001)]
+    assert due[0] == 1012 and due[1] == 1022
+    table.set_interval("HEARTBEAT", 1.0, 1.5)
+    assert [k for k in range(1100, 3000) if "HEARTBEAT" in table.due(k * 0.001)] == [2500]
+
+
+def test_float_sums_do_not_slip_a_sample() -> None:
+    """Simulated time is steps * dt and a schedule is a sum of intervals: the two differ in
+    the last bit, and a sample due "now" must not wait for the next physics step."""
+    table = RateTable({"ODOMETRY": 200.0})
+    due = [k for k in range(20_000) if table.due(k * 0.001)]
+    assert all(k % 5 == 0 for k in due) and len(due) == 4000

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import math
 
+import pymap3d
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
+from usvlink.geodesy import (
+    Datum,
+    ecef_to_geodetic,
+    geodetic_to_ecef,
+    geodetic_to_ned,
+    ned_to_geodetic,
+)
 
 DATUM = Datum(63.4305, 10.3951, 0.0)
 WGS84_A_M = 6378137.0
@@ -71,3 +78,35 @@ def test_round_trip(north: float, east: float) -> None:
 def test_scale_at_the_datum() -> None:
     lat, _ = ned_to_geodetic(1000.0, 0.0, DATUM)
     assert (lat - DATUM.lat_deg) * 111_000 == pytest.approx(1000.0, rel=0.01)
+
+
+@given(
+    st.floats(-80.0, 80.0),
+    st.floats(-180.0, 180.0),
+    st.floats(-100.0, 3000.0),
+    st.floats(-20_000.0, 20_000.0),
+    st.floats(-20_000.0, 20_000.0),
+)
+def test_both_directions_match_pymap3d(
+    lat0: float, lon0: float, alt0: float, north: float, east: float
+) -> None:
+    """The scalar tangent plane is pymap3d's arithmetic: anywhere a fleet can sail, within
+    20 km of its datum, at heights from below sea level to a mountain lake."""
+    datum = Datum(lat0, lon0, alt0)
+    want_lat, want_lon, _ = pymap3d.ned2geodetic(north, east, 0.0, lat0, lon0, alt0)
+    lat, lon = ned_to_geodetic(north, east, datum)
+    assert lat == pytest.approx(float(want_lat), abs=1e-11)  # ~1 um
+    assert math.remainder(lon - float(want_lon), 360.0) == pytest.approx(0.0, abs=1e-11)
+    want_n, want_e, _ = pymap3d.geodetic2ned(lat, lon, alt0, lat0, lon0, alt0)
+    got_n, got_e = geodetic_to_ned(lat, lon, datum)
+    assert (got_n, got_e) == pytest.approx((float(want_n), float(want_e)), abs=1e-6)
+
+
+def test_ecef_round_trip_keeps_height() -> None:
+    for lat_deg, lon_deg, alt_m in [(0.0, 0.0, 0.0), (63.4, 10.4, 12.5), (-45.0, 170.0, -30.0)]:
+        x, y, z = geodetic_to_ecef(math.radians(lat_deg), math.radians(lon_deg), alt_m)
+        lat, lon, alt = ecef_to_geodetic(x, y, z)
+        assert (math.degrees(lat), math.degrees(lon)) == pytest.approx(
+            (lat_deg, lon_deg), abs=1e-12
+        )
+        assert alt == pytest.approx(alt_m, abs=1e-6)

@@ -300,6 +300,9 @@ class Companion(Closing):
             self.link.request_message(MAV.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         want = self._want_rate_hz()
         if silent or self._sample_rate_hz() < RATE_SHORTFALL * want:
+            # the port's default streams are bandwidth on a serial link and wake-ups here:
+            # off, and ODOMETRY alone at the control rate
+            self.link.stop_streams()
             self.link.request_rate(MAV.MAVLINK_MSG_ID_ODOMETRY, want)
         if self.started and not self._engaged():
             # both at once: the autopilot takes them in order
@@ -348,10 +351,12 @@ class Companion(Closing):
         if self.inputs is not None:
             self.inputs.clear()
 
-    def _on_odometry(self, msg: Any, wall_s: float) -> None:
+    def _on_odometry(self, msg: Any, wall_s: float) -> VesselPose | None:
+        """One ODOMETRY sample: judged, published (paced; in lockstep the caller publishes it
+        last, as its answer), controlled. The pose taken, or None when refused."""
         if msg.frame_id != MAV.MAV_FRAME_LOCAL_NED:
             self.telemetry_rejected["frame"] += 1
-            return
+            return None
         if self.silent:
             log.warning("vessel %d: telemetry is back", self.vessel.id)
             self.silent = False
@@ -367,27 +372,28 @@ class Companion(Closing):
             self._jump_run += 1
             self.telemetry_rejected[verdict] += 1
             if self._jump_run < JUMP_CONFIRM_SAMPLES:
-                return
+                return None
             verdict = Sample.RESTART
         self._jump_run = 0
         if verdict == Sample.RESTART:
             self._resynchronise(t)
         elif verdict == Sample.STALE:
             self.telemetry_rejected[verdict] += 1
-            return
+            return None
         if self.origin_offset is None:
-            return
+            return None
         north = msg.x + self.origin_offset[0]
         east = msg.y + self.origin_offset[1]
         own = VesselPose(north, east, quaternion_yaw(msg.q), msg.vx, msg.vy, msg.yawspeed)
         judged = judge_own_pose(self.limits, *own)
         if judged != Verdict.OK:
             self.telemetry_rejected[judged] += 1
-            return
+            return None
         self.last_sample_s = t
         self._taken_wall = wall_s
         self._rate_window.append(t)
-        self._publish_state(own, t)
+        if not self.lockstep:
+            self._publish_state(own, t)
         if not self.started and t >= self.cc.start_s:
             self.started = True
             self._next_setup = self._next_setup_t = 0.0
@@ -402,6 +408,7 @@ class Companion(Closing):
         if t >= self._next_diag_s:
             self._next_diag_s = t + 1.0 / self.cc.diag_rate_hz
             self._publish_diag(t)
+        return own
 
     def _publish_state(self, own: VesselPose, t: float) -> None:
         lat, lon = ned_to_geodetic(own.north_m, own.east_m, self.scenario.datum)
@@ -562,15 +569,20 @@ class Companion(Closing):
                     time.sleep(0.001)
 
     def _lockstep_sample(self, msg: Any, wall_s: float) -> None:
-        """One sample in lockstep: the simulator's clock first, the sample, then done."""
+        """One sample in lockstep: the simulator's clock first, the sample, then the answer."""
         t = msg.time_usec * 1e-6
         self._await_sim_clock(t)
-        self._on_odometry(msg, wall_s)
+        own = self._on_odometry(msg, wall_s)
         if self.last_sample_s is not None and self.origin_offset is not None:
             self._sample_timers(t)
         else:
             self._setup(time.monotonic())  # still asking for the origin
-        self.pub_done.put(encode_tick(LockstepTick(self.vessel.id, t)))
+        # the answer, after every MAVLink message of the sample: the state it took (the
+        # simulator hears a state stamped t as done with t), or a done tick when it took none
+        if own is not None:
+            self._publish_state(own, t)
+        else:
+            self.pub_done.put(encode_tick(LockstepTick(self.vessel.id, t)))
 
 
 def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:

@@ -131,6 +131,15 @@ class AutopilotLink(Closing):
     def request_rate(self, message_id: int, rate_hz: float) -> None:
         self.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate_hz)
 
+    def stop_streams(self) -> None:
+        """Stop every data stream (REQUEST_DATA_STREAM, MAV_DATA_STREAM_ALL, stop): the
+        companion reads only what it asks for by SET_MESSAGE_INTERVAL and REQUEST_MESSAGE. In
+        ArduPilot this zeroes the port's SRn_ rates (GCS_MAVLINK::handle_request_data_stream);
+        HEARTBEAT and ODOMETRY are in no stream group and keep coming."""
+        self.conn.mav.request_data_stream_send(
+            self.target, MAV.MAV_COMP_ID_AUTOPILOT1, MAV.MAV_DATA_STREAM_ALL, 0, 0
+        )
+
     def request_message(self, message_id: int) -> None:
         self.command(MAV.MAV_CMD_REQUEST_MESSAGE, message_id)
 
