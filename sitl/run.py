@@ -133,6 +133,8 @@ class FleetSim(Closing):
         self.dashboard_channel: UdpChannel | None = None
         self.recorder: Recorder | None = None
         self._selector = selectors.DefaultSelector()
+        #: lockstep: the bus's wake-up alone (``_await_answers``)
+        self._answer_selector = selectors.DefaultSelector()
         self._records: list[tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
         self._busy_s = 0.0
         self._next_event = 0.0
@@ -194,6 +196,7 @@ class FleetSim(Closing):
             self.bus = SimBus(world, security, lockstep=self.lockstep)
             if self.lockstep:
                 self._selector.register(self.bus.wake_fd(), selectors.EVENT_READ, WAKE_KEY)
+                self._answer_selector.register(self.bus.wake_fd(), selectors.EVENT_READ)
         keys = self.signing.keys()
         if self.gcs_channel is not None and out is not None:
             self.gcs_tlog = TlogWriter(gcs_tlog_path(out))
@@ -251,6 +254,7 @@ class FleetSim(Closing):
             if self.gcs_tlog is not None:
                 self.gcs_tlog.close()
             self._selector.close()
+            self._answer_selector.close()
             if self.bus is not None:
                 self.bus.close()
 
@@ -386,9 +390,9 @@ class FleetSim(Closing):
                 )
                 break
             # the bus wakes this once every living companion answered, or one came or went;
-            # what the others sent meanwhile is read as it comes (all of it at simulated t,
-            # as it would be after the wait), so that the step after the last answer is short
-            self._receive([key.data for key, _ in self._selector.select(left)])
+            # not the vessels' sockets: a setpoint comes before its companion's answer, and a
+            # wake-up for each would cost more than reading them all at once after the wait
+            self._answer_selector.select(left)
             bus.clear_wake()
             missing = bus.missing()
         self._receive(self._all_keys())
@@ -485,8 +489,11 @@ class FleetSim(Closing):
         if t + 1e-9 < self._next_event:
             return
         load = self._load_permille()
+        # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream
         for ep in self.endpoints:
-            ep.emit(t, self.x, load)
+            ep.emit(t, self.x, load, gcs=False)
+        for ep in self.endpoints:
+            ep.emit(t, self.x, load, gcs=True)
         if t + 1e-9 >= self.next_log_s:
             self.next_log_s += self.log_dt
             aux = np.array(

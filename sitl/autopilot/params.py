@@ -165,6 +165,8 @@ class ParameterTable:
             self._values[name] = float(value)
         self._values.update(check_assignments(assigned))
         self._names = [p.name for p in ROVER_PARAMETERS]
+        #: counts the values taken by ``set``: what is derived from them can be kept until then
+        self.version = 0
 
     def __getitem__(self, name: str) -> float:
         return self._values[name]
@@ -189,6 +191,7 @@ class ParameterTable:
         why = spec.check(value)
         if why is None:
             self._values[name] = float(round(value)) if spec.integer else float(value)
+            self.version += 1
         return why
 
     def is_integer(self, name: str) -> bool:

@@ -276,6 +276,8 @@ class Autopilot:
             },
             dict(c.params),
         )
+        #: channel -> (the table, its version, its RC range), as _rc_range read them
+        self._rc_ranges: dict[int, tuple[ParameterTable, int, tuple[int, int, int, int]]] = {}
 
     @property
     def failsafe(self) -> bool:
@@ -312,15 +314,23 @@ class Autopilot:
         held = self.overrides.get(channel)
         if held is None or held[0] == 0:
             return 0
+        return rc_control_in(held[0], *self._rc_range(channel), full)
+
+    def _rc_range(self, channel: int) -> tuple[int, int, int, int]:
+        """RCn_MIN, RCn_MAX, RCn_TRIM, RCn_DZ, read again only after a parameter changed (the
+        channels are read several times a physics step)."""
         p = self.params
-        return rc_control_in(
-            held[0],
+        cached = self._rc_ranges.get(channel)
+        if cached is not None and cached[0] is p and cached[1] == p.version:
+            return cached[2]
+        rc = (
             int(p[f"RC{channel}_MIN"]),
             int(p[f"RC{channel}_MAX"]),
             int(p[f"RC{channel}_TRIM"]),
             int(p[f"RC{channel}_DZ"]),
-            full,
         )
+        self._rc_ranges[channel] = (p, p.version, rc)
+        return rc
 
     @property
     def throttle(self) -> float:

@@ -27,6 +27,7 @@ import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,7 @@ from usvlink.bus.codec import (
     DIAG_ENCODING,
     STATE_ENCODING,
     TICK_ENCODING,
+    Detection,
     LockstepTick,
     ObstacleReport,
     PayloadError,
@@ -204,10 +206,12 @@ class Companion(Closing):
                 keys.lockstep_done(vid), encoding=zenoh.Encoding(TICK_ENCODING)
             )
             self._declared.append(self.pub_done)
-            # in Zenoh's receiving thread, so the radio's deliveries up to t are in before
-            # the clock that says t
-            self._clock_subs = Subscriptions(self.session, in_order=True)
-            self._clock_subs.subscribe(keys.LOCKSTEP_CLOCK, self._on_sim_clock)
+            if self.vessel.follower is not None:
+                # in Zenoh's receiving thread, so the radio's deliveries up to t are in
+                # before the clock that says t. A leader hears nothing on the radio: it has
+                # nothing to wait for, and the simulator one delivery fewer each sample
+                self._clock_subs = Subscriptions(self.session, in_order=True)
+                self._clock_subs.subscribe(keys.LOCKSTEP_CLOCK, self._on_sim_clock)
         f = self.vessel.follower
         if f is not None:
             self.inputs = NeighbourInputs(
@@ -405,10 +409,14 @@ class Companion(Closing):
         if self.started and self.params is not None and self._engaged():
             self._control(own, t)
             self._latency_ms.append((time.monotonic() - wall_s) * 1e3)
+        if not self.lockstep:
+            self._diag_when_due(t)
+        return own
+
+    def _diag_when_due(self, t: float) -> None:
         if t >= self._next_diag_s:
             self._next_diag_s = t + 1.0 / self.cc.diag_rate_hz
             self._publish_diag(t)
-        return own
 
     def _publish_state(self, own: VesselPose, t: float) -> None:
         lat, lon = ned_to_geodetic(own.north_m, own.east_m, self.scenario.datum)
@@ -571,7 +579,8 @@ class Companion(Closing):
     def _lockstep_sample(self, msg: Any, wall_s: float) -> None:
         """One sample in lockstep: the simulator's clock first, the sample, then the answer."""
         t = msg.time_usec * 1e-6
-        self._await_sim_clock(t)
+        if self._clock_subs is not None:
+            self._await_sim_clock(t)
         own = self._on_odometry(msg, wall_s)
         if self.last_sample_s is not None and self.origin_offset is not None:
             self._sample_timers(t)
@@ -580,16 +589,23 @@ class Companion(Closing):
         # the answer, after every MAVLink message of the sample: the state it took (the
         # simulator hears a state stamped t as done with t), or a done tick when it took none
         if own is not None:
+            # the diagnostics just before the answer: Zenoh sends the two in one batch
+            self._diag_when_due(t)
             self._publish_state(own, t)
         else:
             self.pub_done.put(encode_tick(LockstepTick(self.vessel.id, t)))
 
 
 def _obstacle_table(report: ObstacleReport | None) -> npt.NDArray[np.float64]:
-    if report is None:
+    if report is None or not report.detections:
         return no_obstacles()
-    table = np.array([(d.north_m, d.east_m, d.radius_m) for d in report.detections])
-    return table.reshape(-1, 3)
+    return _detections_table(report.detections)
+
+
+@lru_cache(maxsize=4)
+def _detections_table(detections: tuple[Detection, ...]) -> npt.NDArray[np.float64]:
+    """(north, east, radius) rows; one report serves the samples until the next (cached)."""
+    return np.array([(d.north_m, d.east_m, d.radius_m) for d in detections]).reshape(-1, 3)
 
 
 def _finite_or_none(x: float) -> float | None:
