@@ -108,6 +108,15 @@ def test_lockstep_distances_are_the_offline_loops(two_runs: list[Path], case2_pa
         assert got == pytest.approx(p["min_distance_m"], abs=1e-3), pair
 
 
+def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path) -> None:
+    """Time moves a control period at a time: no step between samples (a telemetry schedule
+    that slipped a physics step, or a stream a repeated request shifted, would add them)."""
+    s = summary_of(two_runs[0])
+    rate_hz = load_world(case2_path).fleet.controller.control_rate_hz
+    simulated_s = float(s["summary_from_s"]) + float(s["duration_s"])
+    assert abs(s["lockstep"]["events"] - round(simulated_s * rate_hz)) <= 1, s["lockstep"]
+
+
 def test_a_killed_companion_does_not_freeze_lockstep(tmp_path: Path, case2_path: Path) -> None:
     """kill -9 of vessel 3's companion mid-run: time moves on for the others, the samples it
     no longer answers are counted, its autopilot fails safe and the summary says so."""
