@@ -13,11 +13,13 @@ from typing import Any
 
 import pytest
 from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
+from pymavlink import mavutil
 
 from sitl.offline import run_closed_loop
 from sitl.scenario import load_world
 from sitl.summary import WALL_CLOCK, reproducible, summarise
 from sitl.synthetic import with_ports
+from usvlink.mavlink.codec import MAV
 
 SECONDS = 10.0
 VESSEL_FILES = ("vessel-0.csv", "vessel-1.csv", "vessel-2.csv", "vessel-3.csv")
@@ -115,6 +117,26 @@ def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path)
     rate_hz = load_world(case2_path).fleet.controller.control_rate_hz
     simulated_s = float(s["summary_from_s"]) + float(s["duration_s"])
     assert abs(s["lockstep"]["events"] - round(simulated_s * rate_hz)) <= 1, s["lockstep"]
+
+
+def test_a_companion_link_carries_what_the_companion_reads(two_runs: list[Path]) -> None:
+    """The companion stops its port's stream groups (REQUEST_DATA_STREAM, all, stop) before it
+    asks for ODOMETRY: after that, the autopilot sends it no ATTITUDE, position or VFR_HUD,
+    only ODOMETRY, HEARTBEAT and what it asked for by name."""
+    log = mavutil.mavlink_connection(str(two_runs[0] / "vessel-1.tlog"))
+    stopped = False
+    after: dict[str, int] = {}
+    while (m := log.recv_match()) is not None:
+        kind = m.get_type()
+        if kind == "REQUEST_DATA_STREAM" and m.get_srcSystem() != 2:
+            assert m.req_stream_id == MAV.MAV_DATA_STREAM_ALL and m.start_stop == 0
+            stopped = True
+        elif stopped and m.get_srcSystem() == 2:  # the autopilot's own frames
+            after[kind] = after.get(kind, 0) + 1
+    assert stopped
+    assert after.get("ODOMETRY", 0) > 1000 and after.get("HEARTBEAT", 0) >= 5, after
+    streamed = {"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD", "SYS_STATUS"}
+    assert not streamed & set(after), after
 
 
 def test_a_killed_companion_does_not_freeze_lockstep(tmp_path: Path, case2_path: Path) -> None:
