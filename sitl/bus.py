@@ -249,25 +249,22 @@ class SimBus:
         with self._answers:
             return self._missing_locked()
 
-    def unanswered(self) -> list[int]:
-        """The awaited ids not answered, living or not."""
+    def give_up(self) -> list[int]:
+        """Time moves on: every awaited companion that has not answered, living or not, is
+        taken as done with its sample (counted once); their ids."""
         with self._answers:
-            done = self.done_s
-            return [
-                v for v, t in self._awaited.items() if done.get(v, -1.0) < t - ANSWER_TOLERANCE_S
-            ]
-
-    def mark_answered(self, vessel_id: int, t_s: float) -> None:
-        """Count vessel ``vessel_id`` as having answered up to ``t_s`` (time moved on)."""
-        with self._answers:
-            self.done_s[vessel_id] = max(self.done_s.get(vessel_id, -1.0), t_s)
+            late = self._unanswered_locked()
+            for v, t in late:
+                self.done_s[v] = t
+            return [v for v, _ in late]
 
     def _missing_locked(self) -> list[int]:
-        done, alive = self.done_s, self._alive
+        return [v for v, _ in self._unanswered_locked() if v in self._alive]
+
+    def _unanswered_locked(self) -> list[tuple[int, float]]:
+        done = self.done_s
         return [
-            v
-            for v, t in self._awaited.items()
-            if v in alive and done.get(v, -1.0) < t - ANSWER_TOLERANCE_S
+            (v, t) for v, t in self._awaited.items() if done.get(v, -1.0) < t - ANSWER_TOLERANCE_S
         ]
 
     def _wake(self) -> None:

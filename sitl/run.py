@@ -396,9 +396,8 @@ class FleetSim(Closing):
             bus.clear_wake()
             missing = bus.missing()
         self._receive(self._all_keys())
-        for vid in bus.unanswered():  # timed out or gone: time moves on without them
+        for vid in bus.give_up():  # timed out or gone: time moves on without them
             self.lockstep_missed[vid] = self.lockstep_missed.get(vid, 0) + 1
-            bus.mark_answered(vid, self._awaited()[vid])
 
     def _load_permille(self) -> int:
         return min(PERMILLE, round(PERMILLE * self._busy_s / self.pacer.elapsed_s))
@@ -489,11 +488,11 @@ class FleetSim(Closing):
         if t + 1e-9 < self._next_event:
             return
         load = self._load_permille()
-        # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream
-        for ep in self.endpoints:
-            ep.emit(t, self.x, load, gcs=False)
-        for ep in self.endpoints:
-            ep.emit(t, self.x, load, gcs=True)
+        # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream,
+        # from the same snapshot
+        snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]
+        for ep, snap in zip(self.endpoints, snaps, strict=True):
+            ep.emit(t, self.x, load, gcs=True, snap=snap)
         if t + 1e-9 >= self.next_log_s:
             self.next_log_s += self.log_dt
             aux = np.array(

@@ -175,8 +175,6 @@ class AutopilotEndpoint(Closing):
         self.parser = DatagramParser(signing_key)
         self.unix_start_s = time.time()
         self._odom_sent: dict[int, float] = {}
-        #: the snapshot the last ``emit`` took and its time: the passes of one instant share it
-        self._snapshot_at: tuple[float, VehicleSnapshot] | None = None
         self.latency_s: list[float] = []
         # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
         self.actuation_delay = AgeHistogram()
@@ -251,7 +249,6 @@ class AutopilotEndpoint(Closing):
         load_permille: int,
     ) -> None:
         """One decoded message that arrived on ``link``."""
-        self._snapshot_at = None  # the vessel may change: the next telemetry is new
         if not link.gcs:  # the GCS stream's owner logs what arrives on it, once
             self._log(link, bytes(msg.get_msgbuf()))
         if msg.get_type() in MISSION_MESSAGES:
@@ -275,7 +272,6 @@ class AutopilotEndpoint(Closing):
 
     def update(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
         """Advance the autopilot's timers (the setpoint failsafe, the signing clock)."""
-        self._snapshot_at = None
         self.autopilot.pose = self.pose(truth)
         self.act(None, self.autopilot.update(t_s), truth, t_s)
         if self.signing_key is not None and t_s >= self._next_signing_sync_s:
@@ -439,24 +435,20 @@ class AutopilotEndpoint(Closing):
         t_s: float,
         truth: npt.NDArray[np.float64],
         load_permille: int,
-        gcs: bool | None = None,
-    ) -> None:
-        """Every telemetry message due at ``t_s`` on every link (``gcs``: on the fleet GCS
-        stream's links only, or on the vessel's own port's only; one snapshot serves both)."""
-        snap: VehicleSnapshot | None = None
+        gcs: bool,
+        snap: VehicleSnapshot | None = None,
+    ) -> VehicleSnapshot | None:
+        """Every telemetry message due at ``t_s`` on the fleet GCS stream's links (``gcs``) or
+        on the vessel's own port's; ``snap``: the snapshot of this instant, if one was taken.
+        The snapshot used, if any message was due."""
         for link in self.links:
-            if gcs is not None and link.gcs != gcs:
+            if link.gcs != gcs:
                 continue
             names = link.rates.due(t_s)
             if not names:
                 continue
             if snap is None:
-                cached = self._snapshot_at
-                if cached is not None and cached[0] == t_s:
-                    snap = cached[1]
-                else:
-                    snap = self.snapshot(t_s, truth, load_permille)
-                    self._snapshot_at = (t_s, snap)
+                snap = self.snapshot(t_s, truth, load_permille)
             for name in names:
                 data = encode_frame(name, link.mav, snap, self.datum, self.unix_start_s)
                 self._send_frame(link, data)
@@ -466,6 +458,7 @@ class AutopilotEndpoint(Closing):
                     sent[latency_tag(int(t_s * 1e6) * 1e-6)] = time.monotonic()
                     if len(sent) > MAX_PENDING_TAGS:
                         del sent[next(iter(sent))]
+        return snap
 
     def snapshot(
         self, t_s: float, truth: npt.NDArray[np.float64], load_permille: int
