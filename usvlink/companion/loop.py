@@ -23,7 +23,6 @@ from __future__ import annotations
 import logging
 import math
 import selectors
-import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -42,14 +41,12 @@ from usvlink.bus.codec import (
     Detection,
     LockstepTick,
     ObstacleReport,
-    PayloadError,
     VesselState,
-    decode_tick,
     encode_diag,
     encode_state,
     encode_tick,
 )
-from usvlink.bus.subscriptions import Subscriptions
+from usvlink.bus.lockstep import LockstepClock
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
@@ -168,9 +165,7 @@ class Companion(Closing):
         self.inputs: NeighbourInputs | None = None
         # lockstep: the simulator's published time, the samples taken without it, and the
         # heartbeat and set-up timers on the samples' clock
-        self._sim_clock = threading.Condition()
-        self._sim_time_s = -math.inf
-        self._clock_subs: Subscriptions | None = None
+        self._sim_clock: LockstepClock | None = None
         self.lockstep_timeouts = 0
         self._next_beat_t = 0.0
         self._next_setup_t = 0.0
@@ -207,11 +202,11 @@ class Companion(Closing):
             )
             self._declared.append(self.pub_done)
             if self.vessel.follower is not None:
-                # in Zenoh's receiving thread, so the radio's deliveries up to t are in
-                # before the clock that says t. A leader hears nothing on the radio: it has
-                # nothing to wait for, and the simulator one delivery fewer each sample
-                self._clock_subs = Subscriptions(self.session, in_order=True)
-                self._clock_subs.subscribe(keys.LOCKSTEP_CLOCK, self._on_sim_clock)
+                # read after the radio's in-order deliveries up to t: their callbacks have
+                # returned by the time the tick that says t is read. A leader hears nothing
+                # on the radio: it has nothing to wait for, and the simulator one delivery
+                # fewer each sample
+                self._sim_clock = LockstepClock(self.session, keys.LOCKSTEP_CLOCK)
         f = self.vessel.follower
         if f is not None:
             self.inputs = NeighbourInputs(
@@ -241,9 +236,9 @@ class Companion(Closing):
             if self.inputs is not None:
                 self.inputs.close()
                 self.inputs = None
-            if self._clock_subs is not None:
-                self._clock_subs.close()
-                self._clock_subs = None
+            if self._sim_clock is not None:
+                self._sim_clock.close()
+                self._sim_clock = None
             while self._declared:
                 self._declared.pop().undeclare()
 
@@ -255,24 +250,12 @@ class Companion(Closing):
             self.link.arm(False)
 
     # ---- lockstep ---------------------------------------------------------------------------
-    def _on_sim_clock(self, sample: zenoh.Sample) -> None:
-        try:
-            tick = decode_tick(sample.payload.to_bytes())
-        except PayloadError:
-            return
-        with self._sim_clock:
-            self._sim_time_s = tick.t_s
-            self._sim_clock.notify_all()
-
-    def _await_sim_clock(self, t: float) -> None:
+    def _await_sim_clock(self, clock: LockstepClock, t: float) -> None:
         """Until the simulator has published everything due up to ``t`` (or the wait is
         counted as timed out)."""
-        with self._sim_clock:
-            if not self._sim_clock.wait_for(
-                lambda: self._sim_time_s >= t - 1e-9, timeout=LOCKSTEP_WAIT_S
-            ):
-                self.lockstep_timeouts += 1
-                log.warning("vessel %d: no lockstep clock for t = %.3f s", self.vessel.id, t)
+        if not clock.wait_until(t, LOCKSTEP_WAIT_S):
+            self.lockstep_timeouts += 1
+            log.warning("vessel %d: no lockstep clock for t = %.3f s", self.vessel.id, t)
 
     def _sample_timers(self, t: float) -> None:
         """Lockstep: the heartbeat and the set-up requests on the samples' clock."""
@@ -579,8 +562,8 @@ class Companion(Closing):
     def _lockstep_sample(self, msg: Any, wall_s: float) -> None:
         """One sample in lockstep: the simulator's clock first, the sample, then the answer."""
         t = msg.time_usec * 1e-6
-        if self._clock_subs is not None:
-            self._await_sim_clock(t)
+        if self._sim_clock is not None:
+            self._await_sim_clock(self._sim_clock, t)
         own = self._on_odometry(msg, wall_s)
         if self.last_sample_s is not None and self.origin_offset is not None:
             self._sample_timers(t)

@@ -1,0 +1,117 @@
+"""LockstepClock: a follower's wait for the simulator's lockstep tick, on real Zenoh sessions
+on loopback: it ends on the tick, after every in-order delivery sent before the tick, or at its
+timeout; ticks not from the simulator are counted and dropped."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+from mavhelpers import free_port_block
+
+from usvlink.bus.codec import LockstepTick, encode_tick
+from usvlink.bus.lockstep import LockstepClock
+from usvlink.bus.session import BusConfig, open_session
+from usvlink.bus.subscriptions import Subscriptions
+
+CLOCK = "test/lockstep/clock"
+RADIO = "test/radio/state"
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    """(the simulator's session, a companion's), peers on a loopback port of their own."""
+    port = free_port_block(1)
+    listen = BusConfig(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{port}",))
+    with (
+        open_session(listen) as sim,
+        open_session(
+            BusConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",), connect_timeout_s=5.0)
+        ) as companion,
+    ):
+        yield sim, companion
+
+
+def _tick(t_s: float, vessel_id: int = 0) -> bytes:
+    return encode_tick(LockstepTick(vessel_id, t_s))
+
+
+def _until_matched(clock: LockstepClock, pub: zenoh.Publisher) -> None:
+    """Publish t = 0 until the clock has heard it (the subscription has matched)."""
+    deadline = time.monotonic() + 10.0
+    while not clock.wait_until(0.0, 0.05):
+        assert time.monotonic() < deadline, "the clock never heard the simulator"
+        pub.put(_tick(0.0))
+
+
+def test_the_wait_ends_on_the_tick_that_says_t(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    sim, companion = pair
+    pub = sim.declare_publisher(CLOCK)
+    with LockstepClock(companion, CLOCK) as clock:
+        _until_matched(clock, pub)
+        threading.Timer(0.05, lambda: pub.put(_tick(0.02))).start()
+        # the tick comes while the wait is blocked in Zenoh's ring buffer
+        assert clock.wait_until(0.02, timeout_s=10.0)
+        assert clock.t_s == pytest.approx(0.02)
+        assert clock.wait_until(0.01, timeout_s=0.0)  # already past: no wait at all
+    pub.undeclare()
+
+
+def test_a_wait_without_its_tick_times_out(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    sim, companion = pair
+    pub = sim.declare_publisher(CLOCK)
+    with LockstepClock(companion, CLOCK, nudge_s=0.05) as clock:
+        _until_matched(clock, pub)
+        start = time.monotonic()
+        assert not clock.wait_until(1.0, timeout_s=0.3)  # the watchdog woke the blocked read
+        assert time.monotonic() - start >= 0.3
+        assert clock.t_s == 0.0
+    pub.undeclare()
+
+
+def test_the_tick_is_read_after_every_delivery_sent_before_it(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    """What lockstep's determinism rests on: the radio's deliveries up to t, taken by in-order
+    callbacks, are all in when the wait for t ends."""
+    sim, companion = pair
+    clock_pub, radio_pub = sim.declare_publisher(CLOCK), sim.declare_publisher(RADIO)
+    heard: list[float] = []
+    with (
+        Subscriptions(companion, in_order=True) as subs,
+        LockstepClock(companion, CLOCK) as clock,
+    ):
+        subs.subscribe(RADIO, lambda s: heard.append(float(s.payload.to_bytes().decode())))
+        _until_matched(clock, clock_pub)
+        deadline = time.monotonic() + 10.0
+        while not heard:  # the radio's subscription has matched too
+            assert time.monotonic() < deadline
+            radio_pub.put(b"0")
+            clock.wait_until(0.0, 0.01)
+        for k in range(1, 301):
+            t = 0.005 * k
+            radio_pub.put(f"{t}".encode())
+            clock_pub.put(_tick(t))
+            assert clock.wait_until(t, timeout_s=10.0)
+            assert heard[-1] == t  # the delivery's callback returned before the tick was read
+    radio_pub.undeclare()
+    clock_pub.undeclare()
+
+
+def test_ticks_not_from_the_simulator_are_counted_and_dropped(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    sim, companion = pair
+    pub = sim.declare_publisher(CLOCK)
+    with LockstepClock(companion, CLOCK) as clock:
+        _until_matched(clock, pub)
+        pub.put(_tick(5.0, vessel_id=3))  # a companion's tick on the simulator's key
+        pub.put(b"\x00garbage")
+        pub.put(_tick(0.5))
+        assert clock.wait_until(0.5, timeout_s=10.0)
+        assert clock.t_s == 0.5
+        assert clock.bad == 2
+    pub.undeclare()
