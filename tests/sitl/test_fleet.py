@@ -21,8 +21,6 @@ from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
 from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
-#: networked runs paced by the wall clock
-pytestmark = pytest.mark.realtime
 
 
 def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
@@ -49,6 +47,7 @@ def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
     return summary
 
 
+@pytest.mark.realtime  # the wall clock's pacing itself is under test
 def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
     base = free_port_block(7)
     config = tmp_path / "case2.toml"
@@ -104,8 +103,9 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
 
 
 def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path: Path) -> None:
-    """kill -9 of a follower's companion: the launcher notices, restarts it (the scenario says
-    so) and the summary says the vessel went uncontrolled, and for how long."""
+    """kill -9 of a follower's companion in lockstep: the launcher notices, restarts it (the
+    scenario says so), simulated time moves on without it meanwhile, the new companion answers
+    again, and the summary says the vessel went uncontrolled, and for how long."""
     base = free_port_block(7)
     config = tmp_path / "case2.toml"
     text = with_ports(case2_path.read_text(), base)
@@ -113,7 +113,7 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
     out = tmp_path / "run"
     fleet = subprocess.Popen(
         [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "14",
-         "--speedup", "2", "--out", str(out)],
+         "--lockstep", "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     err = kill_companion_in_formation(fleet, config, base + 5, 3)
@@ -128,16 +128,23 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
     assert s["verdict"] != "held"
     assert any("uncontrolled" in v for v in s["violations"])
     assert "vessel 3: companion exited" in err
+    # lockstep went on without the dead one and took the new one in: its missed samples are
+    # counted, and it answered to the end (time was never held for a companion that was gone)
+    assert s["duration_s"] == pytest.approx(14.0, abs=0.01)
+    assert s["lockstep"]["missed_answers"].get("3", 0) >= 1
+    assert set(s["lockstep"]["missed_answers"]) <= {"3"}
+    assert s["controllers"]["3"]["samples"] > 0
 
 
 def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
-    """configs/realistic_case2.toml networked for 40 s: 50 Hz telemetry, the leader's state at
-    10 Hz over 100 ms +- 30 ms with 20 % bursty loss; the radio's counts and the ages of the
-    leader states used say the conditions were there, and the formation holds."""
+    """configs/realistic_case2.toml networked for 40 s in lockstep: 50 Hz telemetry, the
+    leader's state at 10 Hz over 100 ms +- 30 ms with 20 % bursty loss; the radio's counts and
+    the ages of the leader states used say the conditions were there, and the formation holds."""
     base = free_port_block(7)
     config = tmp_path / "realistic.toml"
     config.write_text(with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base))
-    s = headless_fleet(config, tmp_path / "run", "--duration", "40")
+    s = headless_fleet(config, tmp_path / "run", "--duration", "40", "--lockstep")
+    assert s["lockstep"]["missed_answers"] == {} and s["lockstep"]["timeouts"] == {}
     assert s["constraints_held"] is True, s["violations"]
     link = s["radio"]["links"]["0->1"]
     sent = link["delivered"] + link["lost"]
@@ -148,7 +155,7 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
         ages = s["controllers"][vid]["leader_age_used_ms"]
         assert 100.0 <= ages["p50"] <= 300.0, ages  # latency 100 ms + half a broadcast period
         assert ages["max"] <= 3000.0 + 1e-6  # never older than the age limit
-        assert 45.0 < s["controllers"][vid]["telemetry_rate_hz"] < 55.0
+        assert s["controllers"][vid]["telemetry_rate_hz"] == pytest.approx(50.0, rel=1e-6)
         # the simulated delay from each sample to the physics step its setpoint acts on
         delay = s["actuation_delay_ms"][vid]
         assert sum(delay["count_by_ms"].values()) > 0.9 * 40 * 50
