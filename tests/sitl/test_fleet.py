@@ -22,7 +22,6 @@ from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
 
-
 def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
     """``sitl fleet CONFIG --headless ARGS --out OUT`` to its end; its summary."""
     proc = subprocess.run(
