@@ -42,6 +42,10 @@ def _control(args: argparse.Namespace) -> int:
     except KeyError:
         print(f"usvlink: error: no vessel {args.vessel} in {args.config}", file=sys.stderr)
         return 2
+    if args.lockstep:
+        from usvlink.companion.scheduling import batch_scheduling
+
+        batch_scheduling()  # before Zenoh starts its threads: they inherit it
     mv = scenario.mavlink
     connection = args.connection or f"udpout:{mv.host}:{scenario.mavlink_port(vessel.id)}"
     key_file = Path(args.signing_key) if args.signing_key else scenario.signing_key_file(vessel.id)
