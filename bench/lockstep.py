@@ -7,8 +7,10 @@ For each scenario it prints the wall time of the simulated run (from simulated t
 end, as the summary's wall_clock says), the simulated/wall ratio, the CPU bound (the CPU seconds
 every process of the run spent over that same span, simulator and companions, divided by the
 cores), and the wall time's ratio to that bound: 1.0 would mean no core ever idled. The CPU of
-the span is the whole invocation's (getrusage of its reaped process tree) less what the tree had
-spent when simulated time started (read from /proc when the simulator prints its endpoints).
+the span is what the process tree had spent when simulated time ended (the summary's
+wall_clock.cpu_s, read from /proc by the simulator) less what it had spent when simulated time
+started (read from /proc when the simulator prints its endpoints); the companions' start-up and
+shutdown are outside it, as in the wall time.
 
 Targets on a 2-core machine (issue #13): at least 2.5x real time for paper_case2, at least
 10x for realistic_case2, within 1.3x of the CPU bound. Run it alone on the machine.
@@ -20,7 +22,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -30,42 +31,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from sitl.supervisor import tree_cpu_s  # noqa: E402
 from sitl.synthetic import free_port_block, with_ports  # noqa: E402
-
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def _tree_cpu_s(pid: int) -> float:
-    """CPU seconds the process ``pid`` and its live descendants have spent (user + system,
-    with their reaped children's)."""
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        children.setdefault(int(fields[1]), []).append(int(entry.name))
-    total, todo = 0.0, [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        total += sum(int(x) for x in fields[11:15]) / TICKS  # utime stime cutime cstime
-        todo += children.get(p, [])
-    return total
-
-
-def _children_cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
 
 
 def run(config: Path, duration_s: float, out: Path) -> dict[str, float]:
-    cpu0 = _children_cpu_s()
     start = time.monotonic()
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--lockstep",
@@ -76,14 +46,14 @@ def run(config: Path, duration_s: float, out: Path) -> dict[str, float]:
     at_start = None
     for line in proc.stdout:
         if at_start is None and line.startswith("vessel "):
-            at_start = _tree_cpu_s(proc.pid)  # simulated time starts now
+            at_start = tree_cpu_s(proc.pid)  # simulated time starts now
     proc.wait()
     total_wall = time.monotonic() - start
     if proc.returncode != 0 or at_start is None:
         raise SystemExit(f"{config.name}: sitl fleet failed ({proc.returncode})")
-    cpu = _children_cpu_s() - cpu0 - at_start
     s = json.loads((out / "summary.json").read_text())
     wall = float(s["wall_clock"]["wall_time_s"])
+    cpu = float(s["wall_clock"]["cpu_s"]) - at_start
     cores = os.cpu_count() or 1
     bound = cpu / cores
     return {

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import selectors
 import shutil
 import time
@@ -43,6 +44,7 @@ from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import AUTOPILOT_COLUMNS, Recorder
 from sitl.scenario import World
 from sitl.summary import WALL_CLOCK, mark_uncontrolled, summarise
+from sitl.supervisor import tree_cpu_s
 from usvlink.bus.access import SIM_USER, load_credentials
 from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
@@ -104,6 +106,10 @@ class FleetSim(Closing):
         self.lockstep_missed: dict[int, int] = {}
         self.lockstep_timeouts: dict[int, int] = {}
         self.lockstep_steps = 0
+        #: when simulated time ended: wall seconds since t = 0, and the CPU seconds of this
+        #: process and its children then (None before a run)
+        self.wall_end_s: float | None = None
+        self.cpu_end_s: float | None = None
         self.out_dir = out_dir
         self.pacer = Pacer(speedup)
         self.want_bus = bus and bool(world.sim.router.listen)
@@ -267,9 +273,22 @@ class FleetSim(Closing):
     ) -> None:
         """Run until ``duration_s`` of simulated time has passed or ``should_stop()``;
         ``progress(t_s, duration_s)`` about four times a second."""
-        if self.lockstep:
-            self._run_lockstep(duration_s, should_stop, progress)
-            return
+        try:
+            if self.lockstep:
+                self._run_lockstep(duration_s, should_stop, progress)
+            else:
+                self._run_paced(duration_s, should_stop, progress)
+        finally:
+            # the run's span ends with its simulated time, not with the companions' shutdown
+            self.wall_end_s = self.pacer.elapsed_s
+            self.cpu_end_s = tree_cpu_s(os.getpid())
+
+    def _run_paced(
+        self,
+        duration_s: float | None,
+        should_stop: Callable[[], bool],
+        progress: Callable[[float, float], None] | None,
+    ) -> None:
         next_progress = 0.0
         self._start_clock()
         self._emit_and_record()
@@ -545,9 +564,13 @@ class FleetSim(Closing):
         channels = [ep.own.channel for ep in self.endpoints]
         if self.gcs_channel is not None:
             channels.append(self.gcs_channel)
+        wall_s = self.wall_end_s if self.wall_end_s is not None else self.pacer.elapsed_s
         wall: dict[str, Any] = {
-            "wall_time_s": self.pacer.elapsed_s,
-            "sim_per_wall": self.t_s / self.pacer.elapsed_s,
+            "wall_time_s": wall_s,
+            "sim_per_wall": self.t_s / wall_s,
+            # CPU seconds of the simulator and its companions from their start to the end of
+            # simulated time (bench/lockstep.py takes the span's share of it)
+            "cpu_s": self.cpu_end_s,
             "lag_events": self.lag_events,
             "loop_latency": self.latency_stats(),
             "link_traffic": {str(ep.vessel_id): ep.traffic() for ep in self.endpoints},

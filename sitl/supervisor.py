@@ -10,6 +10,7 @@ went uncontrolled says so there, whatever its distances did.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -38,6 +39,34 @@ class Exit:
     at_s: float  # simulated time of the exit as the launcher saw it
     returncode: int
     until_s: float | None = None  # when a new companion was up again (None: never)
+
+
+def tree_cpu_s(pid: int) -> float:
+    """CPU seconds (user and system, with its reaped children's) process ``pid`` and every
+    living descendant of it have spent, from /proc; 0 where there is no /proc."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    children: dict[int, list[int]] = {}
+    stats: dict[int, list[str]] = {}
+    try:
+        entries = [e for e in Path("/proc").iterdir() if e.name.isdigit()]
+    except OSError:
+        return 0.0
+    for entry in entries:
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # gone meanwhile
+        stats[int(entry.name)] = fields
+        children.setdefault(int(fields[1]), []).append(int(entry.name))
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        row = stats.get(p)
+        if row is None:
+            continue
+        total += sum(int(x) for x in row[11:15]) / ticks  # utime stime cutime cstime
+        todo += children.get(p, [])
+    return total
 
 
 @dataclass
