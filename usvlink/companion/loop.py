@@ -500,6 +500,8 @@ class Companion(Closing):
             "controller_errors": self.controller_errors,
             "samples_skipped": self.samples_skipped,
             "lockstep_timeouts": self.lockstep_timeouts,
+            # ticks on the simulator's clock key that were not the simulator's (refused)
+            "lockstep_bad_ticks": self._sim_clock.bad if self._sim_clock is not None else 0,
             "telemetry_silent": self.silent,
             "leader_age_used_ms": self.leader_ages.summary_ms(),
             "latency_ms_p50": lat[len(lat) // 2] if lat else None,
