@@ -12,6 +12,8 @@ import logging
 import os
 import queue
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,12 +40,16 @@ from usvlink.bus.codec import (
     encode_obstacles,
     encode_tick,
 )
+from usvlink.bus.lockstep import Nudger
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.bus.subscriptions import Subscriptions
 from usvlink.companion.policy import LinkState
 from usvlink.errors import EndpointError
 
 log = logging.getLogger(__name__)
+
+#: lockstep: states kept for the loop between its reads (a few each sample; a flood's oldest go)
+STATE_RING = 4096
 
 #: ODOMETRY carries whole microseconds (truncated), so an answer may name its sample 1 us early
 ANSWER_TOLERANCE_S = 2e-6
@@ -119,9 +125,10 @@ class SimBus:
         self, world: World, security: BusSecurity | None = None, lockstep: bool = False
     ) -> None:
         """``security``: authenticate every session and apply the fleet's access control.
-        ``lockstep``: take samples in Zenoh's receiving thread (a companion's state before its
-        done tick), hear the companions' done ticks, and publish the simulator's clock after
-        each ``tick``; ``wake_fd`` becomes readable when a tick or a liveliness change comes."""
+        ``lockstep``: take samples in Zenoh's receiving thread in the order sent, read the
+        companions' states in ``await_answers``, hear their done ticks, and publish the
+        simulator's clock after each ``tick``. ``wake_fd`` becomes readable when a companion
+        comes or goes."""
         self.world = world
         self.lockstep = lockstep
         #: lockstep: the newest sample time each companion said it is done with
@@ -162,18 +169,37 @@ class SimBus:
             where = ", ".join(listen)
             raise EndpointError(f"zenoh router cannot listen on {where}: {exc}") from exc
         self._subs = Subscriptions(self.session, in_order=lockstep)
-        self._subs.subscribe(keys.ALL_STATES, self._on_state)
+        #: lockstep: the companions' states (their answers), read by the loop that waits for
+        #: them (``await_answers``) from a ring buffer in Zenoh, not through a callback that
+        #: takes the GIL in Zenoh's thread (usvlink/bus/lockstep.py says why); a flood drops
+        #: the oldest instead of holding Zenoh's thread
+        self._states: Any = None
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._nudger: Nudger | None = None
+        if lockstep:
+            self._states = self.session.declare_subscriber(
+                keys.ALL_STATES, zenoh.handlers.RingChannel(STATE_RING)
+            )
+            self._nudger = Nudger(self.session, keys.STATES_NUDGE)
+        else:
+            self._subs.subscribe(keys.ALL_STATES, self._on_state)
         self._subs.subscribe(keys.ALL_DIAG, self._on_diag)
         self._subs.liveliness(keys.ALL_ALIVE, self._on_alive)
         if lockstep:
             self._subs.subscribe(keys.ALL_LOCKSTEP_DONE, self._on_done)
             self._pub_clock = self.session.declare_publisher(
-                keys.LOCKSTEP_CLOCK, encoding=zenoh.Encoding(TICK_ENCODING)
+                keys.LOCKSTEP_CLOCK,
+                encoding=zenoh.Encoding(TICK_ENCODING),
+                # for the companions: this session's own subscription to the done ticks
+                # matches the clock's key too, and would take each tick in a callback
+                allowed_destination=zenoh.Locality.REMOTE,
             )
 
-    # zenoh threads -----------------------------------------------------------------------
+    # zenoh threads (and, in lockstep, the loop reading the states) ----------------------
     def _on_state(self, sample: zenoh.Sample) -> None:
         key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        if self.lockstep and not payload:
+            return  # a nudge (``await_answers``)
         self._inbox.put((key, payload))
         if self.lockstep:
             # a companion's state is its last act for a sample: its answer to it
@@ -218,6 +244,8 @@ class SimBus:
             else:
                 self._alive.discard(vid)
         self._wake()
+        if self._nudger is not None:
+            self._nudger.nudge()  # one gone is no longer waited for
 
     def _on_done(self, sample: zenoh.Sample) -> None:
         try:
@@ -227,19 +255,45 @@ class SimBus:
         if str(sample.key_expr) != keys.lockstep_done(tick.vessel_id):
             return  # a tick for another vessel than its key names
         self._answered(tick.vessel_id, tick.t_s)
+        if self._nudger is not None:
+            self._nudger.nudge()  # the waiting loop looks again
 
     def _answered(self, vid: int, t_s: float) -> None:
         with self._answers:
             self.done_s[vid] = max(self.done_s.get(vid, -1.0), t_s)
-            # one wake-up a sample, when the last awaited answer comes, not one per answer
-            complete = vid in self._awaited and not self._missing_locked()
-        if complete:
-            self._wake()
+
+    def await_answers(
+        self, awaited: dict[int, float], timeout_s: float, should_stop: Callable[[], bool]
+    ) -> list[int]:
+        """Lockstep: read the companions' states until each vessel's living companion of
+        ``awaited`` (id: its sample time) has answered, or ``should_stop()``; the ids still
+        unanswered when ``timeout_s`` of wall time has passed, else []."""
+        assert self._states is not None and self._nudger is not None
+        missing = self.expect(awaited)
+        deadline = time.monotonic() + timeout_s
+        while missing:
+            sample = self._states.try_recv()
+            if sample is None:
+                if should_stop():
+                    return []
+                if time.monotonic() >= deadline:
+                    return missing
+                with self._nudger.blocked():
+                    sample = self._states.recv()
+            self._on_state(sample)
+            missing = self.missing()
+        return []
+
+    def _take_queued_states(self) -> None:
+        """Lockstep: states that came after the last answer, into the inbox."""
+        if self._states is None:
+            return
+        while (sample := self._states.try_recv()) is not None:
+            self._on_state(sample)
 
     def expect(self, awaited: dict[int, float]) -> list[int]:
-        """Lockstep: await each vessel's companion's answer to its sample at ``awaited[id]``;
-        ``wake_fd`` becomes readable once every living one has answered. The ids whose living
-        companion has not answered yet."""
+        """Lockstep: await each vessel's companion's answer to its sample at ``awaited[id]``.
+        The ids whose living companion has not answered yet."""
         with self._answers:
             self._awaited = dict(awaited)
             return self._missing_locked()
@@ -285,6 +339,7 @@ class SimBus:
 
     # simulator loop ----------------------------------------------------------------------
     def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        self._take_queued_states()
         positions = positions_of(truth)
         while True:
             try:
@@ -298,8 +353,8 @@ class SimBus:
         for d in self.radio.due(t_s):
             rx = self.ids[d.receiver]
             # the radio relays states only (its one subscription), under their own encoding
-            self.session.put(
-                keys.heard(keys.radio_prefix(rx), d.key), d.payload, encoding=_STATE_ENCODING
+            self._publisher(keys.heard(keys.radio_prefix(rx), d.key), _STATE_ENCODING).put(
+                d.payload
             )
         if t_s + 1e-9 >= self._next_sensor_s:
             self._next_sensor_s += self._sensor_dt
@@ -319,8 +374,17 @@ class SimBus:
             payload = encode_obstacles(ObstacleReport(vid, self._sensor_seq, t_s, found))
             # the vessel's own sensor: heard by its own companion, and on the direct key
             own = keys.heard(keys.radio_prefix(vid), keys.obstacles(vid))
-            self.session.put(own, payload, encoding=_OBSTACLES_ENCODING)
-            self.session.put(keys.obstacles(vid), payload, encoding=_OBSTACLES_ENCODING)
+            self._publisher(own, _OBSTACLES_ENCODING).put(payload)
+            self._publisher(keys.obstacles(vid), _OBSTACLES_ENCODING).put(payload)
+
+    def _publisher(self, key: str, encoding: zenoh.Encoding) -> zenoh.Publisher:
+        """The publisher of ``key``, declared on first use: a declared key costs a third less
+        a put than a key resolved each time, and nothing when nobody subscribes to it. The keys
+        are the radio's (a receiver and a sender's state) and each vessel's two sensor keys."""
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self.session.declare_publisher(key, encoding=encoding)
+        return pub
 
     def stats(self) -> dict[str, object]:
         """The radio's totals, per sender and per link (ids, ``"<sender>-><receiver>"``), and
@@ -341,7 +405,15 @@ class SimBus:
         }
 
     def close(self) -> None:
+        for pub in self._pubs.values():
+            with contextlib.suppress(zenoh.ZError):
+                pub.undeclare()
         self._subs.close()
+        if self._nudger is not None:
+            self._nudger.close()
+        if self._states is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._states.undeclare()
         self.session.close()
         os.close(self._wake_r)
         os.close(self._wake_w)

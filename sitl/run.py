@@ -139,8 +139,6 @@ class FleetSim(Closing):
         self.dashboard_channel: UdpChannel | None = None
         self.recorder: Recorder | None = None
         self._selector = selectors.DefaultSelector()
-        #: lockstep: the bus's wake-up alone (``_await_answers``)
-        self._answer_selector = selectors.DefaultSelector()
         self._records: list[tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
         self._busy_s = 0.0
         self._next_event = 0.0
@@ -202,7 +200,6 @@ class FleetSim(Closing):
             self.bus = SimBus(world, security, lockstep=self.lockstep)
             if self.lockstep:
                 self._selector.register(self.bus.wake_fd(), selectors.EVENT_READ, WAKE_KEY)
-                self._answer_selector.register(self.bus.wake_fd(), selectors.EVENT_READ)
         keys = self.signing.keys()
         if self.gcs_channel is not None and out is not None:
             self.gcs_tlog = TlogWriter(gcs_tlog_path(out))
@@ -260,7 +257,6 @@ class FleetSim(Closing):
             if self.gcs_tlog is not None:
                 self.gcs_tlog.close()
             self._selector.close()
-            self._answer_selector.close()
             if self.bus is not None:
                 self.bus.close()
 
@@ -393,27 +389,19 @@ class FleetSim(Closing):
         they sent before answering, which is already in the sockets, is read."""
         bus = self.bus
         assert bus is not None
-        deadline = time.monotonic() + self.lockstep_timeout_s
-        bus.clear_wake()
-        missing = bus.expect(self._awaited())
-        while missing and not should_stop():
-            left = deadline - time.monotonic()
-            if left <= 0.0:
-                for vid in missing:
-                    self.lockstep_timeouts[vid] = self.lockstep_timeouts.get(vid, 0) + 1
-                log.warning(
-                    "lockstep: t = %.3f s: no answer from %s within %.1f s",
-                    self.t_s,
-                    missing,
-                    self.lockstep_timeout_s,
-                )
-                break
-            # the bus wakes this once every living companion answered, or one came or went;
-            # not the vessels' sockets: a setpoint comes before its companion's answer, and a
-            # wake-up for each would cost more than reading them all at once after the wait
-            self._answer_selector.select(left)
-            bus.clear_wake()
-            missing = bus.missing()
+        # the bus reads the answers itself; not the vessels' sockets: a setpoint comes before
+        # its companion's answer, and a wake-up for each would cost more than reading them all
+        # at once after the wait
+        late = bus.await_answers(self._awaited(), self.lockstep_timeout_s, should_stop)
+        if late:
+            for vid in late:
+                self.lockstep_timeouts[vid] = self.lockstep_timeouts.get(vid, 0) + 1
+            log.warning(
+                "lockstep: t = %.3f s: no answer from %s within %.1f s",
+                self.t_s,
+                late,
+                self.lockstep_timeout_s,
+            )
         self._receive(self._all_keys())
         for vid in bus.give_up():  # timed out or gone: time moves on without them
             self.lockstep_missed[vid] = self.lockstep_missed.get(vid, 0) + 1

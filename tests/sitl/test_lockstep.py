@@ -6,13 +6,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
 import pytest
-from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
+from mavhelpers import ROOT, free_port_block, kill_companion_in_formation, until
 from pymavlink import mavutil
 
 from sitl.offline import run_closed_loop
@@ -157,3 +160,65 @@ def test_a_killed_companion_does_not_freeze_lockstep(tmp_path: Path, case2_path:
     # without setpoints, Rover's override lapses: its throttle failsafe or a stop
     counters = s["autopilots"]["3"]["counters"]
     assert counters.get("failsafe", 0) >= 1 or counters.get("overrides_expired", 0) >= 1, counters
+
+
+def test_a_silent_companion_is_waited_for_no_longer_than_the_timeout(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """SIGSTOP of vessel 3's companion mid-run: it is still on the bus (its liveliness token
+    lives) but answers nothing. Each sample then waits the lockstep timeout for it, counted,
+    and time moves on; after SIGCONT it answers again, and the run ends as planned."""
+    from usvlink.bus import keys
+    from usvlink.bus.codec import decode_diag
+    from usvlink.bus.session import BusConfig, open_session
+
+    config, base = case2_config(tmp_path, case2_path)
+    out = tmp_path / "run"
+    fleet = lockstep_fleet(config, out, "--duration", "8")
+    lines: list[str] = []
+    assert fleet.stderr is not None
+    reader = threading.Thread(target=lambda: lines.extend(fleet.stderr or []), daemon=True)
+    reader.start()
+    started: list[float] = []
+
+    def on_diag(sample: Any) -> None:
+        d = decode_diag(sample.payload.to_bytes())
+        if d.get("started"):
+            started.append(d["t_s"])
+
+    session = open_session(BusConfig(connect=(f"tcp/127.0.0.1:{base + 5}",)))
+    sub = session.declare_subscriber(keys.diag(3), on_diag)
+    pid = None
+    try:
+        until(lambda: bool(started) and started[-1] > 2.0, 90.0, "vessel 3 started")
+        pids = subprocess.run(
+            ["pgrep", "-f", f"{config} --vessel 3"], capture_output=True, text=True, check=True
+        ).stdout.split()
+        assert len(pids) == 1
+        pid = int(pids[0])
+        os.kill(pid, signal.SIGSTOP)
+        until(
+            lambda: any("no answer from [3]" in line for line in lines),
+            30.0,
+            "the simulator giving up on the silent companion for a sample",
+        )
+        os.kill(pid, signal.SIGCONT)
+        pid = None
+        assert fleet.wait(timeout=120) == 0
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGCONT)
+        sub.undeclare()
+        session.close()
+        if fleet.poll() is None:
+            fleet.kill()
+    reader.join(timeout=10)
+    s = summary_of(out)
+    assert s["duration_s"] == pytest.approx(8.0, abs=0.01)
+    ls = s["lockstep"]
+    assert set(ls["timeouts"]) == {"3"} and ls["timeouts"]["3"] >= 1
+    # a sample given up on is a missed answer; the companion answered again after SIGCONT
+    assert set(ls["missed_answers"]) == {"3"}
+    assert ls["missed_answers"]["3"] == ls["timeouts"]["3"]
+    assert ls["missed_answers"]["3"] < 100
+    assert s["controllers"]["3"]["final"] is True

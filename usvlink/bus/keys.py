@@ -46,6 +46,8 @@ ALL_STATES = f"{ROOT}/*/state"
 ALL_DIAG = f"{ROOT}/*/diag"
 ALL_OBSTACLES = f"{ROOT}/*/obstacles"
 ALL_ALIVE = f"{ROOT}/*/alive"
+#: session-local only, never on the wire: wakes the simulator's lockstep read of the states
+STATES_NUDGE = f"{ROOT}/_nudge/state"
 
 
 LOCKSTEP_ROOT = "sim/lockstep"

@@ -14,16 +14,19 @@ read here comes after every delivery sent before it (the radio's subscriptions r
 ``Subscriptions(in_order=True)``).
 
 A blocked read is woken every ``nudge_s`` by a watchdog thread with a session-local empty
-sample on the same key, so that the wait can end at its timeout and the process's signal
-handlers run; the watchdog sleeps while nobody waits.
+sample on the same key (``Nudger``), so that the wait can end at its timeout and the process's
+signal handlers run; the watchdog sleeps while nobody waits. The simulator reads its
+companions' answers the same way (``sitl/bus.py``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
 import time
+from collections.abc import Iterator
 
 import zenoh
 
@@ -40,6 +43,46 @@ NUDGE_S = 0.1
 SIMULATOR_ID = 0
 
 
+class Nudger(Closing):
+    """Wakes a thread blocked reading a Zenoh channel of ``session`` subscribed to ``key``: an
+    empty, session-local sample on ``key``, at once (``nudge``) and every ``period_s`` while a
+    read is blocked (``blocked``). Readers take an empty sample for a nudge, not for data."""
+
+    def __init__(self, session: zenoh.Session, key: str, period_s: float = NUDGE_S) -> None:
+        self._session = session
+        self._key = key
+        self._period_s = period_s
+        self._blocked_since: float | None = None
+        self._stop = threading.Event()
+        self._watchdog = threading.Thread(target=self._watch, name=f"nudge:{key}", daemon=True)
+        self._watchdog.start()
+
+    @contextlib.contextmanager
+    def blocked(self) -> Iterator[None]:
+        """Around a blocking read: woken every ``period_s`` until it returns."""
+        self._blocked_since = time.monotonic()
+        try:
+            yield
+        finally:
+            self._blocked_since = None
+
+    def nudge(self) -> None:
+        try:
+            self._session.put(self._key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        except zenoh.ZError as exc:  # the session is closing
+            log.debug("nudge %s: %s", self._key, exc)
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self._period_s):
+            since = self._blocked_since
+            if since is not None and time.monotonic() - since >= self._period_s:
+                self.nudge()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._watchdog.join()
+
+
 class LockstepClock(Closing):
     """The simulated time the simulator has published up to, ``t_s``, waited on by one thread.
 
@@ -48,18 +91,10 @@ class LockstepClock(Closing):
     counted in ``bad`` and dropped."""
 
     def __init__(self, session: zenoh.Session, key: str, nudge_s: float = NUDGE_S) -> None:
-        self._session = session
-        self._key = key
-        self._nudge_s = nudge_s
         self.t_s = -math.inf
         self.bad = 0
         self._sub = session.declare_subscriber(key, zenoh.handlers.RingChannel(RING_CAPACITY))
-        self._blocked_since: float | None = None
-        self._stop = threading.Event()
-        self._watchdog = threading.Thread(
-            target=self._watch, name=f"lockstep-clock:{key}", daemon=True
-        )
-        self._watchdog.start()
+        self._nudger = Nudger(session, key, nudge_s)
 
     def wait_until(self, t_s: float, timeout_s: float) -> bool:
         """Until the simulator's tick says ``t_s`` (true) or ``timeout_s`` of wall time has
@@ -73,11 +108,8 @@ class LockstepClock(Closing):
                     deadline = now + timeout_s
                 elif now >= deadline:
                     return False
-                self._blocked_since = now
-                try:
+                with self._nudger.blocked():
                     sample = self._sub.recv()
-                finally:
-                    self._blocked_since = None
             self._take(sample)
         return True
 
@@ -95,19 +127,8 @@ class LockstepClock(Closing):
             return
         self.t_s = tick.t_s
 
-    def _watch(self) -> None:
-        while not self._stop.wait(self._nudge_s):
-            since = self._blocked_since
-            if since is None or time.monotonic() - since < self._nudge_s:
-                continue
-            try:
-                self._session.put(self._key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
-            except zenoh.ZError as exc:  # the session is closing
-                log.debug("lockstep clock nudge: %s", exc)
-
     def close(self) -> None:
-        self._stop.set()
-        self._watchdog.join()
+        self._nudger.close()
         try:
             self._sub.undeclare()
         except zenoh.ZError as exc:  # the session went first: its close drops it too
