@@ -6,33 +6,16 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
 
 import pytest
 import zenoh
-from mavhelpers import free_port_block
 
 from usvlink.bus.codec import LockstepTick, encode_tick
 from usvlink.bus.lockstep import LockstepClock
-from usvlink.bus.session import BusConfig, open_session
 from usvlink.bus.subscriptions import Subscriptions
 
 CLOCK = "test/lockstep/clock"
 RADIO = "test/radio/state"
-
-
-@pytest.fixture
-def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
-    """(the simulator's session, a companion's), peers on a loopback port of their own."""
-    port = free_port_block(1)
-    listen = BusConfig(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{port}",))
-    with (
-        open_session(listen) as sim,
-        open_session(
-            BusConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",), connect_timeout_s=5.0)
-        ) as companion,
-    ):
-        yield sim, companion
 
 
 def _tick(t_s: float, vessel_id: int = 0) -> bytes:
@@ -47,8 +30,10 @@ def _until_matched(clock: LockstepClock, pub: zenoh.Publisher) -> None:
         pub.put(_tick(0.0))
 
 
-def test_the_wait_ends_on_the_tick_that_says_t(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
-    sim, companion = pair
+def test_the_wait_ends_on_the_tick_that_says_t(
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    sim, companion = zenoh_peers
     pub = sim.declare_publisher(CLOCK)
     with LockstepClock(companion, CLOCK) as clock:
         _until_matched(clock, pub)
@@ -60,8 +45,10 @@ def test_the_wait_ends_on_the_tick_that_says_t(pair: tuple[zenoh.Session, zenoh.
     pub.undeclare()
 
 
-def test_a_wait_without_its_tick_times_out(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
-    sim, companion = pair
+def test_a_wait_without_its_tick_times_out(
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    sim, companion = zenoh_peers
     pub = sim.declare_publisher(CLOCK)
     with LockstepClock(companion, CLOCK, nudge_s=0.05) as clock:
         _until_matched(clock, pub)
@@ -73,11 +60,11 @@ def test_a_wait_without_its_tick_times_out(pair: tuple[zenoh.Session, zenoh.Sess
 
 
 def test_the_tick_is_read_after_every_delivery_sent_before_it(
-    pair: tuple[zenoh.Session, zenoh.Session],
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
     """What lockstep's determinism rests on: the radio's deliveries up to t, taken by in-order
     callbacks, are all in when the wait for t ends."""
-    sim, companion = pair
+    sim, companion = zenoh_peers
     clock_pub, radio_pub = sim.declare_publisher(CLOCK), sim.declare_publisher(RADIO)
     heard: list[float] = []
     with (
@@ -102,9 +89,9 @@ def test_the_tick_is_read_after_every_delivery_sent_before_it(
 
 
 def test_ticks_not_from_the_simulator_are_counted_and_dropped(
-    pair: tuple[zenoh.Session, zenoh.Session],
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
-    sim, companion = pair
+    sim, companion = zenoh_peers
     pub = sim.declare_publisher(CLOCK)
     with LockstepClock(companion, CLOCK) as clock:
         _until_matched(clock, pub)

@@ -7,9 +7,7 @@ import subprocess
 import sys
 import textwrap
 import threading
-from collections.abc import Iterator
 
-import pytest
 import zenoh
 from mavhelpers import free_port_block
 
@@ -17,21 +15,10 @@ from usvlink.bus.session import BusConfig, open_session
 from usvlink.bus.subscriptions import Subscriptions
 
 
-@pytest.fixture
-def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
-    port = free_port_block(1)
-    listen = BusConfig(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{port}",))
-    with (
-        open_session(listen) as a,
-        open_session(
-            BusConfig(mode="peer", connect=(f"tcp/127.0.0.1:{port}",), connect_timeout_s=5.0)
-        ) as b,
-    ):
-        yield a, b
-
-
-def test_close_waits_for_a_callback_in_flight(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
-    publisher, subscriber = pair
+def test_close_waits_for_a_callback_in_flight(
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    publisher, subscriber = zenoh_peers
     entered, release = threading.Event(), threading.Event()
     order: list[str] = []
 
@@ -58,9 +45,9 @@ def test_close_waits_for_a_callback_in_flight(pair: tuple[zenoh.Session, zenoh.S
 
 
 def test_liveliness_subscriptions_close_the_same_way(
-    pair: tuple[zenoh.Session, zenoh.Session],
+    zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
-    publisher, subscriber = pair
+    publisher, subscriber = zenoh_peers
     seen = threading.Event()
     with Subscriptions(subscriber) as subs:
         subs.liveliness("alive/**", lambda _s: seen.set())
