@@ -50,6 +50,10 @@ log = logging.getLogger(__name__)
 
 #: lockstep: states kept for the loop between its reads (a few each sample; a flood's oldest go)
 STATE_RING = 4096
+#: diagnostics held for the loop between its reads (it reads them every step)
+DIAG_RING = 4096
+#: how often the wait for the companions' last diagnostics looks again
+FINAL_DIAG_POLL_S = 0.02
 
 #: ODOMETRY carries whole microseconds (truncated), so an answer may name its sample 1 us early
 ANSWER_TOLERANCE_S = 2e-6
@@ -146,7 +150,6 @@ class SimBus:
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._alive: set[int] = set()
         self.diag: dict[int, dict[str, Any]] = {}
-        self._diag_changed = threading.Condition()
         self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
         self._sensor_dt = 1.0 / world.sim.sensors.obstacle_rate_hz
         self._next_sensor_s = 0.0
@@ -183,7 +186,13 @@ class SimBus:
             self._nudger = Nudger(self.session, keys.STATES_NUDGE)
         else:
             self._subs.subscribe(keys.ALL_STATES, self._on_state)
-        self._subs.subscribe(keys.ALL_DIAG, self._on_diag)
+        #: the companions' diagnostics, read by the simulator's loop (``take_diagnostics``)
+        #: from a ring buffer in Zenoh, not in a callback: one in Zenoh's thread takes the GIL
+        #: from the loop, and in lockstep a companion says them after its answer, while the
+        #: loop steps
+        self._diags = self.session.declare_subscriber(
+            keys.ALL_DIAG, zenoh.handlers.RingChannel(DIAG_RING)
+        )
         self._subs.liveliness(keys.ALL_ALIVE, self._on_alive)
         if lockstep:
             self._subs.subscribe(keys.ALL_LOCKSTEP_DONE, self._on_done)
@@ -210,29 +219,32 @@ class SimBus:
             if key == keys.state(state.vessel_id):
                 self._answered(state.vessel_id, state.stamp_s)
 
-    def _on_diag(self, sample: zenoh.Sample) -> None:
-        vid = keys.vessel_of(str(sample.key_expr))
-        try:
-            if vid is None:
-                return
-            d = decode_diag(sample.payload.to_bytes())
-        except PayloadError:
-            return
-        with self._diag_changed:
+    def take_diagnostics(self) -> None:
+        """The diagnostics heard since the last call, each vessel's in the order it said them:
+        the newest in ``diag``, every one a row of ``diag_rows``."""
+        while (sample := self._diags.try_recv()) is not None:
+            vid = keys.vessel_of(str(sample.key_expr))
+            try:
+                if vid is None:
+                    continue
+                d = decode_diag(sample.payload.to_bytes())
+            except PayloadError:
+                continue
             self.diag[vid] = d
             self.diag_rows.setdefault(vid, []).append(diag_row(d))
-            self._diag_changed.notify_all()
 
     def await_final_diagnostics(self, ids: set[int], timeout_s: float) -> set[int]:
         """Wait until each companion of ``ids`` has said its last diagnostics (on its way out,
         with the counters of its whole life); the ids still missing after ``timeout_s``."""
 
         def missing() -> set[int]:
+            self.take_diagnostics()
             return {v for v in ids if not self.diag.get(v, {}).get("final")}
 
-        with self._diag_changed:
-            self._diag_changed.wait_for(lambda: not missing(), timeout_s)
-            return missing()
+        deadline = time.monotonic() + timeout_s
+        while (left := missing()) and time.monotonic() < deadline:
+            time.sleep(FINAL_DIAG_POLL_S)  # at the end of a run, once: no loop to wake
+        return left
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         vid = keys.vessel_of(str(sample.key_expr))
@@ -263,15 +275,25 @@ class SimBus:
             self.done_s[vid] = max(self.done_s.get(vid, -1.0), t_s)
 
     def await_answers(
-        self, awaited: dict[int, float], timeout_s: float, should_stop: Callable[[], bool]
+        self,
+        awaited: dict[int, float],
+        timeout_s: float,
+        should_stop: Callable[[], bool],
+        on_answered: Callable[[list[int]], None] | None = None,
     ) -> list[int]:
         """Lockstep: read the companions' states until each vessel's living companion of
         ``awaited`` (id: its sample time) has answered, or ``should_stop()``; the ids still
-        unanswered when ``timeout_s`` of wall time has passed, else []."""
+        unanswered when ``timeout_s`` of wall time has passed, else []. ``on_answered(ids)``:
+        called with the ids that have just answered while others are still awaited."""
         assert self._states is not None and self._nudger is not None
         missing = self.expect(awaited)
         deadline = time.monotonic() + timeout_s
         while missing:
+            if on_answered is not None:
+                answered = [v for v in awaited if v not in missing]
+                if answered:
+                    on_answered(answered)
+                    awaited = {v: t for v, t in awaited.items() if v in missing}
             sample = self._states.try_recv()
             if sample is None:
                 if should_stop():
@@ -339,6 +361,13 @@ class SimBus:
 
     # simulator loop ----------------------------------------------------------------------
     def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        """The radio's offers and deliveries up to ``t_s``, the sensors' reports when due and,
+        in lockstep, the clock."""
+        self.offer_states(t_s, truth)
+        self.publish_due(t_s, truth)
+
+    def offer_states(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        """The states heard since the last step, offered to the radio at ``t_s``."""
         self._take_queued_states()
         positions = positions_of(truth)
         while True:
@@ -350,6 +379,10 @@ class SimBus:
             if vid is None or vid not in self.index:
                 continue
             self.radio.offer(self.index[vid], key, payload, t_s, positions)
+
+    def publish_due(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
+        """What the radio delivers by ``t_s``, the sensors' reports when due, and in lockstep
+        last the clock that says ``t_s`` (one session: heard after them)."""
         for d in self.radio.due(t_s):
             rx = self.ids[d.receiver]
             # the radio relays states only (its one subscription), under their own encoding
@@ -411,9 +444,10 @@ class SimBus:
         self._subs.close()
         if self._nudger is not None:
             self._nudger.close()
-        if self._states is not None:
-            with contextlib.suppress(zenoh.ZError):
-                self._states.undeclare()
+        for sub in (self._states, self._diags):
+            if sub is not None:
+                with contextlib.suppress(zenoh.ZError):
+                    sub.undeclare()
         self.session.close()
         os.close(self._wake_r)
         os.close(self._wake_w)

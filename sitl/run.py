@@ -34,6 +34,7 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.endpoint import AutopilotEndpoint
 from sitl.autopilot.link import UdpChannel
+from sitl.autopilot.telemetry import VehicleSnapshot
 from sitl.autopilot.tlog import TlogWriter
 from sitl.bus import DIAG_COLUMNS, BusSecurity, SimBus
 from sitl.clock import Pacer
@@ -129,6 +130,10 @@ class FleetSim(Closing):
         self.next_log_s = 0.0
         self.endpoints: list[AutopilotEndpoint] = []
         self._pending_channels: list[UdpChannel] = []
+        #: lockstep: the vessels whose companions wait for no clock (the global leader: it has
+        #: no radio to hear), by index
+        self._unclocked: list[int] = []
+        self._index_of: dict[int, int] = {}  # vessel id: index
         self.by_sysid: dict[int, AutopilotEndpoint] = {}
         self.gcs_channel: UdpChannel | None = None
         #: the fleet GCS stream's own tlog: every vessel's frames out, every frame in, once
@@ -213,6 +218,8 @@ class FleetSim(Closing):
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
         self._pending_channels = []
+        self._unclocked = [k for k, v in enumerate(world.fleet.vessels) if v.follower is None]
+        self._index_of = {v.id: k for k, v in enumerate(world.fleet.vessels)}
         self.recorder = Recorder(world, out, vessel_extra=AUTOPILOT_COLUMNS)
 
     def __enter__(self) -> FleetSim:
@@ -318,8 +325,10 @@ class FleetSim(Closing):
     ) -> float:
         """After a step: the bus's deliveries, the tlogs and records flushed, the progress
         callback when due; the wall time it is next due."""
-        if self.bus is not None and not self.lockstep:  # lockstep ticks in _advance_to
-            self.bus.tick(self.t_s, self.x)
+        if self.bus is not None:
+            if not self.lockstep:  # lockstep ticks in _advance_to
+                self.bus.tick(self.t_s, self.x)
+            self.bus.take_diagnostics()
         for ep in self.endpoints:
             ep.flush()
         if len(self._records) * self.log_dt >= FLUSH_EVERY_S:
@@ -389,10 +398,19 @@ class FleetSim(Closing):
         they sent before answering, which is already in the sockets, is read."""
         bus = self.bus
         assert bus is not None
-        # the bus reads the answers itself; not the vessels' sockets: a setpoint comes before
-        # its companion's answer, and a wake-up for each would cost more than reading them all
-        # at once after the wait
-        late = bus.await_answers(self._awaited(), self.lockstep_timeout_s, should_stop)
+        # the bus reads the answers itself, without waking on the vessels' sockets (a wake-up
+        # for each setpoint would cost more than reading it). A companion's setpoint comes
+        # before its answer, and over loopback UDP it is in the socket by the time the answer
+        # is heard: each companion's socket is read once it has answered, while the others
+        # still compute, and only the last ones' after the wait
+        read: list[int] = []
+
+        def on_answered(ids: list[int]) -> None:
+            ks = [self._index_of[v] for v in ids if v in self._index_of]
+            self._receive(ks)
+            read.extend(ks)
+
+        late = bus.await_answers(self._awaited(), self.lockstep_timeout_s, should_stop, on_answered)
         if late:
             for vid in late:
                 self.lockstep_timeouts[vid] = self.lockstep_timeouts.get(vid, 0) + 1
@@ -402,7 +420,7 @@ class FleetSim(Closing):
                 late,
                 self.lockstep_timeout_s,
             )
-        self._receive(self._all_keys())
+        self._receive([k for k in self._all_keys() if k not in read])
         for vid in bus.give_up():  # timed out or gone: time moves on without them
             self.lockstep_missed[vid] = self.lockstep_missed.get(vid, 0) + 1
 
@@ -420,11 +438,18 @@ class FleetSim(Closing):
             self._apply_commands()
             self.x = advance_compiled(self.t_s, self.x, self.dt, steps, self.model)
             self.steps += steps
+            early: dict[int, VehicleSnapshot | None] = {}
             if self.lockstep and self.bus is not None:
                 # the radio and the clock before the telemetry: a companion woken by its
-                # ODOMETRY finds the clock that says t already there, and does not sleep again
-                self.bus.tick(self.t_s, self.x)
-            self._emit_and_record()
+                # ODOMETRY finds the clock that says t already there, and does not sleep again.
+                # The global leader's companion hears nothing on the radio and waits for no
+                # clock: its ODOMETRY goes first, once the states it answered with are taken
+                # (its next one cannot be offered this step), and it computes on the other
+                # core while the radio publishes
+                self.bus.offer_states(self.t_s, self.x)
+                early = self._emit_own(self._unclocked)
+                self.bus.publish_due(self.t_s, self.x)
+            self._emit_and_record(early)
 
     def _apply_commands(self) -> None:
         for ep in self.endpoints:
@@ -490,14 +515,29 @@ class FleetSim(Closing):
                 ep.handle(msg, link, t, self.x, load)
 
     # ---- outbound and records ---------------------------------------------------------------
-    def _emit_and_record(self) -> None:
+    def _emit_own(self, indices: list[int]) -> dict[int, VehicleSnapshot | None]:
+        """What is due now on these vessels' own ports (their companions' ODOMETRY), by index:
+        the snapshot each took, for the GCS stream to send from."""
+        t = self.t_s
+        if t + 1e-9 < self._next_event:
+            return {}
+        load = self._load_permille()
+        return {k: self.endpoints[k].emit(t, self.x, load, gcs=False) for k in indices}
+
+    def _emit_and_record(self, early: dict[int, VehicleSnapshot | None] | None = None) -> None:
+        """Everything due now: the own ports not ``early`` (emitted already, with their
+        snapshots), then the fleet GCS stream, then the record when due."""
         t = self.t_s
         if t + 1e-9 < self._next_event:
             return
+        early = early or {}
         load = self._load_permille()
         # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream,
         # from the same snapshot
-        snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]
+        snaps = [
+            early[k] if k in early else ep.emit(t, self.x, load, gcs=False)
+            for k, ep in enumerate(self.endpoints)
+        ]
         for ep, snap in zip(self.endpoints, snaps, strict=True):
             ep.emit(t, self.x, load, gcs=True, snap=snap)
         if t + 1e-9 >= self.next_log_s:

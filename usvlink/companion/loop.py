@@ -574,9 +574,11 @@ class Companion(Closing):
         # the answer, after every MAVLink message of the sample: the state it took (the
         # simulator hears a state stamped t as done with t), or a done tick when it took none
         if own is not None:
-            # the diagnostics just before the answer: Zenoh sends the two in one batch
-            self._diag_when_due(t)
             self._publish_state(own, t)
+            # the diagnostics after the answer: the simulator steps on meanwhile (it reads
+            # them while the companions take the next sample), so they take a core its step
+            # leaves idle instead of delaying the answer
+            self._diag_when_due(t)
         else:
             self.pub_done.put(encode_tick(LockstepTick(self.vessel.id, t)))
 
