@@ -306,8 +306,9 @@ class SimBus:
             missing = self.missing()
         return []
 
-    def _take_queued_states(self) -> None:
-        """Lockstep: states that came after the last answer, into the inbox."""
+    def take_states(self) -> None:
+        """Lockstep: the states that came after the last answer, from the ring buffer into the
+        radio's inbox (one that comes after this waits for the next step)."""
         if self._states is None:
             return
         while (sample := self._states.try_recv()) is not None:
@@ -363,12 +364,12 @@ class SimBus:
     def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
         """The radio's offers and deliveries up to ``t_s``, the sensors' reports when due and,
         in lockstep, the clock."""
+        self.take_states()
         self.offer_states(t_s, truth)
         self.publish_due(t_s, truth)
 
     def offer_states(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
-        """The states heard since the last step, offered to the radio at ``t_s``."""
-        self._take_queued_states()
+        """The states in the inbox, offered to the radio at ``t_s``."""
         positions = positions_of(truth)
         while True:
             try:

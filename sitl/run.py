@@ -407,7 +407,7 @@ class FleetSim(Closing):
 
         def on_answered(ids: list[int]) -> None:
             ks = [self._index_of[v] for v in ids if v in self._index_of]
-            self._receive(ks)
+            self._receive(ks, reschedule=False)  # once, by the reading after the wait
             read.extend(ks)
 
         late = bus.await_answers(self._awaited(), self.lockstep_timeout_s, should_stop, on_answered)
@@ -445,9 +445,10 @@ class FleetSim(Closing):
                 # The global leader's companion hears nothing on the radio and waits for no
                 # clock: its ODOMETRY goes first, once the states it answered with are taken
                 # (its next one cannot be offered this step), and it computes on the other
-                # core while the radio publishes
-                self.bus.offer_states(self.t_s, self.x)
+                # core while the radio offers and publishes
+                self.bus.take_states()
                 early = self._emit_own(self._unclocked)
+                self.bus.offer_states(self.t_s, self.x)
                 self.bus.publish_due(self.t_s, self.x)
             self._emit_and_record(early)
 
@@ -471,8 +472,9 @@ class FleetSim(Closing):
                 self.model.kinds[i] = KIND_HULL
 
     # ---- inbound --------------------------------------------------------------------------
-    def _receive(self, ready: list[int]) -> None:
-        """Read the channels the last select() found readable."""
+    def _receive(self, ready: list[int], reschedule: bool = True) -> None:
+        """Read the channels the last select() found readable; ``reschedule``: the next event
+        is looked for again afterwards (a message may have changed a stream's rate)."""
         t = self.t_s
         load = self._load_permille()
         for k in ready:
@@ -487,7 +489,7 @@ class FleetSim(Closing):
                             self.gcs_tlog.add(bytes(msg.get_msgbuf()))
                         self.gcs_channel.trust(addr)
                         self._route_gcs(msg, data, t, load)
-        if ready:
+        if ready and reschedule:
             self._next_event = self._next_event_s()
 
     def _route_gcs(self, msg: MAVLink_message, data: bytes, t: float, load: int) -> None:
