@@ -2,6 +2,12 @@
 
     python bench/fidelity.py                          # the paper's Case 2, about 4 minutes
     python bench/fidelity.py --config configs/paper_case2.toml --from 30
+    python bench/fidelity.py --lockstep --out runs/fidelity-lockstep
+
+With ``--lockstep`` the networked run is ``sitl fleet --lockstep``: the same processes, links
+and codecs, on the simulator's clock instead of the wall clock. The comparison then separates
+what the networked pipeline does (nothing, if its figures equal the networked-path run's) from
+what the wall clock's timing does (a paced run's difference from it).
 
 Runs ``sitl fleet --headless`` once and ``sitl offline`` twice, of one scenario, in one
 invocation (never while another fleet runs: the networked loop's timing is what is measured).
@@ -27,6 +33,7 @@ import argparse
 import json
 import math
 import os
+import platform
 import subprocess
 import sys
 import time
@@ -183,6 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="runs/fidelity")
     p.add_argument("--reuse", action="store_true", help="compare the runs already in --out")
     p.add_argument(
+        "--lockstep", action="store_true", help="the networked run in lockstep (sitl fleet)"
+    )
+    p.add_argument(
         "--path-seeds", type=int, default=5, help="offline networked-path runs (delay seeds)"
     )
     args = p.parse_args(argv)
@@ -197,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         py = sys.executable
         start = time.monotonic()
         subprocess.run(
-            [py, "-m", "sitl", "fleet", args.config, "--headless", "--out", str(networked)],
+            [py, "-m", "sitl", "fleet", args.config, "--headless", "--out", str(networked)]
+            + (["--lockstep"] if args.lockstep else []),
             check=True,
             stdout=subprocess.DEVNULL,
         )
@@ -214,7 +225,12 @@ def main(argv: list[str] | None = None) -> int:
                 stdout=subprocess.DEVNULL,
             )
     result = compare(offline, paths, networked, Path(args.config), args.from_s)
-    print(f"machine: {os.cpu_count()} cores; window from {args.from_s:g} s after the start")
+    stepped = "lockstep" in json.loads((networked / "summary.json").read_text())
+    pace = "in lockstep" if stepped else "paced by the wall clock"
+    print(
+        f"machine: {platform.node()}, {os.cpu_count()} cores; networked run {pace}; "
+        f"window from {args.from_s:g} s after the start"
+    )
     print(table(result))
     (out / "fidelity.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -306,9 +306,8 @@ class SimBus:
             missing = self.missing()
         return []
 
-    def take_states(self) -> None:
-        """Lockstep: the states that came after the last answer, from the ring buffer into the
-        radio's inbox (one that comes after this waits for the next step)."""
+    def _take_queued_states(self) -> None:
+        """Lockstep: states that came after the last answer, into the inbox."""
         if self._states is None:
             return
         while (sample := self._states.try_recv()) is not None:
@@ -362,14 +361,7 @@ class SimBus:
 
     # simulator loop ----------------------------------------------------------------------
     def tick(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
-        """The radio's offers and deliveries up to ``t_s``, the sensors' reports when due and,
-        in lockstep, the clock."""
-        self.take_states()
-        self.offer_states(t_s, truth)
-        self.publish_due(t_s, truth)
-
-    def offer_states(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
-        """The states in the inbox, offered to the radio at ``t_s``."""
+        self._take_queued_states()
         positions = positions_of(truth)
         while True:
             try:
@@ -380,10 +372,6 @@ class SimBus:
             if vid is None or vid not in self.index:
                 continue
             self.radio.offer(self.index[vid], key, payload, t_s, positions)
-
-    def publish_due(self, t_s: float, truth: npt.NDArray[np.float64]) -> None:
-        """What the radio delivers by ``t_s``, the sensors' reports when due, and in lockstep
-        last the clock that says ``t_s`` (one session: heard after them)."""
         for d in self.radio.due(t_s):
             rx = self.ids[d.receiver]
             # the radio relays states only (its one subscription), under their own encoding

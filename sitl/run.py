@@ -34,7 +34,6 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.endpoint import AutopilotEndpoint
 from sitl.autopilot.link import UdpChannel
-from sitl.autopilot.telemetry import VehicleSnapshot
 from sitl.autopilot.tlog import TlogWriter
 from sitl.bus import DIAG_COLUMNS, BusSecurity, SimBus
 from sitl.clock import Pacer
@@ -130,9 +129,6 @@ class FleetSim(Closing):
         self.next_log_s = 0.0
         self.endpoints: list[AutopilotEndpoint] = []
         self._pending_channels: list[UdpChannel] = []
-        #: lockstep: the vessels whose companions wait for no clock (the global leader: it has
-        #: no radio to hear), by index
-        self._unclocked: list[int] = []
         self._index_of: dict[int, int] = {}  # vessel id: index
         self.by_sysid: dict[int, AutopilotEndpoint] = {}
         self.gcs_channel: UdpChannel | None = None
@@ -218,7 +214,6 @@ class FleetSim(Closing):
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
         self._pending_channels = []
-        self._unclocked = [k for k, v in enumerate(world.fleet.vessels) if v.follower is None]
         self._index_of = {v.id: k for k, v in enumerate(world.fleet.vessels)}
         self.recorder = Recorder(world, out, vessel_extra=AUTOPILOT_COLUMNS)
 
@@ -438,19 +433,11 @@ class FleetSim(Closing):
             self._apply_commands()
             self.x = advance_compiled(self.t_s, self.x, self.dt, steps, self.model)
             self.steps += steps
-            early: dict[int, VehicleSnapshot | None] = {}
             if self.lockstep and self.bus is not None:
                 # the radio and the clock before the telemetry: a companion woken by its
-                # ODOMETRY finds the clock that says t already there, and does not sleep again.
-                # The global leader's companion hears nothing on the radio and waits for no
-                # clock: its ODOMETRY goes first, once the states it answered with are taken
-                # (its next one cannot be offered this step), and it computes on the other
-                # core while the radio offers and publishes
-                self.bus.take_states()
-                early = self._emit_own(self._unclocked)
-                self.bus.offer_states(self.t_s, self.x)
-                self.bus.publish_due(self.t_s, self.x)
-            self._emit_and_record(early)
+                # ODOMETRY finds the clock that says t already there, and does not sleep again
+                self.bus.tick(self.t_s, self.x)
+            self._emit_and_record()
 
     def _apply_commands(self) -> None:
         for ep in self.endpoints:
@@ -517,29 +504,14 @@ class FleetSim(Closing):
                 ep.handle(msg, link, t, self.x, load)
 
     # ---- outbound and records ---------------------------------------------------------------
-    def _emit_own(self, indices: list[int]) -> dict[int, VehicleSnapshot | None]:
-        """What is due now on these vessels' own ports (their companions' ODOMETRY), by index:
-        the snapshot each took, for the GCS stream to send from."""
-        t = self.t_s
-        if t + 1e-9 < self._next_event:
-            return {}
-        load = self._load_permille()
-        return {k: self.endpoints[k].emit(t, self.x, load, gcs=False) for k in indices}
-
-    def _emit_and_record(self, early: dict[int, VehicleSnapshot | None] | None = None) -> None:
-        """Everything due now: the own ports not ``early`` (emitted already, with their
-        snapshots), then the fleet GCS stream, then the record when due."""
+    def _emit_and_record(self) -> None:
         t = self.t_s
         if t + 1e-9 < self._next_event:
             return
-        early = early or {}
         load = self._load_permille()
         # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream,
         # from the same snapshot
-        snaps = [
-            early[k] if k in early else ep.emit(t, self.x, load, gcs=False)
-            for k, ep in enumerate(self.endpoints)
-        ]
+        snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]
         for ep, snap in zip(self.endpoints, snaps, strict=True):
             ep.emit(t, self.x, load, gcs=True, snap=snap)
         if t + 1e-9 >= self.next_log_s:
