@@ -294,14 +294,9 @@ class SimBus:
                 if answered:
                     on_answered(answered)
                     awaited = {v: t for v, t in awaited.items() if v in missing}
-            sample = self._states.try_recv()
+            sample = self._nudger.recv(self._states, deadline, should_stop)
             if sample is None:
-                if should_stop():
-                    return []
-                if time.monotonic() >= deadline:
-                    return missing
-                with self._nudger.blocked():
-                    sample = self._states.recv()
+                return [] if should_stop() else missing
             self._on_state(sample)
             missing = self.missing()
         return []

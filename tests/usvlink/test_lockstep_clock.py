@@ -4,14 +4,16 @@ timeout; ticks not from the simulator are counted and dropped."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
+from collections.abc import Iterator
 
 import pytest
 import zenoh
 
 from usvlink.bus.codec import LockstepTick, encode_tick
-from usvlink.bus.lockstep import LockstepClock
+from usvlink.bus.lockstep import NUDGE_S, LockstepClock
 from usvlink.bus.subscriptions import Subscriptions
 
 CLOCK = "test/lockstep/clock"
@@ -30,33 +32,40 @@ def _until_matched(clock: LockstepClock, pub: zenoh.Publisher) -> None:
         pub.put(_tick(0.0))
 
 
+@contextlib.contextmanager
+def matched_clock(
+    peers: tuple[zenoh.Session, zenoh.Session], nudge_s: float = NUDGE_S
+) -> Iterator[tuple[LockstepClock, zenoh.Publisher]]:
+    """The companion's clock and the simulator's publisher of it, once they have matched."""
+    sim, companion = peers
+    pub = sim.declare_publisher(CLOCK)
+    try:
+        with LockstepClock(companion, CLOCK, nudge_s=nudge_s) as clock:
+            _until_matched(clock, pub)
+            yield clock, pub
+    finally:
+        pub.undeclare()
+
+
 def test_the_wait_ends_on_the_tick_that_says_t(
     zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
-    sim, companion = zenoh_peers
-    pub = sim.declare_publisher(CLOCK)
-    with LockstepClock(companion, CLOCK) as clock:
-        _until_matched(clock, pub)
+    with matched_clock(zenoh_peers) as (clock, pub):
         threading.Timer(0.05, lambda: pub.put(_tick(0.02))).start()
         # the tick comes while the wait is blocked in Zenoh's ring buffer
         assert clock.wait_until(0.02, timeout_s=10.0)
         assert clock.t_s == pytest.approx(0.02)
         assert clock.wait_until(0.01, timeout_s=0.0)  # already past: no wait at all
-    pub.undeclare()
 
 
 def test_a_wait_without_its_tick_times_out(
     zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
-    sim, companion = zenoh_peers
-    pub = sim.declare_publisher(CLOCK)
-    with LockstepClock(companion, CLOCK, nudge_s=0.05) as clock:
-        _until_matched(clock, pub)
+    with matched_clock(zenoh_peers, nudge_s=0.05) as (clock, _):
         start = time.monotonic()
         assert not clock.wait_until(1.0, timeout_s=0.3)  # the watchdog woke the blocked read
         assert time.monotonic() - start >= 0.3
         assert clock.t_s == 0.0
-    pub.undeclare()
 
 
 def test_the_tick_is_read_after_every_delivery_sent_before_it(
@@ -91,14 +100,10 @@ def test_the_tick_is_read_after_every_delivery_sent_before_it(
 def test_ticks_not_from_the_simulator_are_counted_and_dropped(
     zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
-    sim, companion = zenoh_peers
-    pub = sim.declare_publisher(CLOCK)
-    with LockstepClock(companion, CLOCK) as clock:
-        _until_matched(clock, pub)
+    with matched_clock(zenoh_peers) as (clock, pub):
         pub.put(_tick(5.0, vessel_id=3))  # a companion's tick on the simulator's key
         pub.put(b"\x00garbage")
         pub.put(_tick(0.5))
         assert clock.wait_until(0.5, timeout_s=10.0)
         assert clock.t_s == 0.5
         assert clock.bad == 2
-    pub.undeclare()

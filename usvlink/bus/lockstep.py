@@ -26,7 +26,8 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import zenoh
 
@@ -66,6 +67,20 @@ class Nudger(Closing):
         finally:
             self._blocked_since = None
 
+    def recv(
+        self, sub: Any, deadline: float, should_stop: Callable[[], bool] | None = None
+    ) -> zenoh.Sample | None:
+        """The next sample of ``sub``, a Zenoh channel subscribed to ``key`` (an empty one is
+        a nudge), blocking until one comes; None if none is there once ``deadline``
+        (``time.monotonic``) has passed, or ``should_stop()`` says so before blocking."""
+        sample = sub.try_recv()
+        if sample is not None:
+            return sample
+        if time.monotonic() >= deadline or (should_stop is not None and should_stop()):
+            return None
+        with self.blocked():
+            return sub.recv()
+
     def nudge(self) -> None:
         try:
             self._session.put(self._key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
@@ -99,17 +114,11 @@ class LockstepClock(Closing):
     def wait_until(self, t_s: float, timeout_s: float) -> bool:
         """Until the simulator's tick says ``t_s`` (true) or ``timeout_s`` of wall time has
         passed without it (false)."""
-        deadline: float | None = None
+        deadline = time.monotonic() + timeout_s
         while self.t_s < t_s - 1e-9:
-            sample = self._sub.try_recv()
+            sample = self._nudger.recv(self._sub, deadline)
             if sample is None:
-                now = time.monotonic()
-                if deadline is None:
-                    deadline = now + timeout_s
-                elif now >= deadline:
-                    return False
-                with self._nudger.blocked():
-                    sample = self._sub.recv()
+                return False
             self._take(sample)
         return True
 
