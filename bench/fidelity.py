@@ -47,6 +47,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from sitl.scenario import load_world  # noqa: E402
+from usvlink.mavlink.codec import RoverMode  # noqa: E402
 from usvlink.rundir import read_timeseries  # noqa: E402
 from usvlink.scenario import load_scenario  # noqa: E402
 
@@ -175,12 +176,31 @@ def networked_path(networked_dir: Path, config: Path) -> list[str]:
     ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
     period_ms = 1000.0 / world.control_rate_hz
     age_s = round(float(np.median(ages)) / period_ms) * period_ms / 1000.0 if ages else 0.0
+    engage_ms = engage_delay_s(networked_dir, config) * 1000.0
+    engage_s = round(engage_ms / period_ms) * period_ms / 1000.0
     return [
         "--set", "sim.offline.quantise_commands=true",
         "--set", "sim.offline.float32_telemetry=true",
         "--set", f"sim.offline.actuation_delay_weights={dense}",
         "--set", f"sim.offline.leader_age_s={age_s!r}",
+        "--set", f"sim.offline.engage_s={engage_s!r}",
     ]  # fmt: skip
+
+
+def engage_delay_s(networked_dir: Path, config: Path) -> float:
+    """The median over followers of the time from the start to the first sample at which the
+    autopilot is armed in MANUAL: the companion controls from that sample on (it asks for both
+    at its first sample after the start)."""
+    summary = json.loads((networked_dir / "summary.json").read_text())
+    start = float(summary.get("summary_from_s") or 0.0)
+    delays = []
+    for f in load_scenario(config).followers:
+        cols = read_timeseries(networked_dir / f"vessel-{f.id}.csv")
+        manual = cols["mode"] == int(RoverMode.MANUAL)
+        on = (cols["t_s"] >= start - 1e-9) & manual & (cols["armed"] == 1.0)
+        if on.any():
+            delays.append(float(cols["t_s"][np.argmax(on)]) - start)
+    return float(np.median(delays)) if delays else 0.0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import zenoh
 
+from sitl.clock import SAME_INSTANT_S
 from sitl.radio import Radio
 from sitl.scenario import World
 from sitl.sensors import detections, positions_of
@@ -153,6 +154,7 @@ class SimBus:
         self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
         self._sensor_dt = 1.0 / world.sim.sensors.obstacle_rate_hz
         self._next_sensor_s = 0.0
+        self._sensor_scans = 0
         self._sensor_seq = 0
         listen = world.sim.router.listen
         try:
@@ -373,8 +375,9 @@ class SimBus:
             self._publisher(keys.heard(keys.radio_prefix(rx), d.key), _STATE_ENCODING).put(
                 d.payload
             )
-        if t_s + 1e-9 >= self._next_sensor_s:
-            self._next_sensor_s += self._sensor_dt
+        if t_s + SAME_INSTANT_S >= self._next_sensor_s:
+            self._sensor_scans += 1
+            self._next_sensor_s = self._sensor_scans * self._sensor_dt  # not a running sum
             self._publish_detections(t_s, truth)
         if self.lockstep:
             # after everything due up to t_s, on the same session: heard after them

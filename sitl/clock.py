@@ -9,6 +9,7 @@ without sleeping; a lockstep mode would be another pacer with the same two quest
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 
@@ -16,6 +17,17 @@ log = logging.getLogger(__name__)
 
 #: Simulated time the loop may fall behind before it stops catching up.
 MAX_LAG_S = 0.25
+#: Two simulated times this close are the same instant. Simulated time is steps * dt and a
+#: schedule is anchor + n * period: the two differ in their last bits, never by a physics step.
+SAME_INSTANT_S = 1e-9
+
+
+def steps_until(t_s: float, event_s: float, dt_s: float) -> int:
+    """Whole physics steps of ``dt_s`` from ``t_s`` to the first step at or after ``event_s``
+    (0 when it is now or past). The tolerance is in seconds, the same as the schedules' own:
+    one in steps let a sample due at 15.355 s slip to 15.356 s once the sum of its intervals
+    had drifted 1e-12 s."""
+    return max(0, math.ceil((event_s - t_s - SAME_INSTANT_S) / dt_s))
 
 
 class Pacer:

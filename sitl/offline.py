@@ -13,9 +13,12 @@ the companion does. A command takes effect ``[sim.offline] actuation_delay_s`` a
 (whole physics steps), plus a delay drawn per follower and sample from
 ``actuation_delay_weights``, the previous one held until then. ``quantise_commands`` sends the
 commands as the companion does (MANUAL_CONTROL axes) and has them read as Rover reads its RC
-channels (whole-percent throttle, centidegree steering, the dead zone), and
-``float32_telemetry`` rounds the states to what ODOMETRY carries. All off by default: the
-paper's ideal loop.
+channels (whole-percent throttle, centidegree steering, the dead zone),
+``float32_telemetry`` gives the controllers what ODOMETRY carries (float32 states, the yaw from
+its float32 quaternion, whole-microsecond stamps on the autopilot's clock), and ``engage_s``
+starts the followers' control that long after the start, as a networked companion's arming
+and mode change do. All off by default: the paper's ideal loop. With the networked run's
+timing (``bench/fidelity.py --lockstep``) the offline loop is the networked one to the bit.
 """
 
 from __future__ import annotations
@@ -108,6 +111,8 @@ def _closed_loop(
     pending: npt.NDArray[np.float64],
     channels: npt.NDArray[np.int64],
     float32: bool,
+    engage_k: int,
+    clock0_s: float,
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
@@ -132,6 +137,10 @@ def _closed_loop(
             j = leader_rows[f]
             idx = leader_index[f, k]
             lag = k - idx
+            if k < engage_k:
+                pending[i, 0] = 0.0
+                pending[i, 1] = 0.0
+                continue
             if idx < 0 or lag > max_age_samples:
                 # no leader state young enough: hold, then zero; the controller waits
                 if last_good[f] < 0 or k - last_good[f] > hold_samples:
@@ -141,9 +150,15 @@ def _closed_loop(
             old = history[idx % depth]
             own = _seen(x[i], float32)
             lead = _seen(old[j], float32)
+            t_seen = t
+            age = lag * dt_control_s
+            if float32:
+                # the autopilot's clock in whole microseconds, as ODOMETRY stamps a sample
+                t_seen = round((clock0_s + t) * 1e6) * 1e-6
+                age = t_seen - round((clock0_s + idx * dt_control_s) * 1e6) * 1e-6
             if predict and lag > 0:
-                lead = predict_pose(lead, lag * dt_control_s)
-            new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t)
+                lead = predict_pose(lead, age)
+            new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t_seen)
             states[f] = new_state
             last_good[f] = k
             pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
@@ -206,12 +221,16 @@ def _closed_loop(
 
 @jitable
 def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
-    """A truth row (x, y, psi, u, v, r) as a controller sees it."""
+    """A truth row (x, y, psi, u, v, r) as a controller sees it: with ``float32``, as
+    ODOMETRY carries it and the companion decodes it (the yaw through the float32 quaternion
+    of ``yaw_quaternion`` and back by ``quaternion_yaw``, not float32(psi))."""
     if float32:
+        w = np.float64(np.float32(math.cos(0.5 * row[2])))
+        z = np.float64(np.float32(math.sin(0.5 * row[2])))
         return VesselPose(
             np.float64(np.float32(row[0])),
             np.float64(np.float32(row[1])),
-            np.float64(np.float32(row[2])),
+            math.atan2(2.0 * (w * z), 1.0 - 2.0 * (z * z)),
             np.float64(np.float32(row[3])),
             np.float64(np.float32(row[4])),
             np.float64(np.float32(row[5])),
@@ -365,6 +384,8 @@ def run_closed_loop(
             pending,
             channels,
             timing.float32_telemetry,
+            round(timing.engage_s * control_rate_hz),
+            scenario.companion.start_s,
         )
         k = k_end
         if progress is not None:

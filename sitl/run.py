@@ -36,7 +36,7 @@ from sitl.autopilot.endpoint import AutopilotEndpoint
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.tlog import TlogWriter
 from sitl.bus import DIAG_COLUMNS, BusSecurity, SimBus
-from sitl.clock import Pacer
+from sitl.clock import SAME_INSTANT_S, Pacer, steps_until
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, KIND_VELOCITY
 from sitl.keys import BusPlan, SigningPlan
@@ -127,6 +127,7 @@ class FleetSim(Closing):
         self.x = initial_fleet_state(world)
         self.steps = 0
         self.next_log_s = 0.0
+        self._logs_due = 0
         self.endpoints: list[AutopilotEndpoint] = []
         self._pending_channels: list[UdpChannel] = []
         self._index_of: dict[int, int] = {}  # vessel id: index
@@ -353,7 +354,7 @@ class FleetSim(Closing):
             for ep in self.endpoints:
                 ep.update(self.t_s, self.x)
             # at least one physics step: the next event, or the end
-            steps = max(1, math.ceil((min(self._next_event, end) - self.t_s) / self.dt - 1e-9))
+            steps = max(1, steps_until(self.t_s, min(self._next_event, end), self.dt))
             self._advance_to(self.t_s + steps * self.dt)
             self.lockstep_steps += 1
             next_progress = self._publish_and_report(progress, end, next_progress)
@@ -428,7 +429,7 @@ class FleetSim(Closing):
     def _advance_to(self, target_s: float) -> None:
         while self.t_s + 0.5 * self.dt <= target_s:
             to_target = int((target_s - self.t_s) / self.dt + 1e-9)
-            to_event = math.ceil((self._next_event - self.t_s) / self.dt - 1e-9)
+            to_event = steps_until(self.t_s, self._next_event, self.dt)
             steps = max(1, min(to_target, to_event))
             self._apply_commands()
             self.x = advance_compiled(self.t_s, self.x, self.dt, steps, self.model)
@@ -506,7 +507,7 @@ class FleetSim(Closing):
     # ---- outbound and records ---------------------------------------------------------------
     def _emit_and_record(self) -> None:
         t = self.t_s
-        if t + 1e-9 < self._next_event:
+        if t + SAME_INSTANT_S < self._next_event:
             return
         load = self._load_permille()
         # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream,
@@ -514,8 +515,9 @@ class FleetSim(Closing):
         snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]
         for ep, snap in zip(self.endpoints, snaps, strict=True):
             ep.emit(t, self.x, load, gcs=True, snap=snap)
-        if t + 1e-9 >= self.next_log_s:
-            self.next_log_s += self.log_dt
+        if t + SAME_INSTANT_S >= self.next_log_s:
+            self._logs_due += 1
+            self.next_log_s = self._logs_due * self.log_dt  # not a running sum: it drifts
             aux = np.array(
                 [
                     (

@@ -261,7 +261,12 @@ class OfflineTiming(Model):
     # as the companion sends them (MANUAL_CONTROL axes) and Rover reads them (RC channels:
     # whole-percent throttle, centidegree steering, RCn_DZ)
     quantise_commands: bool = False
-    float32_telemetry: bool = False  # the states rounded to float32, as ODOMETRY carries them
+    # what ODOMETRY carries: float32 states, the yaw from its float32 quaternion, and time in
+    # whole microseconds on the autopilot's clock (which reads [companion] start_s at the start)
+    float32_telemetry: bool = False
+    # the followers' first controlled sample after the start: the networked companion arms and
+    # sets MANUAL at its first sample and controls from the one after (zero commands until then)
+    engage_s: NonNegative = 0.0  # a whole number of control samples
 
     @field_validator("actuation_delay_weights")
     @classmethod

@@ -19,6 +19,10 @@ def clip_symmetric(value: float, limit: float) -> float:
     return value
 
 
+#: Below a whole millisecond by less than this, an age is on it (1 ns, far below 1 us stamps).
+AGE_SLACK_MS = 1e-6
+
+
 class AgeHistogram:
     """Ages in 1 ms bins over a whole run (p50 and p99 to the bin, the maximum exact)."""
 
@@ -30,7 +34,9 @@ class AgeHistogram:
         self.max_s = -math.inf
 
     def add(self, age_s: float) -> None:
-        k = min(self.BINS - 1, max(0, int(age_s * 1e3)))
+        # ages are differences of whole-microsecond stamps in floating point: 5 ms comes out
+        # as 4.99999999999545 ms, which belongs in the 5 ms bin, not the 4 ms one
+        k = min(self.BINS - 1, max(0, math.floor(age_s * 1e3 + AGE_SLACK_MS)))
         self.counts[k] += 1
         self.n += 1
         self.max_s = max(self.max_s, age_s)

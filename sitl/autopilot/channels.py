@@ -54,4 +54,7 @@ def rover_applied(
     axis and read by Rover's channel: what the hull then gets."""
     axis = axis_from_unit(command / limit)
     reading = rc_control_in(axis_to_pwm(axis, low, high), low, high, trim, dead_zone, full)
-    return reading * limit / full
+    # in the autopilot's order (``Autopilot.steering`` is the reading over its full scale, then
+    # times the limit): reading * limit / full differs in the last bit for 2112 of the 9001
+    # steering readings, and the offline loop then drifts from the networked one
+    return (reading / full) * limit

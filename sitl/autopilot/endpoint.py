@@ -24,7 +24,7 @@ from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.mission import MissionItem, Send
 from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
 from sitl.autopilot.streams import DATA_STREAMS, RateTable
-from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame
+from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame, micros
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
     FTP_ERROR_UNKNOWN_COMMAND,
@@ -455,7 +455,7 @@ class AutopilotEndpoint(Closing):
                 if name == "ODOMETRY" and not link.gcs:
                     self.last_odometry_s = t_s
                     sent = self._odom_sent
-                    sent[latency_tag(int(t_s * 1e6) * 1e-6)] = time.monotonic()
+                    sent[latency_tag(micros(t_s) * 1e-6)] = time.monotonic()
                     if len(sent) > MAX_PENDING_TAGS:
                         del sent[next(iter(sent))]
         return snap

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from sitl.clock import SAME_INSTANT_S
 from usvlink.mavlink.codec import MAV
 
 #: Telemetry an autopilot can stream, by MAVLink message name.
@@ -45,12 +46,19 @@ _RESTARTED = frozenset({"HEARTBEAT"})
 
 
 class RateTable:
-    """When each telemetry message is next due, in simulated seconds."""
+    """When each telemetry message is next due, in simulated seconds.
+
+    A message's schedule is its anchor plus a whole number of intervals, each instant computed
+    from the count: a running sum of 0.005 s drifts by 1e-12 s within 15 s of simulated time,
+    which is how a 200 Hz stream once slipped a physics step. ArduPilot keeps its buckets in
+    whole milliseconds (``GCS_MAVLINK::find_next_bucket_to_send``), which cannot drift."""
 
     def __init__(self, rates_hz: dict[str, float], t0_s: float = 0.0) -> None:
         self._default = {name: _interval(rates_hz.get(name, 0.0)) for name in TELEMETRY_MESSAGES}
         self.interval_s = dict(self._default)
         self._next = {name: t0_s for name in TELEMETRY_MESSAGES}
+        self._anchor = {name: t0_s for name in TELEMETRY_MESSAGES}
+        self._count = {name: 0 for name in TELEMETRY_MESSAGES}
         self._active: list[str] = []
         self._earliest = t0_s
         self._refresh()
@@ -64,19 +72,22 @@ class RateTable:
 
     def due(self, t_s: float) -> list[str]:
         """Messages due at t_s; each is rescheduled one interval on (no bursts to catch up)."""
-        if t_s + 1e-9 < self._earliest:  # the same tolerance as each name's below
+        if t_s + SAME_INSTANT_S < self._earliest:  # the same tolerance as each name's below
             return []
         out = []
         nxt_all = self._next
         earliest = math.inf
         for name in self._active:
             nxt = nxt_all[name]
-            if nxt <= t_s + 1e-9:
+            if nxt <= t_s + SAME_INSTANT_S:
                 out.append(name)
                 interval = self.interval_s[name]
-                nxt += interval
-                if nxt <= t_s:
+                count = self._count[name] + 1
+                nxt = self._anchor[name] + count * interval
+                if nxt <= t_s:  # after a gap: one interval from now
+                    self._anchor[name], count = t_s, 1
                     nxt = t_s + interval
+                self._count[name] = count
                 nxt_all[name] = nxt
             if nxt < earliest:
                 earliest = nxt
@@ -97,6 +108,7 @@ class RateTable:
             return
         self.interval_s[name] = interval
         if math.isfinite(interval):
+            self._anchor[name], self._count[name] = t_s, 1
             self._next[name] = t_s + interval
         self._refresh()
 

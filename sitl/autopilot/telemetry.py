@@ -67,6 +67,13 @@ def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
 _ODOMETRY = MAV.MAVLink_odometry_message
 
 
+def micros(t_s: float) -> int:
+    """The autopilot's clock in whole microseconds (``AP_HAL::micros64``) at simulated time
+    ``t_s``. Simulated time is physics steps times their period, a float one rounding away
+    from a whole microsecond: truncating it (``int``) put 11.085 s at 11 084 999 us."""
+    return round(t_s * 1e6)
+
+
 def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
     """ODOMETRY, the controller's high-rate message, framed without a message object.
 
@@ -76,7 +83,7 @@ def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
     """
     qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
     payload = _ODOMETRY.unpacker.pack(
-        int(snap.t_s * 1e6),
+        micros(snap.t_s),
         snap.north_m,
         snap.east_m,
         0.0,
@@ -114,8 +121,8 @@ def encode(
     name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, unix_start_s: float
 ) -> MAVLink_message:
     """The telemetry message ``name`` for this snapshot."""
-    boot_ms = int(snap.t_s * 1000.0) & 0xFFFFFFFF
-    usec = int(snap.t_s * 1e6)
+    usec = micros(snap.t_s)
+    boot_ms = (usec // 1000) & 0xFFFFFFFF
     if name == "HEARTBEAT":
         return mav.heartbeat_encode(
             MAV.MAV_TYPE_SURFACE_BOAT,
@@ -211,5 +218,5 @@ def encode(
     if name == "MISSION_CURRENT":
         return mav.mission_current_encode(snap.mission_seq, snap.mission_total, snap.mission_state)
     if name == "SYSTEM_TIME":
-        return mav.system_time_encode(int((unix_start_s + snap.t_s) * 1e6), boot_ms)
+        return mav.system_time_encode(round((unix_start_s + snap.t_s) * 1e6), boot_ms)
     raise ValueError(f"not a telemetry message: {name}")

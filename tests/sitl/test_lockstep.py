@@ -14,15 +14,17 @@ import threading
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mavhelpers import ROOT, free_port_block, kill_companion_in_formation, until
 from pymavlink import mavutil
 
 from sitl.offline import run_closed_loop
 from sitl.scenario import load_world
-from sitl.summary import WALL_CLOCK, reproducible, summarise
+from sitl.summary import WALL_CLOCK, reproducible
 from sitl.synthetic import with_ports
 from usvlink.mavlink.codec import MAV
+from usvlink.rundir import read_timeseries
 
 SECONDS = 10.0
 VESSEL_FILES = ("vessel-0.csv", "vessel-1.csv", "vessel-2.csv", "vessel-3.csv")
@@ -93,24 +95,43 @@ def test_two_lockstep_runs_are_byte_identical(two_runs: list[Path]) -> None:
         assert s[WALL_CLOCK]["wall_time_s"] > 0.0  # what may differ, kept in one place
 
 
-def test_lockstep_distances_are_the_offline_loops(two_runs: list[Path], case2_path: Path) -> None:
-    """Offline with the lockstep loop's timing (the leader's state one sample old, ODOMETRY's
-    float32, Rover's reading of the setpoints, which act at their sample): the minimum distances
-    agree within 1 mm."""
-    world = load_world(case2_path).variant(
+def test_lockstep_is_the_offline_loop_sample_for_sample(
+    two_runs: list[Path], case2_path: Path
+) -> None:
+    """Offline with the lockstep loop's timing (the leader's state one sample old, control from
+    the sample after the start, what ODOMETRY carries, Rover's reading of the setpoints, which
+    act at their sample): every follower's pose, velocities and applied force and moment at
+    every sample are the networked run's, to the 9 digits the CSV keeps. Any input the offline
+    loop models differently shows here; it did, for a truncated microsecond stamp, the float32
+    yaw, a last-bit steering product and a sample that slipped a physics step."""
+    world = load_world(case2_path)
+    period_s = 1.0 / world.control_rate_hz
+    world = world.variant(
         {
             "scenario.duration_s": SECONDS,
-            "sim.offline.leader_age_s": 1.0 / load_world(case2_path).control_rate_hz,
+            "sim.offline.leader_age_s": period_s,
+            "sim.offline.engage_s": period_s,
             "sim.offline.quantise_commands": True,
             "sim.offline.float32_telemetry": True,
         }
     )
     r = run_closed_loop(world)
-    offline = summarise(world, "offline", r.t_s, r.truth, None)
-    networked = summary_of(two_runs[0])
-    for pair, p in offline["pairs"].items():
-        got = networked["pairs"][pair]["min_distance_m"]
-        assert got == pytest.approx(p["min_distance_m"], abs=1e-3), pair
+    networked = two_runs[0]
+    start = float(summary_of(networked)["summary_from_s"])
+    columns = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
+    for f in world.fleet.followers:
+        row = world.fleet.index_of(f.id)
+        net = read_timeseries(networked / f"vessel-{f.id}.csv")
+        keep = net["t_s"] >= start - 1e-9
+        assert keep.sum() == r.t_s.size
+        for c, name in enumerate(columns):
+            offline = np.array([float(f"{v:.9g}") for v in r.truth[:, row, c]])
+            differ = np.flatnonzero(net[name][keep] != offline)
+            assert differ.size == 0, (f.id, name, float(r.t_s[differ[0]]))
+        # a networked row's force acted over the sample before it; an offline row's, after it
+        for c, name in enumerate(("tau_u_n", "tau_r_nm")):
+            offline = np.array([float(f"{v:.9g}") for v in r.applied[:-1, row, c]])
+            assert np.array_equal(net[name][keep][1:], offline), (f.id, name)
 
 
 def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path) -> None:

@@ -7,6 +7,7 @@ import math
 import pytest
 
 from sitl.autopilot.streams import DATA_STREAMS, TELEMETRY_MESSAGES, RateTable
+from sitl.clock import steps_until
 from usvlink.mavlink.codec import MAV
 
 
@@ -82,3 +83,21 @@ def test_float_sums_do_not_slip_a_sample() -> None:
     table = RateTable({"ODOMETRY": 200.0})
     due = [k for k in range(20_000) if table.due(k * 0.001)]
     assert all(k % 5 == 0 for k in due) and len(due) == 4000
+
+
+@pytest.mark.parametrize("rate_hz", [200.0, 50.0, 30.0])
+def test_the_simulator_steps_keep_every_sample_on_its_physics_step(rate_hz: float) -> None:
+    """The simulator jumps from due instant to due instant in whole 1 ms steps (``steps_until``,
+    as ``sitl.run`` does). Over 10 simulated minutes every sample lands on the step nearest
+    its anchor + n * interval: a running sum of intervals and a tolerance in steps once let a
+    200 Hz stream slip one step at 15.356 s, and the next sample then came 4 ms later."""
+    dt = 0.001
+    table = RateTable({"ODOMETRY": rate_hz})
+    steps, sent = 0, []
+    while steps * dt < 600.0:
+        if table.due(steps * dt):
+            sent.append(steps)
+        steps += max(1, steps_until(steps * dt, table.next_due_s(), dt))
+    expected = [math.ceil(n / rate_hz / dt - 1e-6) for n in range(len(sent))]
+    assert sent == expected
+    assert len(sent) == math.ceil(600.0 * rate_hz)

@@ -88,3 +88,31 @@ def test_global_position_scalings() -> None:
     assert msg.vx == 40  # cm/s north
     assert msg.hdg == 0
     assert heading_cdeg(-0.01) == 35943
+
+
+def test_stamps_are_the_step_times_in_whole_microseconds() -> None:
+    """Simulated time is steps x 1 ms: every ODOMETRY and every time_boot_ms carries that
+    step's exact microsecond and millisecond (int(t * 1e6) put 11.085 s at 11 084 999 us)."""
+    parser = DatagramParser()
+    mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
+    short = 0
+    for steps in range(10_000, 40_000, 5):
+        snap = snapshot(t_s=steps * 0.001)
+        short += int(snap.t_s * 1e6) != steps * 1000
+        (odo,) = parser.parse(odometry_frame(mav, snap))
+        assert odo.time_usec == steps * 1000
+        (att,) = parser.parse(frame(mav, encode("ATTITUDE", mav, snap, DATUM, 0)))
+        assert att.time_boot_ms == steps
+    assert short > 0  # the truncation this replaced was wrong somewhere in the range
+
+
+def test_the_origin_decodes_to_the_datum_it_was_sent_from() -> None:
+    """GPS_GLOBAL_ORIGIN's 1e-7 degree integers: a datum on that grid comes back as the same
+    floats (value * 1e-7 gave 63.430499999999995, 1.3 nm south), so the companion's origin
+    offset is exactly zero."""
+    from usvlink.geodesy import geodetic_to_ned
+    from usvlink.mavlink.codec import deg_e7, from_deg_e7
+
+    lat, lon = from_deg_e7(deg_e7(DATUM.lat_deg)), from_deg_e7(deg_e7(DATUM.lon_deg))
+    assert (lat, lon) == (DATUM.lat_deg, DATUM.lon_deg)
+    assert geodetic_to_ned(lat, lon, DATUM) == (0.0, 0.0)

@@ -107,3 +107,18 @@ def test_the_age_of_the_leader_state_used_is_kept_over_the_whole_run() -> None:
     assert s["samples"] == 100_001
     h.add(12.0)  # beyond the last bin: counted there, the maximum exact
     assert h.summary_ms()["max"] == pytest.approx(12_000.0)  # type: ignore[index]
+
+
+def test_an_age_from_microsecond_stamps_is_binned_on_its_millisecond() -> None:
+    """32.535 s - 32.530 s is 4.99999999999545 ms in floating point: the 5 ms bin, as every
+    other sample one period old (a floor put half of them in the 4 ms bin, and the summary's
+    p50 said 4 ms for a one-sample, 5 ms age)."""
+    from usvlink.numeric import AgeHistogram
+
+    h = AgeHistogram()
+    for k in range(1000, 9000):
+        h.add(k * 5000 * 1e-6 - (k - 1) * 5000 * 1e-6)
+    h.add(0.0049)  # a real 4.9 ms age stays below the 5 ms edge
+    s = h.summary_ms()
+    assert s is not None and s["p50"] == 5.0 and s["p99"] == 5.0
+    assert h.count_by_ms() == {"4": 1, "5": 8000}

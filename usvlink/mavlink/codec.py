@@ -59,7 +59,9 @@ def deg_e7(angle_deg: float) -> int:
 
 
 def from_deg_e7(value: int) -> float:
-    return value * 1e-7
+    # a division, not value * 1e-7: it is correctly rounded, so a datum on the 1e-7 degree grid
+    # comes back as the same float (634305000 * 1e-7 is 63.430499999999995, 1.3 nm south)
+    return value / 1e7
 
 
 def heading_cdeg(psi_rad: float) -> int:
