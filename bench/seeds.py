@@ -20,9 +20,14 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
+
 from sitl.offline import run_closed_loop  # noqa: E402
-from sitl.scenario import load_world  # noqa: E402
+from sitl.scenario import World, load_world  # noqa: E402
 from sitl.summary import summarise  # noqa: E402
+from usvlink.control.funnel import transformed_error  # noqa: E402
+from usvlink.scenario import FollowerVessel  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     spread: dict[str, list[tuple[float, float]]] = {}
     broken: list[tuple[int, list[str]]] = []
     worst_error = worst_saturation = 0.0
+    worst_bound = (0.0, 0)
     seeds = range(args.first, args.last + 1)
     for seed in seeds:
         w = world.variant({"sim.radio.seed": seed})
@@ -51,6 +57,10 @@ def main(argv: list[str] | None = None) -> int:
         late = r.t_s >= args.from_s
         for i in r.follower_rows:
             worst_saturation = max(worst_saturation, float(r.saturated[late, i].mean()))
+        for f, i in zip(w.fleet.followers, r.follower_rows, strict=True):
+            at_bound = at_law_bound(w, f.id, r.applied[:, i, :])
+            if at_bound[late].mean() > worst_bound[0]:
+                worst_bound = (float(at_bound[late].mean()), seed)
         if not s["constraints_held"]:
             broken.append((seed, s["violations"]))
     n = len(seeds)
@@ -65,9 +75,28 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     print(f"  worst final distance error {worst_error:.3f} m")
     print(f"  worst saturated fraction after {args.from_s:g} s {worst_saturation:.3f}")
+    print(
+        f"  worst fraction at the law's own bound after {args.from_s:g} s "
+        f"{worst_bound[0]:.3f} (seed {worst_bound[1]})"
+    )
     for seed, why in broken:
         print(f"  seed {seed}: {'; '.join(why)}")
     return 0
+
+
+def at_law_bound(
+    world: World, vessel_id: int, applied: npt.NDArray[np.float64]
+) -> npt.NDArray[np.bool_]:
+    """Samples whose applied surge force or yaw moment is within a command step of the most the
+    law can ask for, k eps(z_limit) (428 N and 428 N m with k = 20): the actuator limit (500 N)
+    is above it, so ``saturated`` never counts a follower that rides this bound."""
+    f = world.fleet.vessel(vessel_id)
+    assert isinstance(f, FollowerVessel)
+    eps_max = transformed_error(world.fleet.controller.z_limit)
+    bound_u = min(f.max_surge_force_n, f.gains.k_surge * eps_max)
+    bound_r = min(f.max_yaw_moment_nm, f.gains.k_yaw_rate * eps_max)
+    step_u, step_r = 0.01 * f.max_surge_force_n, 0.01 * f.max_yaw_moment_nm
+    return (np.abs(applied[:, 0]) >= bound_u - step_u) | (np.abs(applied[:, 1]) >= bound_r - step_r)
 
 
 if __name__ == "__main__":
