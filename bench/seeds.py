@@ -20,14 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-import numpy as np  # noqa: E402
-import numpy.typing as npt  # noqa: E402
-
 from sitl.offline import run_closed_loop  # noqa: E402
-from sitl.scenario import World, load_world  # noqa: E402
-from sitl.summary import summarise  # noqa: E402
-from usvlink.control.funnel import transformed_error  # noqa: E402
-from usvlink.scenario import FollowerVessel  # noqa: E402
+from sitl.scenario import load_world  # noqa: E402
+from sitl.summary import at_law_bound, summarise  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,21 +77,6 @@ def main(argv: list[str] | None = None) -> int:
     for seed, why in broken:
         print(f"  seed {seed}: {'; '.join(why)}")
     return 0
-
-
-def at_law_bound(
-    world: World, vessel_id: int, applied: npt.NDArray[np.float64]
-) -> npt.NDArray[np.bool_]:
-    """Samples whose applied surge force or yaw moment is within a command step of the most the
-    law can ask for, k eps(z_limit) (428 N and 428 N m with k = 20): the actuator limit (500 N)
-    is above it, so ``saturated`` never counts a follower that rides this bound."""
-    f = world.fleet.vessel(vessel_id)
-    assert isinstance(f, FollowerVessel)
-    eps_max = transformed_error(world.fleet.controller.z_limit)
-    bound_u = min(f.max_surge_force_n, f.gains.k_surge * eps_max)
-    bound_r = min(f.max_yaw_moment_nm, f.gains.k_yaw_rate * eps_max)
-    step_u, step_r = 0.01 * f.max_surge_force_n, 0.01 * f.max_yaw_moment_nm
-    return (np.abs(applied[:, 0]) >= bound_u - step_u) | (np.abs(applied[:, 1]) >= bound_r - step_r)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ import numpy as np
 import numpy.typing as npt
 
 from sitl.scenario import World
+from usvlink.control.funnel import transformed_error
 from usvlink.rundir import json_ready
+from usvlink.scenario import FollowerVessel
 
 ERROR_NAMES = ("e1", "e2", "e3", "e4", "e5", "e6")
 
@@ -161,3 +163,20 @@ def mark_uncontrolled(summary: dict[str, Any]) -> None:
         summary["verdict"] = "held, with a vessel uncontrolled" if held else "VIOLATED"
     else:
         summary["verdict"] = "held" if held else "VIOLATED"
+
+
+def at_law_bound(
+    world: World, vessel_id: int, applied: npt.NDArray[np.float64]
+) -> npt.NDArray[np.bool_]:
+    """Samples whose applied surge force or yaw moment (``applied``, (n, 2)) is within 1 % of
+    full scale (the throttle's whole-percent step) of the most the law can ask for,
+    k eps(z_limit): 428 N and 428 N m with k = 20. The actuator limit (500 N) is above it, so
+    ``saturated`` never counts a follower that bang-bangs on this bound."""
+    f = world.fleet.vessel(vessel_id)
+    if not isinstance(f, FollowerVessel):
+        raise ValueError(f"vessel {vessel_id} leads: it runs no control law")
+    eps_max = transformed_error(world.fleet.controller.z_limit)
+    bound_u = min(f.max_surge_force_n, f.gains.k_surge * eps_max)
+    bound_r = min(f.max_yaw_moment_nm, f.gains.k_yaw_rate * eps_max)
+    step_u, step_r = 0.01 * f.max_surge_force_n, 0.01 * f.max_yaw_moment_nm
+    return (np.abs(applied[:, 0]) >= bound_u - step_u) | (np.abs(applied[:, 1]) >= bound_r - step_r)

@@ -267,7 +267,7 @@ def test_offline_followers_without_a_young_enough_leader_state_hold_then_stop(
 def test_realistic_case2_holds_offline_for_twenty_seeds_in_a_row() -> None:
     """50 Hz telemetry, a 10 Hz radio with 100 ms +- 30 ms and 20 % bursty loss: our tuning
     (docs/controller.md) keeps every claim, every seed."""
-    from sitl.summary import summarise
+    from sitl.summary import at_law_bound, summarise
 
     world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
     for seed in range(1, 21):
@@ -278,6 +278,10 @@ def test_realistic_case2_holds_offline_for_twenty_seeds_in_a_row() -> None:
         assert max(p["final_distance_error_m"] for p in s["pairs"].values()) < 0.2, seed
         late = r.t_s >= 30.0
         assert max(float(r.saturated[late, i].mean()) for i in r.follower_rows) <= 0.05, seed
+        # nor at the law's own bound, below the actuator limit (before the pair 1-0 bearing
+        # funnel was slowed, seeds 5, 8 and 12 rode it for 5.5-19 % of the samples)
+        for f, i in zip(w.fleet.followers, r.follower_rows, strict=True):
+            assert float(at_law_bound(w, f.id, r.applied[:, i, :])[late].mean()) <= 0.05, seed
 
 
 def test_drawn_actuation_delays_follow_their_weights(case2_path: Path) -> None:
