@@ -116,8 +116,18 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"  vessel {vid} to obstacle {o['obstacle_id']}: min {o['min_distance_m']:.3f} m "
             f"(R_m {o['R_m']:g})"
         )
+    for vid, b in (summary.get("law_bound") or {}).items():
+        if b["longest_s"] >= LAW_BOUND_SHOWN_S:
+            lines.append(
+                f"  vessel {vid} at the law's own bound for {100.0 * b['fraction']:.1f} % of "
+                f"samples, up to {b['longest_s']:.1f} s at a time"
+            )
     lines.extend(f"  violation: {v}" for v in summary.get("violations", []))
     return "\n".join(lines)
+
+
+#: ``format_summary`` names a follower that stayed at the law's bound this long at a time
+LAW_BOUND_SHOWN_S = 1.0
 
 
 @contextmanager

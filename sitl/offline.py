@@ -453,7 +453,13 @@ def write_run_directory(
             follower_extra=extra_series,
         )
     summary = summarise(
-        world, "offline", record.t_s, record.truth, outside_masks(world, record), extra
+        world,
+        "offline",
+        record.t_s,
+        record.truth,
+        outside_masks(world, record),
+        extra,
+        record.applied,
     )
     write_summary(out_dir, summary)
     return summary

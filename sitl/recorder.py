@@ -62,6 +62,7 @@ class Recorder(Closing):
         self._follower_slot = {i: f for f, i in enumerate(sorted(self._leader_row))}
         self._t: list[Array] = []
         self._truth: list[Array] = []
+        self._applied: list[Array] = []
         self._writers: list[SeriesWriter] = []
         if out_dir is not None:
             for i, v in enumerate(fleet.vessels):
@@ -85,6 +86,7 @@ class Recorder(Closing):
             return
         self._t.append(np.asarray(t_s, dtype=float))
         self._truth.append(truth)
+        self._applied.append(np.asarray(applied, dtype=float))
         if not self._writers:
             return
         xb, yb = control_points(self.world, truth)
@@ -108,11 +110,12 @@ class Recorder(Closing):
     def samples(self) -> int:
         return sum(len(t) for t in self._t)
 
-    def history(self) -> tuple[Array, Array]:
-        """Every recorded (t_s, truth) so far."""
+    def history(self) -> tuple[Array, Array, Array]:
+        """Every recorded (t_s, truth, applied) so far."""
         if not self._t:
-            return np.zeros(0), np.zeros((0, len(self.world.vessels), 6))
-        return np.concatenate(self._t), np.concatenate(self._truth)
+            n = len(self.world.vessels)
+            return np.zeros(0), np.zeros((0, n, 6)), np.zeros((0, n, 2))
+        return np.concatenate(self._t), np.concatenate(self._truth), np.concatenate(self._applied)
 
     def close(self) -> None:
         for w in self._writers:

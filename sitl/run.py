@@ -560,11 +560,12 @@ class FleetSim(Closing):
         self._flush_records()
         if self.out_dir is None or self.recorder is None or self.recorder.samples == 0:
             return None
-        t, truth = self.recorder.history()
+        t, truth, applied = self.recorder.history()
         keep = t >= self.summary_from_s - 1e-9
         if keep.any():
             t = t[keep] - self.summary_from_s
             truth = truth[keep]
+            applied = applied[keep]
         channels = [ep.own.channel for ep in self.endpoints]
         if self.gcs_channel is not None:
             channels.append(self.gcs_channel)
@@ -620,7 +621,7 @@ class FleetSim(Closing):
             extra.update(supervision)
         for ep in self.endpoints:
             ep.save_parameters(self.out_dir / f"vessel-{ep.vessel_id}.parm")
-        summary = summarise(self.world, "sitl", t, truth, None, extra)
+        summary = summarise(self.world, "sitl", t, truth, None, extra, applied)
         mark_uncontrolled(summary)
         write_summary(self.out_dir, summary)
         return summary

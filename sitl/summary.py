@@ -51,8 +51,13 @@ def summarise(
     truth: npt.NDArray[np.float64],
     outside_masks: dict[int, npt.NDArray[np.int64]] | None,
     extra: dict[str, Any] | None = None,
+    applied: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]:
     """Build ``summary.json``.
+
+    ``applied`` (m, n, 2), the surge force and yaw moment the hulls got, adds ``law_bound``:
+    per follower, the share of samples at the law's own bound (``at_law_bound``) and the
+    longest stretch there, which the actuator-limit ``saturated`` never counts.
 
     ``truth`` is (m, n, 6) in scenario vessel order; ``outside_masks`` maps a follower id to its
     per-sample bit mask of errors outside their funnels (bit n-1 for e_n), as recorded by the
@@ -130,9 +135,25 @@ def summarise(
         "constraints_held": held,
         "violations": violations,
     }
+    if applied is not None and len(t_s):
+        summary["law_bound"] = {
+            str(f.id): _bound_stretches(t_s, at_law_bound(world, f.id, applied[:, k, :]))
+            for f in scenario.followers
+            for k in (scenario.index_of(f.id),)
+        }
     if extra:
         summary.update(extra)
     return json_ready(summary)
+
+
+def _bound_stretches(t_s: npt.NDArray[np.float64], at: npt.NDArray[np.bool_]) -> dict[str, float]:
+    """The share of samples at the bound, and the longest run of consecutive ones (s)."""
+    longest = run = 0
+    for flag in at:
+        run = run + 1 if flag else 0
+        longest = max(longest, run)
+    period = float(t_s[1] - t_s[0]) if len(t_s) > 1 else 0.0
+    return {"fraction": float(at.mean()), "longest_s": longest * period}
 
 
 #: The one place in summary.json for what depends on the wall clock: how long the run took,

@@ -79,3 +79,18 @@ def test_funnel_breaches_counted_from_masks(two_boats: World) -> None:
     assert pair["funnel_breaches"] == {"e1": 1, "e2": 1, "e3": 0, "e4": 1, "e5": 0, "e6": 0}
     assert pair["funnel_violations"] == 2
     assert s["constraints_held"] is True  # funnels are reported, the constraints are distances
+
+
+def test_law_bound_counts_what_the_actuator_limit_does_not(two_boats: World) -> None:
+    """The law asks for at most k eps(z_limit), 428 N with k = 20, below the 500 N limit: a
+    follower whose force rides 425 N (the whole-percent step below it) is at the law's bound,
+    and the summary says for how long at a time; 400 N, or a leader's command, is not."""
+    t, truth = trajectory([4.0] * 10)
+    applied = np.zeros((10, 2, 2))
+    applied[2:6, 1, 0] = 425.0  # four samples in a row at the bound
+    applied[7, 1, 1] = -425.0  # one more, on the yaw moment
+    applied[8, 1, 0] = 400.0  # high, but not at the bound
+    applied[:, 0, 0] = 500.0  # the leader's row is not a follower's
+    s = summarise(two_boats, "offline", t, truth, {}, None, applied)
+    assert s["law_bound"] == {"1": {"fraction": 0.5, "longest_s": pytest.approx(0.4)}}
+    assert "law_bound" not in summarise(two_boats, "offline", t, truth, {})
