@@ -153,7 +153,7 @@ def _bound_stretches(t_s: npt.NDArray[np.float64], at: npt.NDArray[np.bool_]) ->
         run = run + 1 if flag else 0
         longest = max(longest, run)
     period = float(t_s[1] - t_s[0]) if len(t_s) > 1 else 0.0
-    return {"fraction": float(at.mean()), "longest_s": longest * period}
+    return {"fraction": float(at.mean()), "longest_s": round(longest * period, 6)}
 
 
 #: The one place in summary.json for what depends on the wall clock: how long the run took,
