@@ -176,7 +176,8 @@ def networked_path(networked_dir: Path, config: Path) -> list[str]:
     ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
     period_ms = 1000.0 / world.control_rate_hz
     age_s = round(float(np.median(ages)) / period_ms) * period_ms / 1000.0 if ages else 0.0
-    engage_ms = engage_delay_s(networked_dir, config) * 1000.0
+    start_s = float(summary.get("summary_from_s") or 0.0)
+    engage_ms = engage_delay_s(networked_dir, config, start_s) * 1000.0
     engage_s = round(engage_ms / period_ms) * period_ms / 1000.0
     return [
         "--set", "sim.offline.quantise_commands=true",
@@ -187,12 +188,10 @@ def networked_path(networked_dir: Path, config: Path) -> list[str]:
     ]  # fmt: skip
 
 
-def engage_delay_s(networked_dir: Path, config: Path) -> float:
-    """The median over followers of the time from the start to the first sample at which the
-    autopilot is armed in MANUAL: the companion controls from that sample on (it asks for both
-    at its first sample after the start)."""
-    summary = json.loads((networked_dir / "summary.json").read_text())
-    start = float(summary.get("summary_from_s") or 0.0)
+def engage_delay_s(networked_dir: Path, config: Path, start: float) -> float:
+    """The median over followers of the time from the start (``start`` s of the run's time) to
+    the first sample at which the autopilot is armed in MANUAL: the companion controls from
+    that sample on (it asks for both at its first sample after the start)."""
     delays = []
     for f in load_scenario(config).followers:
         cols = read_timeseries(networked_dir / f"vessel-{f.id}.csv")

@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import zenoh
 
-from sitl.clock import SAME_INSTANT_S
+from sitl.clock import Ticks
 from sitl.radio import Radio
 from sitl.scenario import World
 from sitl.sensors import detections, positions_of
@@ -152,9 +152,7 @@ class SimBus:
         self._alive: set[int] = set()
         self.diag: dict[int, dict[str, Any]] = {}
         self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
-        self._sensor_dt = 1.0 / world.sim.sensors.obstacle_rate_hz
-        self._next_sensor_s = 0.0
-        self._sensor_scans = 0
+        self._sensor_scans = Ticks(1.0 / world.sim.sensors.obstacle_rate_hz)
         self._sensor_seq = 0
         listen = world.sim.router.listen
         try:
@@ -375,9 +373,8 @@ class SimBus:
             self._publisher(keys.heard(keys.radio_prefix(rx), d.key), _STATE_ENCODING).put(
                 d.payload
             )
-        if t_s + SAME_INSTANT_S >= self._next_sensor_s:
-            self._sensor_scans += 1
-            self._next_sensor_s = self._sensor_scans * self._sensor_dt  # not a running sum
+        if self._sensor_scans.due(t_s):
+            self._sensor_scans.advance()
             self._publish_detections(t_s, truth)
         if self.lockstep:
             # after everything due up to t_s, on the same session: heard after them

@@ -22,6 +22,37 @@ MAX_LAG_S = 0.25
 SAME_INSTANT_S = 1e-9
 
 
+class Ticks:
+    """A periodic schedule: the instants anchor + n x period, each computed from n. A running
+    sum of periods drifts: 0.005 s added up for 15 s is 1e-12 s off, which once let a 200 Hz
+    telemetry sample slip a physics step. (ArduPilot counts its buckets in whole ms.)"""
+
+    __slots__ = ("anchor_s", "n", "period_s")
+
+    def __init__(self, period_s: float, anchor_s: float = 0.0, n: int = 0) -> None:
+        self.period_s = period_s
+        self.anchor_s = anchor_s
+        self.n = n
+
+    @property
+    def next_s(self) -> float:
+        return self.anchor_s + self.n * self.period_s
+
+    def due(self, t_s: float) -> bool:
+        """Whether the next instant is ``t_s`` or past."""
+        return t_s + SAME_INSTANT_S >= self.next_s
+
+    def advance(self, periods: int = 1) -> float:
+        """The instant ``periods`` on; the new next one."""
+        self.n += periods
+        return self.next_s
+
+    def restart(self, t_s: float) -> float:
+        """One period from ``t_s`` on: the new next instant."""
+        self.anchor_s, self.n = t_s, 1
+        return self.next_s
+
+
 def steps_until(t_s: float, event_s: float, dt_s: float) -> int:
     """Whole physics steps of ``dt_s`` from ``t_s`` to the first step at or after ``event_s``
     (0 when it is now or past). The tolerance is in seconds, the same as the schedules' own:

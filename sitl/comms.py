@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from sitl.clock import SAME_INSTANT_S, Ticks
+
 
 @dataclass(frozen=True)
 class LinkModel:
@@ -83,17 +85,19 @@ class BroadcastClock:
 
     def __init__(self, rate_hz: float | None) -> None:
         self.period_s = 0.0 if rate_hz is None else 1.0 / rate_hz
-        self._next_s = -math.inf
+        self._ticks: Ticks | None = None  # from the first broadcast
 
     def due(self, t_s: float) -> bool:
-        if t_s + 1e-9 < self._next_s:
+        ticks = self._ticks
+        if ticks is None or self.period_s == 0.0:
+            self._ticks = Ticks(self.period_s)
+            self._ticks.restart(t_s)
+            return True
+        if not ticks.due(t_s):
             return False
         # on the grid of the first broadcast, skipping periods that passed unheard
-        if self._next_s == -math.inf or self.period_s == 0.0:
-            self._next_s = t_s + self.period_s
-        else:
-            missed = max(0, math.floor((t_s + 1e-9 - self._next_s) / self.period_s))
-            self._next_s += (missed + 1) * self.period_s
+        missed = max(0, math.floor((t_s + SAME_INSTANT_S - ticks.next_s) / self.period_s))
+        ticks.advance(missed + 1)
         return True
 
 

@@ -35,6 +35,7 @@ import numpy.typing as npt
 
 from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
 from sitl.autopilot.params import ParameterTable
+from sitl.autopilot.telemetry import micros
 from sitl.comms import newest_delivered
 from sitl.dynamics.fleet import advance
 from sitl.dynamics.vessel import FleetModel
@@ -154,8 +155,8 @@ def _closed_loop(
             age = lag * dt_control_s
             if float32:
                 # the autopilot's clock in whole microseconds, as ODOMETRY stamps a sample
-                t_seen = round((clock0_s + t) * 1e6) * 1e-6
-                age = t_seen - round((clock0_s + idx * dt_control_s) * 1e6) * 1e-6
+                t_seen = micros(clock0_s + t) * 1e-6
+                age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
             if predict and lag > 0:
                 lead = predict_pose(lead, age)
             new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t_seen)

@@ -36,7 +36,7 @@ from sitl.autopilot.endpoint import AutopilotEndpoint
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.tlog import TlogWriter
 from sitl.bus import DIAG_COLUMNS, BusSecurity, SimBus
-from sitl.clock import SAME_INSTANT_S, Pacer, steps_until
+from sitl.clock import SAME_INSTANT_S, Pacer, Ticks, steps_until
 from sitl.dynamics.fleet import advance_compiled
 from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, KIND_VELOCITY
 from sitl.keys import BusPlan, SigningPlan
@@ -126,8 +126,7 @@ class FleetSim(Closing):
         self.model.kinds[:] = KIND_HULL
         self.x = initial_fleet_state(world)
         self.steps = 0
-        self.next_log_s = 0.0
-        self._logs_due = 0
+        self._logs = Ticks(self.log_dt)
         self.endpoints: list[AutopilotEndpoint] = []
         self._pending_channels: list[UdpChannel] = []
         self._index_of: dict[int, int] = {}  # vessel id: index
@@ -424,7 +423,7 @@ class FleetSim(Closing):
         return min(PERMILLE, round(PERMILLE * self._busy_s / self.pacer.elapsed_s))
 
     def _next_event_s(self) -> float:
-        return min([self.next_log_s, *(ep.next_due_s() for ep in self.endpoints)])
+        return min([self._logs.next_s, *(ep.next_due_s() for ep in self.endpoints)])
 
     def _advance_to(self, target_s: float) -> None:
         while self.t_s + 0.5 * self.dt <= target_s:
@@ -515,9 +514,8 @@ class FleetSim(Closing):
         snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]
         for ep, snap in zip(self.endpoints, snaps, strict=True):
             ep.emit(t, self.x, load, gcs=True, snap=snap)
-        if t + SAME_INSTANT_S >= self.next_log_s:
-            self._logs_due += 1
-            self.next_log_s = self._logs_due * self.log_dt  # not a running sum: it drifts
+        if self._logs.due(t):
+            self._logs.advance()
             aux = np.array(
                 [
                     (

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from sitl.clock import SAME_INSTANT_S
+from sitl.clock import SAME_INSTANT_S, Ticks
 from usvlink.mavlink.codec import MAV
 
 #: Telemetry an autopilot can stream, by MAVLink message name.
@@ -48,17 +48,16 @@ _RESTARTED = frozenset({"HEARTBEAT"})
 class RateTable:
     """When each telemetry message is next due, in simulated seconds.
 
-    A message's schedule is its anchor plus a whole number of intervals, each instant computed
-    from the count: a running sum of 0.005 s drifts by 1e-12 s within 15 s of simulated time,
-    which is how a 200 Hz stream once slipped a physics step. ArduPilot keeps its buckets in
-    whole milliseconds (``GCS_MAVLINK::find_next_bucket_to_send``), which cannot drift."""
+    Each message's schedule is a ``sitl.clock.Ticks``, not a running sum of intervals (which
+    drifts: ArduPilot keeps its buckets in whole milliseconds,
+    ``GCS_MAVLINK::find_next_bucket_to_send``, which cannot); ``_next`` caches its next
+    instant for the hot ``due``."""
 
     def __init__(self, rates_hz: dict[str, float], t0_s: float = 0.0) -> None:
         self._default = {name: _interval(rates_hz.get(name, 0.0)) for name in TELEMETRY_MESSAGES}
         self.interval_s = dict(self._default)
         self._next = {name: t0_s for name in TELEMETRY_MESSAGES}
-        self._anchor = {name: t0_s for name in TELEMETRY_MESSAGES}
-        self._count = {name: 0 for name in TELEMETRY_MESSAGES}
+        self._ticks = {name: Ticks(self.interval_s[name], t0_s) for name in TELEMETRY_MESSAGES}
         self._active: list[str] = []
         self._earliest = t0_s
         self._refresh()
@@ -81,13 +80,10 @@ class RateTable:
             nxt = nxt_all[name]
             if nxt <= t_s + SAME_INSTANT_S:
                 out.append(name)
-                interval = self.interval_s[name]
-                count = self._count[name] + 1
-                nxt = self._anchor[name] + count * interval
+                ticks = self._ticks[name]
+                nxt = ticks.advance()
                 if nxt <= t_s:  # after a gap: one interval from now
-                    self._anchor[name], count = t_s, 1
-                    nxt = t_s + interval
-                self._count[name] = count
+                    nxt = ticks.restart(t_s)
                 nxt_all[name] = nxt
             if nxt < earliest:
                 earliest = nxt
@@ -108,8 +104,8 @@ class RateTable:
             return
         self.interval_s[name] = interval
         if math.isfinite(interval):
-            self._anchor[name], self._count[name] = t_s, 1
-            self._next[name] = t_s + interval
+            ticks = self._ticks[name] = Ticks(interval)
+            self._next[name] = ticks.restart(t_s)
         self._refresh()
 
     def request_stream(self, stream_id: int, rate_hz: float, start: bool, t_s: float) -> None:

@@ -10,6 +10,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20.ardupilotmega import MAVLink, MAVLink_message
 
+from usvlink._jit import jitable
 from usvlink.control.angles import wrap
 from usvlink.geodesy import Datum, ned_to_geodetic
 from usvlink.mavlink.codec import (
@@ -67,6 +68,7 @@ def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
 _ODOMETRY = MAV.MAVLink_odometry_message
 
 
+@jitable
 def micros(t_s: float) -> int:
     """The autopilot's clock in whole microseconds (``AP_HAL::micros64``) at simulated time
     ``t_s``. Simulated time is physics steps times their period, a float one rounding away

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sitl.clock import Pacer
+from sitl.clock import Pacer, Ticks, steps_until
 
 
 class FakeClock:
@@ -42,3 +42,16 @@ def test_falling_behind_moves_the_origin_and_counts() -> None:
 def test_speedup_must_be_positive() -> None:
     with pytest.raises(ValueError):
         Pacer(speedup=0.0)
+
+
+def test_ticks_land_on_their_grid_where_a_running_sum_slips() -> None:
+    """3071 periods of 5 ms: summed, 15.355000000001 s, and the next physics step is 15.356 s;
+    as anchor + n x period, 15.355 s, on its own 1 ms step."""
+    ticks, total = Ticks(0.005), 0.0
+    for _ in range(3071):
+        ticks.advance()
+        total += 0.005
+    assert ticks.next_s == 15.355
+    assert steps_until(15.350, ticks.next_s, 0.001) == 5
+    assert total != 15.355  # what the schedules did before
+    assert ticks.restart(20.0) == 20.005 and ticks.due(20.005) and not ticks.due(20.004)
