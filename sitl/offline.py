@@ -55,7 +55,6 @@ from usvlink.control.formation import (
     initial_state,
     write_output_row,
 )
-from usvlink.control.hysteresis import hold_within
 from usvlink.control.prediction import predict_pose
 from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
@@ -112,8 +111,6 @@ def _closed_loop(
     delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
     channels: npt.NDArray[np.int64],
-    setpoint: npt.NDArray[np.float64],
-    hysteresis: npt.NDArray[np.float64],
     float32: bool,
     engage_k: int,
     clock0_s: float,
@@ -144,16 +141,12 @@ def _closed_loop(
             if k < engage_k:
                 pending[i, 0] = 0.0
                 pending[i, 1] = 0.0
-                setpoint[i, 0] = 0.0
-                setpoint[i, 1] = 0.0
                 continue
             if idx < 0 or lag > max_age_samples:
                 # no leader state young enough: hold, then zero; the controller waits
                 if last_good[f] < 0 or k - last_good[f] > hold_samples:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
-                    setpoint[i, 0] = 0.0
-                    setpoint[i, 1] = 0.0
                 continue
             old = history[idx % depth]
             own = _seen(x[i], float32)
@@ -172,12 +165,8 @@ def _closed_loop(
             pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
             pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
             if channels.shape[0] > 0:
-                for c in range(2):
-                    setpoint[i, c] = hold_within(
-                        setpoint[i, c], pending[i, c] / limits[i, c], hysteresis[c]
-                    )
                 pending[i, 0] = rover_applied(
-                    setpoint[i, 0],
+                    pending[i, 0],
                     limits[i, 0],
                     channels[0, 0],
                     channels[0, 1],
@@ -186,7 +175,7 @@ def _closed_loop(
                     THROTTLE_HIGH,
                 )
                 pending[i, 1] = rover_applied(
-                    setpoint[i, 1],
+                    pending[i, 1],
                     limits[i, 1],
                     channels[1, 0],
                     channels[1, 1],
@@ -360,8 +349,6 @@ def run_closed_loop(
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
-    setpoint = np.zeros((n, 2))
-    hysteresis = np.array([cc.throttle_hysteresis, cc.steering_hysteresis])
 
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
@@ -397,8 +384,6 @@ def run_closed_loop(
             delays,
             pending,
             channels,
-            setpoint,
-            hysteresis,
             timing.float32_telemetry,
             round(timing.engage_s * control_rate_hz),
             scenario.companion.start_s,

@@ -280,9 +280,6 @@ class CompanionConfig(Model):
     #: own velocities (usvlink.control.prediction); false: use it as it arrived
     predict_leader: bool = True
     hold_last_s: NonNegative = 0.25  # then the last command is held this long, then zero
-    # a setpoint held until the command moves this far from it (fraction of full scale)
-    throttle_hysteresis: float = Field(0.01, ge=0.0, le=0.1)
-    steering_hysteresis: float = Field(0.0025, ge=0.0, le=0.1)
     obstacle_max_age_s: Positive = 1.0
     diag_rate_hz: Positive = Field(10.0, le=200.0)
     router_timeout_s: Positive = 30.0  # no Zenoh router within this: exit 2

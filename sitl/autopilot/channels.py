@@ -48,11 +48,11 @@ def axis_to_pwm(value: int, low: int, high: int) -> int:
 
 @jitable
 def rover_applied(
-    unit: float, limit: float, low: int, high: int, trim: int, dead_zone: int, full: int
+    command: float, limit: float, low: int, high: int, trim: int, dead_zone: int, full: int
 ) -> float:
     """A companion's force or moment command (clipped to +-``limit``), sent as a MANUAL_CONTROL
     axis and read by Rover's channel: what the hull then gets."""
-    axis = axis_from_unit(unit)
+    axis = axis_from_unit(command / limit)
     reading = rc_control_in(axis_to_pwm(axis, low, high), low, high, trim, dead_zone, full)
     # in the autopilot's order (``Autopilot.steering`` is the reading over its full scale, then
     # times the limit): reading * limit / full differs in the last bit for 2112 of the 9001

@@ -225,7 +225,7 @@ def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
         axis = axis_from_unit(max(-1.0, min(1.0, command / 500.0)))
         ap.handle_manual_control(ManualControl(255, 191, 2, 0, axis, axis, 0), 0.0)
         clipped = max(-500.0, min(500.0, command))
-        expected = rover_applied(clipped / 500.0, 500.0, 1100, 1900, 1500, 0, 100)
+        expected = rover_applied(clipped, 500.0, 1100, 1900, 1500, 0, 100)
         assert ap.actuator_commands()[0] == pytest.approx(expected)
 
 

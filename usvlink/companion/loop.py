@@ -50,9 +50,7 @@ from usvlink.bus.lockstep import LockstepClock
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
-    ZERO,
     Action,
-    Command,
     LinkPolicy,
     LinkState,
     PolicyState,
@@ -69,7 +67,6 @@ from usvlink.control.formation import (
     initial_state,
     no_obstacles,
 )
-from usvlink.control.hysteresis import hold_within
 from usvlink.control.prediction import predict_pose
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
@@ -147,7 +144,6 @@ class Companion(Closing):
         self.origin_offset: tuple[float, float] | None = None
         self.last_sample_s: float | None = None
         self.output: ControlOutput | None = None
-        self.setpoint: Command = ZERO  # the last (throttle, steering) sent
         self.samples = 0
         self.clock_restarts = 0
         self.telemetry_rejected: Counter[str] = Counter()
@@ -336,7 +332,6 @@ class Companion(Closing):
         self.state = initial_state()
         self.policy_state = PolicyState()
         self.output = None
-        self.setpoint = ZERO
         self._rate_window.clear()
         self._next_diag_s = 0.0
         self._next_setup = 0.0
@@ -450,7 +445,6 @@ class Companion(Closing):
             command = self._step(own, lead, table, t)
         self.policy_state = after(self.policy_state, decision, t, command)
         self.samples += 1
-        self.setpoint = command
         self.link.manual_control(command[0], command[1], latency_tag(t))
 
     def _step(
@@ -472,14 +466,7 @@ class Companion(Closing):
             )
             return (0.0, 0.0)
         self.state, self.output = state, out
-        return (
-            hold_within(
-                self.setpoint[0], max(-1.0, min(1.0, throttle)), self.cc.throttle_hysteresis
-            ),
-            hold_within(
-                self.setpoint[1], max(-1.0, min(1.0, steering)), self.cc.steering_hysteresis
-            ),
-        )
+        return (max(-1.0, min(1.0, throttle)), max(-1.0, min(1.0, steering)))
 
     def _publish_diag(self, t: float, final: bool = False) -> None:
         out = self.output
