@@ -16,6 +16,7 @@ from typing import Any
 from sitl.scenario import World, load_world
 from usvlink._cli import run
 from usvlink.control.conditions import check_funnel_conditions
+from usvlink.control.sampling import sampling_warnings
 
 
 @contextmanager
@@ -86,6 +87,7 @@ def _offline(args: argparse.Namespace) -> int:
     from sitl.offline import run_offline
 
     world = with_settings(with_seed(load_world(args.config), args.seed), args.set)
+    warn_sampling(world)
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.quiet
     with progress_bar(show, world.name) as update:
@@ -150,7 +152,15 @@ def load_checked(path: str) -> World:
     """A scenario file for a run: validated, and the paper's start conditions checked."""
     world = load_world(path)
     check_funnel_conditions(world.fleet, world.initial_poses(), world.obstacle_table())
+    warn_sampling(world)
     return world
+
+
+def warn_sampling(world: World) -> None:
+    """Say on stderr which outer loops are too fast for the control rate (a tuning may be
+    run on purpose past the bound, as the benches do, so this never refuses)."""
+    for key, why in sampling_warnings(world.fleet):
+        print(f"warning: {key}: {why}", file=sys.stderr)
 
 
 def run_directory(arg: str | None, scenario_name: str) -> Path:

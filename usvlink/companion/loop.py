@@ -68,6 +68,7 @@ from usvlink.control.formation import (
     no_obstacles,
 )
 from usvlink.control.prediction import predict_pose
+from usvlink.control.sampling import sampling_warnings
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
 from usvlink.mavlink.link import AutopilotLink
@@ -122,6 +123,10 @@ class Companion(Closing):
         follower = self.vessel.follower
         self.is_leader = follower is None
         self.params = None if follower is None else follower_params(scenario, vessel_id)
+        own = f"vessel[{scenario.vessels.index(self.vessel)}]."
+        for key, why in sampling_warnings(scenario):
+            if key.startswith(own):
+                log.warning("vessel %d: %s: %s", vessel_id, key, why)
         # arrivals were judged against the receiver's clock already (50 ms); at the sample, a
         # state may lead by as much as it may lag, when this companion is the one behind
         self.policy = LinkPolicy(
