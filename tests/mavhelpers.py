@@ -93,15 +93,32 @@ def heartbeat_from(
     )
 
 
-def command(conn: Any, sysid: int, cmd: int, *params: float, timeout_s: float = 3.0) -> Any:
+def command(
+    conn: Any, sysid: int, cmd: int, *params: float, timeout_s: float = 3.0, attempts: int = 1
+) -> Any:
+    """COMMAND_LONG, then its COMMAND_ACK within ``timeout_s``. With ``attempts`` > 1 the
+    command is sent again, its confirmation count raised, when a share of the time passes
+    without an answer, as QGroundControl and MAVProxy resend one: over UDP either datagram may
+    be dropped from a full receive buffer (the fleet GCS link carries every vessel's streams
+    into one Python reader)."""
     p = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(sysid, 1, cmd, 0, *p)
-    return wait_for(
-        conn,
-        lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd and m.get_srcSystem() == sysid,
-        timeout_s,
-        f"COMMAND_ACK for {cmd}",
-    )
+    for confirmation in range(attempts):
+        conn.mav.command_long_send(sysid, 1, cmd, confirmation, *p)
+        try:
+            return wait_for(
+                conn,
+                lambda m: (
+                    m.get_type() == "COMMAND_ACK"
+                    and m.command == cmd
+                    and m.get_srcSystem() == sysid
+                ),
+                timeout_s / attempts,
+                f"COMMAND_ACK for {cmd}",
+            )
+        except AssertionError:
+            if confirmation == attempts - 1:
+                raise
+    raise AssertionError("attempts must be at least 1")
 
 
 class SitlProcess:

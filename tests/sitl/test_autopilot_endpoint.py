@@ -305,11 +305,10 @@ def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, A
     assert seen == set(range(1, VESSELS + 1))
     # commands sent back on the GCS link reach the addressed vessel only
     gcs.mav.srcSystem = 255
-    gcs.mav.command_long_send(1, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    ack = wait_for(gcs, lambda m: m.get_type() == "COMMAND_ACK" and m.get_srcSystem() == 1, 3.0)
+    # this one socket reads 11 vessels' fast streams: resend as a ground station does
+    ack = command(gcs, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=6.0, attempts=3)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED
-    gcs.mav.command_long_send(1, 1, MAV.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0)
-    ack = wait_for(gcs, lambda m: m.get_type() == "COMMAND_ACK" and m.command == 176, 3.0)
+    ack = command(gcs, 1, MAV.MAV_CMD_DO_SET_MODE, 1, 10, timeout_s=6.0, attempts=3)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED  # the leader runs its path in AUTO
     drain(gcs)
     start = wait_for(
