@@ -70,10 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     print(f"  worst final distance error {worst_error:.3f} m")
     print(f"  worst saturated fraction after {args.from_s:g} s {worst_saturation:.3f}")
-    print(
-        f"  worst fraction at the law's own bound after {args.from_s:g} s "
-        f"{worst_bound[0]:.3f} (seed {worst_bound[1]})"
-    )
+    which = f" (seed {worst_bound[1]})" if worst_bound[0] > 0.0 else ""
+    label = f"worst fraction at the law's own bound after {args.from_s:g} s"
+    print(f"  {label} {worst_bound[0]:.3f}{which}")
     for seed, why in broken:
         print(f"  seed {seed}: {'; '.join(why)}")
     return 0

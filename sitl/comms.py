@@ -88,10 +88,11 @@ class BroadcastClock:
         self._ticks: Ticks | None = None  # from the first broadcast
 
     def due(self, t_s: float) -> bool:
+        if self.period_s == 0.0:  # every sample
+            return True
         ticks = self._ticks
-        if ticks is None or self.period_s == 0.0:
-            self._ticks = Ticks(self.period_s)
-            self._ticks.restart(t_s)
+        if ticks is None:  # the first broadcast anchors the grid
+            self._ticks = Ticks(self.period_s, t_s, 1)
             return True
         if not ticks.due(t_s):
             return False

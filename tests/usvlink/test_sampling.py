@@ -62,6 +62,10 @@ def test_warnings_name_the_loops_at_or_past_the_euler_bound(
         per_sample = {g.key: g.per_sample for g in outer_gains_per_sample(scenario)}[key]
         assert per_sample >= EULER_BOUND - 1e-9
         assert f"{per_sample:.2f}" in why and f"{rate_hz:g} Hz" in why
+    # one companion asks for its own vessel's loops only
+    for k, vessel in enumerate(scenario.vessels):
+        own = {key for key, _ in sampling_warnings(scenario, vessel.id)}
+        assert own == {key for key in warned if key.startswith(f"vessel[{k}].")}
 
 
 def test_the_simulator_commands_print_the_warnings(capsys: pytest.CaptureFixture[str]) -> None:

@@ -123,10 +123,8 @@ class Companion(Closing):
         follower = self.vessel.follower
         self.is_leader = follower is None
         self.params = None if follower is None else follower_params(scenario, vessel_id)
-        own = f"vessel[{scenario.vessels.index(self.vessel)}]."
-        for key, why in sampling_warnings(scenario):
-            if key.startswith(own):
-                log.warning("vessel %d: %s: %s", vessel_id, key, why)
+        for key, why in sampling_warnings(scenario, vessel_id):
+            log.warning("vessel %d: %s: %s", vessel_id, key, why)
         # arrivals were judged against the receiver's clock already (50 ms); at the sample, a
         # state may lead by as much as it may lag, when this companion is the one behind
         self.policy = LinkPolicy(

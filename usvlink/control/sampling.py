@@ -26,6 +26,7 @@ EULER_BOUND = 2.0
 class LoopGain(NamedTuple):
     """One outer loop of one follower: its gain's scenario key and its gain per sample."""
 
+    vessel_id: int
     key: str
     loop: str  # "distance" or "heading"
     per_sample: float  # K T
@@ -43,6 +44,7 @@ def outer_gains_per_sample(scenario: Scenario) -> list[LoopGain]:
         span_m = fs.upper.final + fs.lower.final
         gains.append(
             LoopGain(
+                vessel.id,
                 f"vessel[{k}].gains.k_distance",
                 "distance",
                 f.gains.k_distance * 4.0 / span_m * period_s,
@@ -50,6 +52,7 @@ def outer_gains_per_sample(scenario: Scenario) -> list[LoopGain]:
         )
         gains.append(
             LoopGain(
+                vessel.id,
                 f"vessel[{k}].gains.k_heading",
                 "heading",
                 f.gains.k_heading * 2.0 / fs.heading.final * period_s,
@@ -58,8 +61,9 @@ def outer_gains_per_sample(scenario: Scenario) -> list[LoopGain]:
     return gains
 
 
-def sampling_warnings(scenario: Scenario) -> list[tuple[str, str]]:
-    """(key, reason) for every outer loop whose gain per sample reaches ``EULER_BOUND``."""
+def sampling_warnings(scenario: Scenario, vessel_id: int | None = None) -> list[tuple[str, str]]:
+    """(key, reason) for every outer loop (of ``vessel_id`` alone, when given) whose gain per
+    sample reaches ``EULER_BOUND``."""
     rate = scenario.controller.control_rate_hz
     return [
         (
@@ -69,5 +73,5 @@ def sampling_warnings(scenario: Scenario) -> list[tuple[str, str]]:
             "than it corrects: lower the gain or widen the funnel",
         )
         for g in outer_gains_per_sample(scenario)
-        if g.per_sample >= EULER_BOUND - 1e-9
+        if g.per_sample >= EULER_BOUND - 1e-9 and vessel_id in (None, g.vessel_id)
     ]
