@@ -13,10 +13,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sitl.autopilot.params import SPECS
+from sitl.autopilot.streams import LoopClock
+from sitl.clock import SAME_INSTANT_S
 from sitl.scenario import World, load_world
 from usvlink._cli import run
 from usvlink.control.conditions import check_funnel_conditions
-from usvlink.control.sampling import sampling_warnings
+from usvlink.control.sampling import sampling_warnings, scaling_notes
 
 
 @contextmanager
@@ -157,10 +160,34 @@ def load_checked(path: str) -> World:
 
 
 def warn_sampling(world: World) -> None:
-    """Say on stderr which outer loops are too fast for the control rate (a tuning may be
-    run on purpose past the bound, as the benches do, so this never refuses)."""
+    """Say on stderr which followers' outer gains the scenario scales down, which outer loops
+    are too fast for the control rate, and whether the autopilots' loop can stream at it (a
+    tuning may be run on purpose past the bound, as the benches do, so this never refuses)."""
+    for key, what in scaling_notes(world.fleet):
+        print(f"note: {key}: {what}", file=sys.stderr)
     for key, why in sampling_warnings(world.fleet):
         print(f"warning: {key}: {why}", file=sys.stderr)
+    loop = loop_rate_warning(world)
+    if loop is not None:
+        print(f"warning: sim.autopilot.params.SCHED_LOOP_RATE: {loop}", file=sys.stderr)
+
+
+def loop_rate_warning(world: World) -> str | None:
+    """Why the simulated autopilots' main loop will not stream ODOMETRY at the control rate
+    on a regular clock (``sitl.autopilot.streams.LoopClock``), or None."""
+    loop_hz = int(world.autopilot.params.get("SCHED_LOOP_RATE", SPECS["SCHED_LOOP_RATE"].default))
+    rate_hz = world.fleet.controller.control_rate_hz
+    loop = LoopClock(loop_hz)
+    sent_s = loop.cap(1.0 / rate_hz)
+    ticks = sent_s / loop.period_s
+    if sent_s <= 1.0 / rate_hz + SAME_INSTANT_S and abs(ticks - round(ticks)) < 1e-6:
+        return None
+    return (
+        f"at {loop_hz} Hz the autopilots send ODOMETRY every {sent_s * 1e3:g} ms on "
+        f"{loop.period_s * 1e3:g} ms loop ticks, {1.0 / sent_s:.4g} Hz on average where "
+        f"controller.control_rate_hz asks {rate_hz:g} Hz; networked companions sample so, the "
+        "offline engine at the control rate"
+    )
 
 
 def run_directory(arg: str | None, scenario_name: str) -> Path:

@@ -46,7 +46,8 @@ MAX_RATE_HZ = 2000.0
 #: on a real Rover boat driven by its companion. Ground stations from 245 (MAVSDK) to 255
 #: (MAVProxy, QGroundControl, the companion) are GCS ids and nobody else is heard; no RC receiver
 #: is fitted, so the radio failsafe is off and the GCS failsafe (heartbeats and setpoints) on;
-#: an override lives 1 s; no dead zone, so small setpoints are not lost. A leader on waypoints
+#: an override lives 1 s; no dead zone, so small setpoints are not lost; the main loop at 400 Hz,
+#: so that telemetry can stream at 200 Hz. A leader on waypoints
 #: sails at the paper's 0.2 m/s and turns at most 6 deg/s (the paper's leader: 0.1 rad/s).
 FLEET_PARAMETERS: dict[str, float] = {
     "MAV_GCS_SYSID": 245,
@@ -61,6 +62,9 @@ FLEET_PARAMETERS: dict[str, float] = {
     "WP_SPEED": 0.2,
     "WP_RADIUS": 1.0,
     "ATC_STR_RAT_MAX": 6.0,
+    # ArduPilot sends no message faster than 0.8 x the loop rate (Rover's default 50 Hz gives
+    # ODOMETRY at 40 Hz at most); 400 lets the paper's 200 Hz through
+    "SCHED_LOOP_RATE": 400,
 }
 DEFAULT_ZETA_TOLERANCE_M = 1e-6
 

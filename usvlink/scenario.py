@@ -90,6 +90,10 @@ class ControllerOptions(Model):
     avoid_radius_reading: Annotated[AvoidRadiusReading, Field(strict=False)] = (
         AvoidRadiusReading.LARGEST
     )
+    #: When set, each follower's outer gains k1-k3 are scaled down by one factor, so that its
+    #: distance and heading loops remove at most this much of their error per control sample
+    #: (``usvlink.control.sampling``); below 2, where a forward-Euler loop stops converging.
+    outer_gain_per_sample_max: float | None = Field(None, gt=0.0, lt=2.0)
 
 
 class FunnelSpec(Model):

@@ -22,7 +22,13 @@ import usvlink
 from sitl.autopilot.guided import Pose
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.mission import MissionItem, Send
-from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
+from sitl.autopilot.params import (
+    SPECS,
+    STREAM_GROUPS,
+    STREAM_PORTS,
+    format_parm,
+    stream_parameter,
+)
 from sitl.autopilot.streams import DATA_STREAMS, RateTable
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame, micros
 from sitl.autopilot.tlog import TlogWriter
@@ -121,10 +127,12 @@ class AutopilotEndpoint(Closing):
         leader = vessel.follower is None
         route = world.sim.leader_waypoints if leader else ()
         self._mission_link: VehicleLink | None = None
+        # read at boot, as ArduPilot's AP_Scheduler does
+        loop_hz = int(ap.params.get("SCHED_LOOP_RATE", SPECS["SCHED_LOOP_RATE"].default))
         self.own = VehicleLink(
             channel,
             _packer(self.sysid),
-            RateTable(ap.rates_hz),
+            RateTable(ap.rates_hz, loop_rate_hz=loop_hz),
             gcs=False,
             tlog=TlogWriter(tlog) if tlog is not None else None,
         )
@@ -135,7 +143,7 @@ class AutopilotEndpoint(Closing):
             self.gcs_link = VehicleLink(
                 gcs_channel,
                 _packer(self.sysid),
-                RateTable(ap.gcs_rates_hz),
+                RateTable(ap.gcs_rates_hz, loop_rate_hz=loop_hz),
                 gcs=True,
                 tlog=gcs_tlog,
             )
@@ -143,7 +151,10 @@ class AutopilotEndpoint(Closing):
         if monitor_channel is not None:
             self.links.append(
                 VehicleLink(
-                    monitor_channel, _packer(self.sysid), RateTable(ap.gcs_rates_hz), gcs=True
+                    monitor_channel,
+                    _packer(self.sysid),
+                    RateTable(ap.gcs_rates_hz, loop_rate_hz=loop_hz),
+                    gcs=True,
                 )
             )
         streams = self._stream_rates()

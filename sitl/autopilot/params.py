@@ -105,6 +105,14 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
         "FS_ACTION", 2, 0, 6, True, doc="0 nothing, 1 RTL, 2 Hold, 3-4 SmartRTL, 5 disarm, 6 Loiter"
     ),
     ParamSpec("MOT_THR_MAX", 100, 5, 100, True, doc="the most throttle applied (%)"),
+    ParamSpec(
+        "SCHED_LOOP_RATE",
+        50,
+        50,
+        400,
+        True,
+        doc="main loop (Hz, read at boot): no message is sent faster than 0.8 x it",
+    ),
     ParamSpec("FS_TIMEOUT", 1.5, 1, 100, doc="a failsafe condition lasts this long before action"),
     ParamSpec(
         "FS_THR_ENABLE", 1, 0, 2, True, doc="radio failsafe: 0 off, 1 on, 2 on, AUTO goes on"

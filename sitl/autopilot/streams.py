@@ -53,14 +53,28 @@ class RateTable:
     ``GCS_MAVLINK::find_next_bucket_to_send``, which cannot); ``_next`` caches its next
     instant for the hot ``due``."""
 
-    def __init__(self, rates_hz: dict[str, float], t0_s: float = 0.0) -> None:
+    def __init__(
+        self, rates_hz: dict[str, float], t0_s: float = 0.0, loop_rate_hz: int | None = None
+    ) -> None:
+        """``loop_rate_hz``: the autopilot's main loop (SCHED_LOOP_RATE), which caps every
+        interval and puts every send on a loop tick; None: sends at the exact intervals."""
+        self._loop = None if loop_rate_hz is None else LoopClock(loop_rate_hz, t0_s)
         self._default = {name: _interval(rates_hz.get(name, 0.0)) for name in TELEMETRY_MESSAGES}
         self.interval_s = dict(self._default)
         self._next = {name: t0_s for name in TELEMETRY_MESSAGES}
-        self._ticks = {name: Ticks(self.interval_s[name], t0_s) for name in TELEMETRY_MESSAGES}
+        self._ticks = {
+            name: Ticks(self._sent_interval(self.interval_s[name]), t0_s)
+            for name in TELEMETRY_MESSAGES
+        }
         self._active: list[str] = []
         self._earliest = t0_s
         self._refresh()
+
+    def _sent_interval(self, interval_s: float) -> float:
+        return interval_s if self._loop is None else self._loop.cap(interval_s)
+
+    def _send_s(self, due_s: float) -> float:
+        return due_s if self._loop is None else self._loop.tick_at_or_after(due_s)
 
     def _refresh(self) -> None:
         self._active = [n for n, i in self.interval_s.items() if math.isfinite(i)]
@@ -84,7 +98,7 @@ class RateTable:
                 nxt = ticks.advance()
                 if nxt <= t_s:  # after a gap: one interval from now
                     nxt = ticks.restart(t_s)
-                nxt_all[name] = nxt
+                nxt = nxt_all[name] = self._send_s(nxt)
             if nxt < earliest:
                 earliest = nxt
         self._earliest = earliest
@@ -104,8 +118,8 @@ class RateTable:
             return
         self.interval_s[name] = interval
         if math.isfinite(interval):
-            ticks = self._ticks[name] = Ticks(interval)
-            self._next[name] = ticks.restart(t_s)
+            ticks = self._ticks[name] = Ticks(self._sent_interval(interval))
+            self._next[name] = self._send_s(ticks.restart(t_s))
         self._refresh()
 
     def request_stream(self, stream_id: int, rate_hz: float, start: bool, t_s: float) -> None:
@@ -113,8 +127,41 @@ class RateTable:
             self.set_interval(name, _interval(rate_hz) if start else math.inf, t_s)
 
     def rate_hz(self, name: str) -> float:
+        """The rate asked for (what SRn_ keeps), before the loop's cap."""
         interval = self.interval_s[name]
         return 0.0 if not math.isfinite(interval) else 1.0 / interval
+
+
+class LoopClock:
+    """ArduPilot's main loop as telemetry sees it (``AP_Scheduler``, ``GCS_MAVLINK``).
+
+    - ``GCS_MAVLINK::update_send`` runs once per loop tick, so a message goes out at the first
+      tick at or after it is due. Its due times keep a regular clock (``last_sent_ms +=
+      interval_ms``; reset to now only when more than an interval behind), as ``Ticks`` does.
+    - ``GCS_MAVLINK::cap_message_interval``: no message faster than 0.8 x the loop rate. An
+      interval with ``interval_ms * 800 < loop period (us)`` becomes ``loop period / 800`` ms,
+      the loop period being ``1000000 / SCHED_LOOP_RATE`` us in whole microseconds.
+
+    Rover's loop runs at 50 Hz by default (``SCHEDULER_DEFAULT_LOOP_RATE``): ODOMETRY asked for
+    at 50 Hz is then sent every 25 ms on 20 ms ticks, 40 Hz with intervals of 20 and 40 ms."""
+
+    __slots__ = ("anchor_s", "period_s", "period_us")
+
+    def __init__(self, loop_rate_hz: int, anchor_s: float = 0.0) -> None:
+        self.period_us = 1_000_000 // int(loop_rate_hz)
+        self.period_s = self.period_us * 1e-6
+        self.anchor_s = anchor_s
+
+    def cap(self, interval_s: float) -> float:
+        if not math.isfinite(interval_s) or interval_s * 1e3 * 800 >= self.period_us - 1e-6:
+            return interval_s
+        return int(self.period_us / 800.0) * 1e-3
+
+    def tick_at_or_after(self, t_s: float) -> float:
+        """The first loop tick at or after ``t_s`` (``t_s`` itself when it is on one)."""
+        k = math.ceil((t_s - self.anchor_s - SAME_INSTANT_S) / self.period_s)
+        tick = self.anchor_s + k * self.period_s
+        return t_s if abs(tick - t_s) <= SAME_INSTANT_S else tick
 
 
 def _interval(rate_hz: float) -> float:

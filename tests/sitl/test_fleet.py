@@ -159,3 +159,23 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
         delay = s["actuation_delay_ms"][vid]
         assert sum(delay["count_by_ms"].values()) > 0.9 * 40 * 50
         assert 0.0 <= delay["p50"] <= 10.0 and delay["p50"] <= delay["p99"] <= delay["max"]
+
+
+def test_a_rover_left_at_its_default_loop_rate_streams_slower_and_the_companion_says_so(
+    tmp_path: Path,
+) -> None:
+    """SCHED_LOOP_RATE 50, Rover's default: ArduPilot sends no message faster than 0.8 x the
+    loop, so the 50 Hz ODOMETRY each companion asks for arrives at 40 Hz, 20 and 40 ms apart.
+    Every follower's companion measures that, warns once and reports it in the summary."""
+    base = free_port_block(7)
+    config = tmp_path / "realistic.toml"
+    text = with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base)
+    config.write_text(text + "\n[sim.autopilot]\nparams = { SCHED_LOOP_RATE = 50 }\n")
+    s = headless_fleet(config, tmp_path / "run", "--duration", "12", "--lockstep")
+    for vid in ("1", "2", "3"):
+        c = s["controllers"][vid]
+        assert c["telemetry_rate_hz"] == pytest.approx(40.0, rel=0.01)
+        assert c["telemetry_rate_warnings"] == 1
+        (finding,) = c["telemetry_rate_findings"]  # 40 Hz puts no outer loop past the bound
+        assert "ODOMETRY arrives at 40.0 Hz where 50 Hz was asked" in finding
+    assert s["controllers"]["0"]["telemetry_rate_findings"] == []  # the leader has no gains

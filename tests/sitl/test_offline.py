@@ -287,31 +287,39 @@ def test_realistic_case2_holds_offline_for_twenty_seeds_in_a_row() -> None:
 def test_realistic_case2_at_20_hz_holds_with_our_outer_gains_and_breaks_with_the_papers() -> None:
     """ODOMETRY at 20 Hz over the realistic radio: with the outer gains k1-k3 halved (ours) the
     distance loop removes 1.25 of its error per sample and the claims hold; at the paper's
-    gains it would remove 2.5, past the forward-Euler bound of 2, and they break."""
+    gains it would remove 2.5, past the forward-Euler bound of 2, and they break. With the
+    scenario's cap (``outer_gain_per_sample_max = 1.25``) the paper's gains are scaled back
+    below the bound where they pass it, and the claims hold again."""
     from sitl.summary import summarise
 
     world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
+    assert world.fleet.controller.outer_gain_per_sample_max == 1.25
     at_20_hz = {
         "controller.control_rate_hz": 20.0,
         "sim.log_rate_hz": 20.0,
         "sim.offline.leader_age_s": 0.05,
         "sim.offline.engage_s": 0.05,
     }
+    uncapped: dict[str, Any] = {"controller.outer_gain_per_sample_max": None}
     papers = {
         f"vessel[{k}].gains.{name}": 2.0 * getattr(world.fleet.vessels[k].follower.gains, name)
         for k in (1, 2, 3)
         for name in ("k_distance", "k_bearing", "k_heading")
     }
     assert papers["vessel[1].gains.k_distance"] == 10.0  # the paper's k_1,1
-    for seed in (1, 2):
-        w = world.variant({**at_20_hz, "sim.radio.seed": seed})
+
+    def held(changes: dict[str, Any], seed: int) -> dict[str, Any]:
+        w = world.variant({**at_20_hz, **changes, "sim.radio.seed": seed})
         r = run_closed_loop(w)
-        s = summarise(w, "offline", r.t_s, r.truth, None)
+        return summarise(w, "offline", r.t_s, r.truth, None)
+
+    for seed in (1, 2):
+        s = held(uncapped, seed)
         assert s["constraints_held"], (seed, s["violations"])
         assert max(p["final_distance_error_m"] for p in s["pairs"].values()) < 0.2, seed
-        w = world.variant({**at_20_hz, **papers, "sim.radio.seed": seed})
-        r = run_closed_loop(w)
-        assert not summarise(w, "offline", r.t_s, r.truth, None)["constraints_held"], seed
+        assert not held({**uncapped, **papers}, seed)["constraints_held"], seed
+    s = held(papers, 1)
+    assert s["constraints_held"], s["violations"]
 
 
 def test_drawn_actuation_delays_follow_their_weights(case2_path: Path) -> None:

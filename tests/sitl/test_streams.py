@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -101,3 +102,51 @@ def test_the_simulator_steps_keep_every_sample_on_its_physics_step(rate_hz: floa
     expected = [math.ceil(n / rate_hz / dt - 1e-6) for n in range(len(sent))]
     assert sent == expected
     assert len(sent) == math.ceil(600.0 * rate_hz)
+
+
+def sends_ms(table: RateTable, seconds: float, dt: float = 0.001) -> list[int]:
+    """The milliseconds at which ODOMETRY goes out, stepping as the simulator does."""
+    steps, sent = 0, []
+    while steps * dt < seconds:
+        if "ODOMETRY" in table.due(steps * dt):
+            sent.append(steps)
+        steps += max(1, steps_until(steps * dt, table.next_due_s(), dt))
+    return sent
+
+
+def test_rovers_default_loop_caps_50_hz_odometry_at_40_hz_on_its_ticks() -> None:
+    """ArduPilot's GCS_MAVLINK::cap_message_interval at SCHED_LOOP_RATE 50 (Rover's default):
+    a 20 ms interval is below 0.8 x the 20 ms loop, so it becomes 25 ms; update_send runs once
+    per loop tick and keeps the due times on a regular clock, so the intervals are 20, 20, 20,
+    40 ms, repeating: 40 Hz on average, never 50. (A new interval starts one interval after the
+    request, at 25 ms: the first send is on the 40 ms tick.)"""
+    table = RateTable({}, loop_rate_hz=50)
+    table.set_interval("ODOMETRY", 0.02, 0.0)
+    sent = sends_ms(table, 10.0)
+    gaps = [b - a for a, b in itertools.pairwise(sent)]
+    assert all(ms % 20 == 0 for ms in sent)  # on the loop's ticks
+    assert sent[0] == 40 and gaps[:8] == [20, 20, 20, 40, 20, 20, 20, 40]
+    assert set(gaps) == {20, 40}
+    assert len(sent) == 399  # due every 25 ms from 25 ms to 9.975 s: 40 Hz
+    assert table.rate_hz("ODOMETRY") == pytest.approx(50.0)  # what was asked (SRn_ keeps it)
+
+
+@pytest.mark.parametrize(
+    ("loop_hz", "rate_hz"), [(100, 50.0), (400, 200.0), (400, 50.0), (50, 25.0), (50, 10.0)]
+)
+def test_a_rate_within_the_loops_cap_keeps_its_exact_schedule(loop_hz: int, rate_hz: float) -> None:
+    """Below 0.8 x the loop rate, with the interval a whole number of ticks, the loop changes
+    nothing: the same sends as an autopilot without one."""
+    loop = RateTable({"ODOMETRY": rate_hz}, loop_rate_hz=loop_hz)
+    free = RateTable({"ODOMETRY": rate_hz})
+    assert sends_ms(loop, 20.0) == sends_ms(free, 20.0)
+
+
+def test_an_interval_between_ticks_waits_for_the_next_tick() -> None:
+    """30 Hz on a 100 Hz loop: each 33.3 ms due time goes out at the tick after it, and the
+    regular clock keeps the average at 30 Hz (intervals of 30 and 40 ms)."""
+    table = RateTable({"ODOMETRY": 30.0}, loop_rate_hz=100)
+    sent = sends_ms(table, 30.0)
+    gaps = {b - a for a, b in itertools.pairwise(sent)}
+    assert all(ms % 10 == 0 for ms in sent) and gaps == {30, 40}
+    assert len(sent) == 900

@@ -10,15 +10,29 @@ from typing import Any
 
 import pytest
 
-from usvlink.control.sampling import EULER_BOUND, outer_gains_per_sample, sampling_warnings
+from usvlink.control.sampling import (
+    EULER_BOUND,
+    measured_rate_findings,
+    outer_gain_scale,
+    outer_gains_per_sample,
+    sampling_warnings,
+    scaling_notes,
+)
+from usvlink.errors import ScenarioError
 from usvlink.scenario import parse_scenario
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
-def at_rate(name: str, rate_hz: float) -> Any:
+def at_rate(name: str, rate_hz: float, cap: float | None = None, uncapped: bool = False) -> Any:
+    """A shipped scenario at another control rate; ``cap`` sets
+    ``outer_gain_per_sample_max``, ``uncapped`` removes it."""
     doc = copy.deepcopy(tomllib.loads((CONFIGS / name).read_text()))
     doc["controller"]["control_rate_hz"] = rate_hz
+    if cap is not None:
+        doc["controller"]["outer_gain_per_sample_max"] = cap
+    if uncapped:
+        doc["controller"].pop("outer_gain_per_sample_max", None)
     return parse_scenario(doc)
 
 
@@ -43,19 +57,25 @@ def test_gain_per_sample_is_the_funnel_slope_times_the_gain_times_the_period() -
             {f"vessel[{k}].gains.{g}" for k in (1, 2) for g in ("k_distance", "k_heading")}
             | {"vessel[3].gains.k_distance"},
         ),
-        # ours holds at 20 Hz (K T = 1.25) and breaks at 10 Hz (2.5): the distance loops
+        # ours holds at 20 Hz (K T = 1.25); at 10 Hz its cap scales the gains down instead
         ("realistic_case2.toml", 20.0, set()),
-        (
-            "realistic_case2.toml",
-            10.0,
-            {"vessel[1].gains.k_distance", "vessel[2].gains.k_distance"},
-        ),
+        ("realistic_case2.toml", 10.0, set()),
     ],
 )
 def test_warnings_name_the_loops_at_or_past_the_euler_bound(
     name: str, rate_hz: float, warned: set[str]
 ) -> None:
     scenario = at_rate(name, rate_hz)
+    check_warnings(scenario, rate_hz, warned)
+
+
+def test_without_its_cap_our_tuning_is_past_the_bound_at_10_hz() -> None:
+    """The distance loops of pairs 1-0 and 2-0 at K T = 2.5, which broke seeds 1-3."""
+    scenario = at_rate("realistic_case2.toml", 10.0, uncapped=True)
+    check_warnings(scenario, 10.0, {"vessel[1].gains.k_distance", "vessel[2].gains.k_distance"})
+
+
+def check_warnings(scenario: Any, rate_hz: float, warned: set[str]) -> None:
     found = sampling_warnings(scenario)
     assert {key for key, _ in found} == warned
     for key, why in found:
@@ -75,6 +95,63 @@ def test_the_simulator_commands_print_the_warnings(capsys: pytest.CaptureFixture
     world = load_world(CONFIGS / "realistic_case2.toml")
     warn_sampling(world)
     assert capsys.readouterr().err == ""
-    warn_sampling(world.variant({"controller.control_rate_hz": 10.0, "sim.log_rate_hz": 10.0}))
+    ten = world.variant({"controller.control_rate_hz": 10.0, "sim.log_rate_hz": 10.0})
+    warn_sampling(ten)
+    err = capsys.readouterr().err
+    assert "note: vessel[1].gains: k_distance, k_bearing and k_heading scaled by 0.500" in err
+    assert "warning" not in err
+    warn_sampling(ten.variant({"controller.outer_gain_per_sample_max": None}))
     err = capsys.readouterr().err
     assert "warning: vessel[1].gains.k_distance: the distance loop corrects 2.50" in err
+    # an autopilot loop that cannot stream at the control rate
+    warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 50}}))
+    err = capsys.readouterr().err
+    assert "warning: sim.autopilot.params.SCHED_LOOP_RATE: at 50 Hz the autopilots send " in err
+    assert "ODOMETRY every 25 ms on 20 ms loop ticks, 40 Hz on average" in err
+    warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 100}}))
+    assert capsys.readouterr().err == ""
+
+
+def test_the_cap_scales_the_three_outer_gains_by_one_factor() -> None:
+    """At 10 Hz, pair 1-0's distance loop would remove 2.5 of its error per sample: with the
+    cap at 1.25 its k1, k2 and k3 are halved, its inner gains kept; pair 3-2 (K T = 1.25)
+    keeps all of its own."""
+    from usvlink.control.build import follower_params
+
+    scenario = at_rate("realistic_case2.toml", 10.0)
+    assert outer_gain_scale(scenario, 1) == pytest.approx(0.5)
+    assert outer_gain_scale(scenario, 3) == 1.0
+    raw = scenario.vessel(1).follower.gains
+    p = follower_params(scenario, 1)
+    assert (p.k_distance, p.k_bearing, p.k_heading) == pytest.approx(
+        (raw.k_distance / 2, raw.k_bearing / 2, raw.k_heading / 2)
+    )
+    assert (p.k_surge, p.k_sway, p.k_yaw_rate) == (raw.k_surge, raw.k_sway, raw.k_yaw_rate)
+    per_sample = {g.key: g.per_sample for g in outer_gains_per_sample(scenario)}
+    assert per_sample["vessel[1].gains.k_distance"] == pytest.approx(1.25)
+    assert [k for k, _ in scaling_notes(scenario)] == ["vessel[1].gains", "vessel[2].gains"]
+    # at its own 50 Hz nothing is scaled: the parameters are the file's to the bit
+    fifty = at_rate("realistic_case2.toml", 50.0)
+    assert all(outer_gain_scale(fifty, v) == 1.0 for v in (1, 2, 3))
+    assert follower_params(fifty, 1).k_distance == fifty.vessel(1).follower.gains.k_distance
+    assert scaling_notes(fifty) == []
+
+
+@pytest.mark.parametrize("cap", [0.0, 2.0, 3.0])
+def test_a_cap_at_or_past_the_bound_is_refused_by_key(cap: float) -> None:
+    with pytest.raises(ScenarioError, match=r"controller\.outer_gain_per_sample_max"):
+        at_rate("realistic_case2.toml", 50.0, cap=cap)
+
+
+def test_a_measured_rate_short_of_the_asked_one_is_named_with_what_it_breaks() -> None:
+    """What a companion logs when its autopilot streams slower than it asked."""
+    scenario = at_rate("realistic_case2.toml", 50.0)
+    assert measured_rate_findings(scenario, 1, 49.0) == []  # within 10 %
+    (shortfall,) = measured_rate_findings(scenario, 1, 40.0)
+    assert "ODOMETRY arrives at 40.0 Hz where 50 Hz was asked" in shortfall
+    # at 8 Hz the (unscaled) distance loops of 1-0 reach 2 per sample: named too
+    found = measured_rate_findings(scenario, 1, 8.0)
+    assert len(found) == 2 and found[1].startswith("vessel[1].gains.k_distance: ")
+    # a loop already past the bound at the asked rate was warned at the start, not again
+    paper = at_rate("paper_case2.toml", 50.0)
+    assert len(measured_rate_findings(paper, 1, 40.0)) == 1

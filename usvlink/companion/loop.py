@@ -20,6 +20,7 @@ it does for that sample. A real autopilot never runs so: the flag is for simulat
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import selectors
@@ -68,7 +69,7 @@ from usvlink.control.formation import (
     no_obstacles,
 )
 from usvlink.control.prediction import predict_pose
-from usvlink.control.sampling import sampling_warnings
+from usvlink.control.sampling import measured_rate_findings, sampling_warnings, scaling_notes
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
 from usvlink.mavlink.link import AutopilotLink
@@ -86,6 +87,12 @@ HEARTBEAT_PERIOD_S = 1.0
 RATE_WINDOW = 200
 #: Below this fraction of the wanted rate, the companion asks for the rate again.
 RATE_SHORTFALL = 0.5
+#: Samples in the window before the measured rate is judged against the tuning, and how often
+#: (in seconds of telemetry time) it is judged.
+RATE_JUDGED_FROM = 50
+RATE_JUDGED_EVERY_S = 1.0
+#: An interval this many times the median one is a gap, not the stream's rate.
+RATE_GAP_FACTOR = 4.0
 #: Loop latencies kept, and how many of the newest the diagnostics report on.
 LATENCY_WINDOW = 2000
 LATENCY_REPORTED = 400
@@ -123,6 +130,8 @@ class Companion(Closing):
         follower = self.vessel.follower
         self.is_leader = follower is None
         self.params = None if follower is None else follower_params(scenario, vessel_id)
+        for key, what in scaling_notes(scenario, vessel_id):
+            log.info("vessel %d: %s: %s", vessel_id, key, what)
         for key, why in sampling_warnings(scenario, vessel_id):
             log.warning("vessel %d: %s: %s", vessel_id, key, why)
         # arrivals were judged against the receiver's clock already (50 ms); at the sample, a
@@ -155,6 +164,11 @@ class Companion(Closing):
         self._jump_run = 0
         self.started = False
         self._rate_window: deque[float] = deque(maxlen=RATE_WINDOW)
+        #: what the measured rate means for the tuning (usvlink.control.sampling), and how
+        #: often it started to mean something
+        self.rate_findings: list[str] = []
+        self.rate_warnings = 0
+        self._next_rate_judged_s = 0.0
         self._last_telemetry_wall: float | None = None  # any ODOMETRY arrived
         self._taken_wall: float | None = None  # the one last_sample_s was taken from
         self.silent = False
@@ -315,6 +329,30 @@ class Companion(Closing):
             return 0.0
         return (len(w) - 1) / (w[-1] - w[0])
 
+    def _streamed_rate_hz(self) -> float:
+        """The window's mean rate over its intervals, leaving out gaps (intervals over
+        ``RATE_GAP_FACTOR`` times the median): a silence does not lower it, and a stream on an
+        autopilot's loop ticks (20, 20, 20, 40 ms) counts at its mean."""
+        w = list(self._rate_window)
+        steps = sorted(b - a for a, b in itertools.pairwise(w))
+        if not steps or steps[len(steps) // 2] <= 0.0:
+            return 0.0
+        limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
+        kept = [d for d in steps if d <= limit]
+        return len(kept) / sum(kept)
+
+    def _judge_rate(self, t: float) -> None:
+        """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
+        self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
+        if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
+            return
+        found = measured_rate_findings(self.scenario, self.vessel.id, self._streamed_rate_hz())
+        if found and not self.rate_findings:
+            self.rate_warnings += 1
+            for finding in found:
+                log.warning("vessel %d: %s", self.vessel.id, finding)
+        self.rate_findings = found
+
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum
         origin = Datum(from_deg_e7(msg.latitude), from_deg_e7(msg.longitude), msg.altitude / 1e3)
@@ -336,6 +374,7 @@ class Companion(Closing):
         self.policy_state = PolicyState()
         self.output = None
         self._rate_window.clear()
+        self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
         self._next_setup = 0.0
         if self.inputs is not None:
@@ -382,6 +421,8 @@ class Companion(Closing):
         self.last_sample_s = t
         self._taken_wall = wall_s
         self._rate_window.append(t)
+        if t >= self._next_rate_judged_s:
+            self._judge_rate(t)
         if not self.lockstep:
             self._publish_state(own, t)
         if not self.started and t >= self.cc.start_s:
@@ -489,6 +530,8 @@ class Companion(Closing):
                 "failsafe": self.link.failsafe,
             },
             "telemetry_rate_hz": self._sample_rate_hz(),
+            "telemetry_rate_findings": list(self.rate_findings),
+            "telemetry_rate_warnings": self.rate_warnings,
             "leader_age_s": None if leader is None else t - leader.stamp_s,
             "obstacle_age_s": None if report is None else t - report.stamp_s,
             "bad_payloads": inputs.undecodable if inputs is not None else 0,

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 from usvlink.control.formation import FollowerParams
 from usvlink.control.funnel import Funnel
 from usvlink.control.geometry import final_funnel_offset_m
+from usvlink.control.sampling import outer_gain_scale
 
 if TYPE_CHECKING:
     from usvlink.scenario import FollowerVessel, FunnelSpec, Scenario
@@ -29,19 +30,21 @@ def _funnel(spec: FunnelSpec) -> Funnel:
 
 
 def follower_params(scenario: Scenario, vessel_id: int) -> FollowerParams:
-    """The controller parameters of one follower."""
+    """The controller parameters of one follower (its outer gains k1-k3 scaled as
+    ``controller.outer_gain_per_sample_max`` asks; unscaled when it is unset)."""
     f = scenario.vessel(vessel_id).follower
     if f is None:
         raise ValueError(f"vessel {vessel_id} is not a follower")
     leader = scenario.vessel(f.leader_id)
     g = f.gains
     fs = f.funnels
+    s = outer_gain_scale(scenario, vessel_id)
     return FollowerParams(
         desired_distance_m=f.desired_distance_m,
         desired_bearing_rad=f.desired_bearing_rad,
-        k_distance=g.k_distance,
-        k_bearing=g.k_bearing,
-        k_heading=g.k_heading,
+        k_distance=s * g.k_distance,
+        k_bearing=s * g.k_bearing,
+        k_heading=s * g.k_heading,
         k_surge=g.k_surge,
         k_sway=g.k_sway,
         k_yaw_rate=g.k_yaw_rate,

@@ -10,7 +10,9 @@ Measured on Case 2 over the realistic radio (docs/controller.md, "The outer gain
 sample"), the claims break where the distance loop's K T crosses 2. With the paper's outer
 gains k1-k3 scaled by one factor, they break at 20 Hz from 0.9 (K T = 2.25) and hold at 0.8
 (2.0); at 10 Hz they break from 0.5 (2.5) and hold at 0.4 (2.0). ``sampling_warnings`` names
-every follower whose tuning reaches that bound.
+every follower whose tuning reaches that bound. ``controller.outer_gain_per_sample_max``, when
+set, scales a follower's k1-k3 down by one factor to stay below a chosen K T
+(``outer_gain_scale``, which ``usvlink.control.build.follower_params`` applies).
 """
 
 from __future__ import annotations
@@ -29,42 +31,103 @@ class LoopGain(NamedTuple):
     vessel_id: int
     key: str
     loop: str  # "distance" or "heading"
-    per_sample: float  # K T
+    per_sample: float  # K T, with the gains as the controller uses them (after any scaling)
 
 
-def outer_gains_per_sample(scenario: Scenario) -> list[LoopGain]:
-    """K T of every follower's distance and heading loops at the final funnel widths."""
-    period_s = 1.0 / scenario.controller.control_rate_hz
-    gains: list[LoopGain] = []
+class _Rates(NamedTuple):
+    """K1 and K3 (per second) of one follower as its scenario writes the gains."""
+
+    vessel_id: int
+    position: int  # in scenario.vessels
+    distance_per_s: float
+    heading_per_s: float
+
+
+def _rates(scenario: Scenario) -> list[_Rates]:
+    out: list[_Rates] = []
     for k, vessel in enumerate(scenario.vessels):
         f = vessel.follower
         if f is None:
             continue
         fs = f.funnels
         span_m = fs.upper.final + fs.lower.final
+        out.append(
+            _Rates(
+                vessel.id,
+                k,
+                f.gains.k_distance * 4.0 / span_m,
+                f.gains.k_heading * 2.0 / fs.heading.final,
+            )
+        )
+    return out
+
+
+def _scale(rates: _Rates, period_s: float, cap: float | None) -> float:
+    if cap is None:
+        return 1.0
+    worst = max(rates.distance_per_s, rates.heading_per_s) * period_s
+    return 1.0 if worst <= cap * (1.0 + 1e-9) else cap / worst
+
+
+def outer_gain_scale(scenario: Scenario, vessel_id: int) -> float:
+    """The factor (at most 1) on a follower's k1, k2 and k3 that keeps its distance and heading
+    loops at ``controller.outer_gain_per_sample_max`` per sample; 1 when that is unset or
+    already met. One factor for all three keeps the proportion between the distance and
+    bearing corrections, which has an edge of its own (docs/controller.md)."""
+    period_s = 1.0 / scenario.controller.control_rate_hz
+    for r in _rates(scenario):
+        if r.vessel_id == vessel_id:
+            return _scale(r, period_s, scenario.controller.outer_gain_per_sample_max)
+    raise ValueError(f"vessel {vessel_id} is not a follower")
+
+
+def outer_gains_per_sample(scenario: Scenario, rate_hz: float | None = None) -> list[LoopGain]:
+    """K T of every follower's distance and heading loops at the final funnel widths, with the
+    gains as the controller uses them, at ``rate_hz`` (default: the scenario's control rate;
+    the scaling is always the scenario's, as a companion sets its gains once)."""
+    cap = scenario.controller.outer_gain_per_sample_max
+    scaled_s = 1.0 / scenario.controller.control_rate_hz
+    period_s = scaled_s if rate_hz is None else 1.0 / rate_hz
+    gains: list[LoopGain] = []
+    for r in _rates(scenario):
+        s = _scale(r, scaled_s, cap)
+        prefix = f"vessel[{r.position}].gains"
         gains.append(
             LoopGain(
-                vessel.id,
-                f"vessel[{k}].gains.k_distance",
-                "distance",
-                f.gains.k_distance * 4.0 / span_m * period_s,
+                r.vessel_id, f"{prefix}.k_distance", "distance", s * r.distance_per_s * period_s
             )
         )
         gains.append(
-            LoopGain(
-                vessel.id,
-                f"vessel[{k}].gains.k_heading",
-                "heading",
-                f.gains.k_heading * 2.0 / fs.heading.final * period_s,
-            )
+            LoopGain(r.vessel_id, f"{prefix}.k_heading", "heading", s * r.heading_per_s * period_s)
         )
     return gains
 
 
-def sampling_warnings(scenario: Scenario, vessel_id: int | None = None) -> list[tuple[str, str]]:
-    """(key, reason) for every outer loop (of ``vessel_id`` alone, when given) whose gain per
-    sample reaches ``EULER_BOUND``."""
+def scaling_notes(scenario: Scenario, vessel_id: int | None = None) -> list[tuple[str, str]]:
+    """(key, what was done) for every follower (``vessel_id`` alone, when given) whose outer
+    gains ``controller.outer_gain_per_sample_max`` scales down."""
+    cap = scenario.controller.outer_gain_per_sample_max
     rate = scenario.controller.control_rate_hz
+    notes: list[tuple[str, str]] = []
+    for r in _rates(scenario):
+        s = _scale(r, 1.0 / rate, cap)
+        if s < 1.0 and vessel_id in (None, r.vessel_id):
+            notes.append(
+                (
+                    f"vessel[{r.position}].gains",
+                    f"k_distance, k_bearing and k_heading scaled by {s:.3f}, to {cap:g} of "
+                    f"the error per {rate:g} Hz sample (controller.outer_gain_per_sample_max)",
+                )
+            )
+    return notes
+
+
+def sampling_warnings(
+    scenario: Scenario, vessel_id: int | None = None, rate_hz: float | None = None
+) -> list[tuple[str, str]]:
+    """(key, reason) for every outer loop (of ``vessel_id`` alone, when given) whose gain per
+    sample reaches ``EULER_BOUND`` at ``rate_hz`` (default: the scenario's control rate)."""
+    rate = scenario.controller.control_rate_hz if rate_hz is None else rate_hz
     return [
         (
             g.key,
@@ -72,6 +135,37 @@ def sampling_warnings(scenario: Scenario, vessel_id: int | None = None) -> list[
             f"sample (at the final funnel width); from {EULER_BOUND:g} on it overshoots more "
             "than it corrects: lower the gain or widen the funnel",
         )
-        for g in outer_gains_per_sample(scenario)
+        for g in outer_gains_per_sample(scenario, rate_hz)
         if g.per_sample >= EULER_BOUND - 1e-9 and vessel_id in (None, g.vessel_id)
     ]
+
+
+#: A measured telemetry rate below this fraction of the one asked for is reported.
+RATE_SHORT_OF_ASKED = 0.9
+
+
+def measured_rate_findings(
+    scenario: Scenario, vessel_id: int, measured_rate_hz: float
+) -> list[str]:
+    """What a follower's measured ODOMETRY rate means for its tuning, when it falls short of
+    ``controller.control_rate_hz``: the shortfall, and every outer loop that reaches
+    ``EULER_BOUND`` at the measured rate but not at the asked one. Empty when the rate is met.
+
+    A real Rover sends no message faster than 0.8 x SCHED_LOOP_RATE, and only at its loop
+    ticks (``GCS_MAVLINK::cap_message_interval``, ``GCS_MAVLINK::update_send``): at the
+    default 50 Hz loop, ODOMETRY asked for at 50 Hz comes at 40 Hz, 20 and 40 ms apart."""
+    asked = scenario.controller.control_rate_hz
+    if not measured_rate_hz < RATE_SHORT_OF_ASKED * asked:
+        return []
+    found = [
+        f"ODOMETRY arrives at {measured_rate_hz:.1f} Hz where {asked:g} Hz was asked: the "
+        "gains and the authority limit assume the asked rate (on ArduPilot, raise "
+        "SCHED_LOOP_RATE to at least 1.25 x the rate, or lower controller.control_rate_hz)"
+    ]
+    already = {key for key, _ in sampling_warnings(scenario, vessel_id)}
+    found += [
+        f"{key}: {why}"
+        for key, why in sampling_warnings(scenario, vessel_id, measured_rate_hz)
+        if key not in already
+    ]
+    return found
