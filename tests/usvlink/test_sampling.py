@@ -17,6 +17,7 @@ from usvlink.control.sampling import (
     outer_gains_per_sample,
     sampling_warnings,
     scaling_notes,
+    streamed_rate_hz,
 )
 from usvlink.errors import ScenarioError
 from usvlink.scenario import parse_scenario
@@ -155,3 +156,16 @@ def test_a_measured_rate_short_of_the_asked_one_is_named_with_what_it_breaks() -
     # a loop already past the bound at the asked rate was warned at the start, not again
     paper = at_rate("paper_case2.toml", 50.0)
     assert len(measured_rate_findings(paper, 1, 40.0)) == 1
+
+
+def test_the_streamed_rate_counts_loop_ticks_at_their_mean_and_leaves_gaps_out() -> None:
+    ticks = [0.0]
+    for k in range(200):
+        ticks.append(ticks[-1] + (0.04 if k % 4 == 3 else 0.02))
+    assert streamed_rate_hz(ticks) == pytest.approx(40.0, rel=0.01)
+    regular = [k / 50 for k in range(100)]
+    assert streamed_rate_hz(regular) == pytest.approx(50.0)
+    # a 2 s silence in the middle (an autopilot reboot, a cable) does not lower it
+    gapped = regular[:50] + [t + 2.0 for t in regular[50:]]
+    assert streamed_rate_hz(gapped) == pytest.approx(50.0)
+    assert streamed_rate_hz([]) == streamed_rate_hz([1.0]) == streamed_rate_hz([1.0, 1.0]) == 0.0

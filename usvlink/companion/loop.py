@@ -20,7 +20,6 @@ it does for that sample. A real autopilot never runs so: the flag is for simulat
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 import selectors
@@ -69,7 +68,12 @@ from usvlink.control.formation import (
     no_obstacles,
 )
 from usvlink.control.prediction import predict_pose
-from usvlink.control.sampling import measured_rate_findings, sampling_warnings, scaling_notes
+from usvlink.control.sampling import (
+    measured_rate_findings,
+    sampling_warnings,
+    scaling_notes,
+    streamed_rate_hz,
+)
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
 from usvlink.mavlink.link import AutopilotLink
@@ -91,8 +95,6 @@ RATE_SHORTFALL = 0.5
 #: (in seconds of telemetry time) it is judged.
 RATE_JUDGED_FROM = 50
 RATE_JUDGED_EVERY_S = 1.0
-#: An interval this many times the median one is a gap, not the stream's rate.
-RATE_GAP_FACTOR = 4.0
 #: Loop latencies kept, and how many of the newest the diagnostics report on.
 LATENCY_WINDOW = 2000
 LATENCY_REPORTED = 400
@@ -329,24 +331,14 @@ class Companion(Closing):
             return 0.0
         return (len(w) - 1) / (w[-1] - w[0])
 
-    def _streamed_rate_hz(self) -> float:
-        """The window's mean rate over its intervals, leaving out gaps (intervals over
-        ``RATE_GAP_FACTOR`` times the median): a silence does not lower it, and a stream on an
-        autopilot's loop ticks (20, 20, 20, 40 ms) counts at its mean."""
-        w = list(self._rate_window)
-        steps = sorted(b - a for a, b in itertools.pairwise(w))
-        if not steps or steps[len(steps) // 2] <= 0.0:
-            return 0.0
-        limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
-        kept = [d for d in steps if d <= limit]
-        return len(kept) / sum(kept)
-
     def _judge_rate(self, t: float) -> None:
         """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
         self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
         if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
             return
-        found = measured_rate_findings(self.scenario, self.vessel.id, self._streamed_rate_hz())
+        found = measured_rate_findings(
+            self.scenario, self.vessel.id, streamed_rate_hz(list(self._rate_window))
+        )
         if found and not self.rate_findings:
             self.rate_warnings += 1
             for finding in found:

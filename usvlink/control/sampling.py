@@ -17,6 +17,8 @@ set, scales a follower's k1-k3 down by one factor to stay below a chosen K T
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from usvlink.scenario import Scenario
@@ -169,3 +171,20 @@ def measured_rate_findings(
         if key not in already
     ]
     return found
+
+
+#: An interval this many times the median one is a gap in a stream, not its rate.
+RATE_GAP_FACTOR = 4.0
+
+
+def streamed_rate_hz(stamps_s: Sequence[float]) -> float:
+    """The mean rate of a stream from its sample times, leaving out gaps (intervals over
+    ``RATE_GAP_FACTOR`` times the median): a silence does not lower it, and a stream sent on an
+    autopilot's loop ticks (20, 20, 20, 40 ms) counts at its mean, 40 Hz. 0 without two
+    increasing stamps."""
+    steps = sorted(b - a for a, b in itertools.pairwise(stamps_s))
+    if not steps or steps[len(steps) // 2] <= 0.0:
+        return 0.0
+    limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
+    kept = [d for d in steps if 0.0 < d <= limit]
+    return len(kept) / sum(kept)
