@@ -182,3 +182,14 @@ def test_a_follower_near_a_bound_is_a_warning_not_an_alarm() -> None:
     log.update(ok, 20.5)
     cleared = log.update(ok, 21.6)
     assert [e.split(": ", 1)[1] for e in cleared] == ["clear of the bounds"]
+
+
+def test_telemetry_slower_than_asked_is_a_warning_colour() -> None:
+    """A companion that found its ODOMETRY slower than it asked (a Rover at its default
+    SCHED_LOOP_RATE) shows its measured rate in the warning colour."""
+    snap = replace_vessel(fleet(), 1, loop_rate_hz=40.1, loop_rate_short=True)
+    text, console = render(snap)
+    row = next(line for line in text.splitlines() if "1>0" in line)
+    assert "40Hz" in row
+    assert "yellow" in style_of(console, snap, "40Hz")
+    assert "yellow" not in style_of(console, snap, "200Hz")

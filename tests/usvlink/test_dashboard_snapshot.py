@@ -88,8 +88,21 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
     """Diagnostics come as JSON from another process: nothing in them is trusted."""
     h = heard(
         diag={
-            1: {"link": "LINK_LOST", "tau_u_n": 12.5, "z": [0.2, -0.5, 0.1], "outside": 1},
-            2: {"link": "bogus", "tau_u_n": "12", "z": [1, "x"], "outside": True, "saturated": 1},
+            1: {
+                "link": "LINK_LOST",
+                "tau_u_n": 12.5,
+                "z": [0.2, -0.5, 0.1],
+                "outside": 1,
+                "telemetry_rate_findings": ["ODOMETRY arrives at 40.0 Hz"],
+            },
+            2: {
+                "link": "bogus",
+                "tau_u_n": "12",
+                "z": [1, "x"],
+                "outside": True,
+                "saturated": 1,
+                "telemetry_rate_findings": "yes",
+            },
             3: {"tau_u_n": math.inf, "leader_age_s": None, "z": "no"},
         }
     )
@@ -103,6 +116,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
         False,
     )
     assert (v3.tau_u_n, v3.leader_age_s, v3.funnel_margin) == (None, None, None)
+    assert (v1.loop_rate_short, v2.loop_rate_short, v3.loop_rate_short) == (True, False, False)
 
 
 def test_run_state_from_fleet_time_history() -> None:

@@ -57,6 +57,7 @@ class VesselView:
     tau_r_nm: float | None = None
     saturated: bool = False
     loop_rate_hz: float | None = None
+    loop_rate_short: bool = False  # the companion found its telemetry slower than it asked
     latency_ms_p99: float | None = None
     outside: int = 0  # funnel bits of the last diagnostics
     north_m: float | None = None  # where its last state put it (fleet frame)

@@ -166,7 +166,10 @@ def tau_r_cell(v: VesselView) -> Text:
 
 
 def loop_cell(v: VesselView) -> Text:
-    return Text(_num(v.loop_rate_hz, ".0f", "Hz"), style=DIM if v.loop_rate_hz is None else "")
+    """The telemetry rate the companion measures; a warning when it is short of the asked."""
+    if v.loop_rate_hz is None:
+        return Text(_num(None, ".0f", "Hz"), style=DIM)
+    return Text(_num(v.loop_rate_hz, ".0f", "Hz"), style=WARN if v.loop_rate_short else "")
 
 
 def p99_cell(v: VesselView) -> Text:

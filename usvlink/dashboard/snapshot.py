@@ -164,12 +164,18 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
         tau_r_nm=_number(d.get("tau_r_nm")),
         saturated=d.get("saturated") is True,
         loop_rate_hz=_number(d.get("telemetry_rate_hz")),
+        loop_rate_short=_findings(d.get("telemetry_rate_findings")),
         latency_ms_p99=_number(d.get("latency_ms_p99")),
         outside=outside if isinstance(outside, int) and not isinstance(outside, bool) else 0,
         north_m=state.north_m if state is not None else None,
         east_m=state.east_m if state is not None else None,
         psi_rad=state.psi_rad if state is not None else None,
     )
+
+
+def _findings(value: Any) -> bool:
+    """A companion's non-empty list of findings (anything else counts as none)."""
+    return isinstance(value, list) and len(value) > 0
 
 
 def obstacle_marks(heard: Heard) -> tuple[ObstacleMark, ...]:
