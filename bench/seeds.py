@@ -2,11 +2,14 @@
 
     python bench/seeds.py configs/realistic_case2.toml --first 1 --last 20
     python bench/seeds.py configs/realistic_case2.toml --first 1 --last 120
+    python bench/seeds.py configs/realistic_case2.toml --last 100 \
+        --set controller.control_rate_hz=10 --set sim.log_rate_hz=10 --set sim.offline.engage_s=0.1
 
 Each seed is ``sitl offline CONFIG --seed S`` (the radio's draws change; everything else is
-the scenario's). Prints, per pair and per follower's obstacle clearance, the range of the
-minimum and maximum distances over the seeds, the worst final distance error and saturated
-fraction after 30 s, and the seeds that broke a bound.
+the scenario's, with any ``--set KEY=VALUE`` as ``sitl offline`` takes them). Prints, per pair
+and per follower's obstacle clearance, the range of the minimum and maximum distances over the
+seeds, the worst final distance error and saturated fraction after 30 s, and the seeds that
+broke a bound.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from sitl.cli import parse_setting, warn_sampling, with_settings  # noqa: E402
 from sitl.offline import run_closed_loop  # noqa: E402
 from sitl.scenario import load_world  # noqa: E402
 from sitl.summary import at_law_bound, summarise  # noqa: E402
@@ -31,8 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--first", type=int, default=1)
     p.add_argument("--last", type=int, default=20)
     p.add_argument("--from", dest="from_s", type=float, default=30.0)
+    p.add_argument(
+        "--set", dest="settings", action="append", type=parse_setting, metavar="KEY=VALUE"
+    )
     args = p.parse_args(argv)
-    world = load_world(args.config)
+    world = with_settings(load_world(args.config), args.settings)
+    warn_sampling(world)
     spread: dict[str, list[tuple[float, float]]] = {}
     broken: list[tuple[int, list[str]]] = []
     worst_error = worst_saturation = 0.0
@@ -60,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             broken.append((seed, s["violations"]))
     n = len(seeds)
     print(f"machine: {os.cpu_count()} cores; {world.name}, seeds {args.first}..{args.last}")
+    for key, value in args.settings or []:
+        print(f"  --set {key}={value}")
     print(f"held {n - len(broken)} of {n}")
     for name, values in spread.items():
         lows = [v[0] for v in values]
