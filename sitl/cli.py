@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -182,11 +183,13 @@ def loop_rate_warning(world: World) -> str | None:
     ticks = sent_s / loop.period_s
     if sent_s <= 1.0 / rate_hz + SAME_INSTANT_S and abs(ticks - round(ticks)) < 1e-6:
         return None
+    short_ms = math.floor(ticks + 1e-6) * loop.period_s * 1e3
+    long_ms = math.ceil(ticks - 1e-6) * loop.period_s * 1e3
     return (
         f"at {loop_hz} Hz the autopilots send ODOMETRY every {sent_s * 1e3:g} ms on "
-        f"{loop.period_s * 1e3:g} ms loop ticks, {1.0 / sent_s:.4g} Hz on average where "
-        f"controller.control_rate_hz asks {rate_hz:g} Hz; networked companions sample so, the "
-        "offline engine at the control rate"
+        f"{loop.period_s * 1e3:g} ms loop ticks ({short_ms:.4g} and {long_ms:.4g} ms apart), "
+        f"{1.0 / sent_s:.4g} Hz on average where controller.control_rate_hz asks {rate_hz:g} "
+        "Hz; networked companions sample so, the offline engine at the control rate"
     )
 
 

@@ -108,7 +108,11 @@ def test_the_simulator_commands_print_the_warnings(capsys: pytest.CaptureFixture
     warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 50}}))
     err = capsys.readouterr().err
     assert "warning: sim.autopilot.params.SCHED_LOOP_RATE: at 50 Hz the autopilots send " in err
-    assert "ODOMETRY every 25 ms on 20 ms loop ticks, 40 Hz on average" in err
+    assert "ODOMETRY every 25 ms on 20 ms loop ticks (20 and 40 ms apart), 40 Hz on average" in err
+    # fast enough but not a whole number of ticks: uneven
+    warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 63}}))
+    err = capsys.readouterr().err
+    assert "every 20 ms on 15.873 ms loop ticks (15.87 and 31.75 ms apart), 50 Hz" in err
     warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 100}}))
     assert capsys.readouterr().err == ""
 

@@ -162,7 +162,8 @@ def measured_rate_findings(
     found = [
         f"ODOMETRY arrives at {measured_rate_hz:.1f} Hz where {asked:g} Hz was asked: the "
         "gains and the authority limit assume the asked rate (on ArduPilot, raise "
-        "SCHED_LOOP_RATE to at least 1.25 x the rate, or lower controller.control_rate_hz)"
+        "SCHED_LOOP_RATE to a whole multiple of the rate, at least 1.25 x it, or lower "
+        "controller.control_rate_hz)"
     ]
     already = {key for key, _ in sampling_warnings(scenario, vessel_id)}
     found += [
