@@ -14,9 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sitl.autopilot.params import SPECS
-from sitl.autopilot.streams import LoopClock
-from sitl.clock import SAME_INSTANT_S
+from sitl.autopilot.streams import autopilot_loop, loop_pattern
 from sitl.scenario import World, load_world
 from usvlink._cli import run
 from usvlink.control.conditions import check_funnel_conditions
@@ -176,20 +174,26 @@ def warn_sampling(world: World) -> None:
 def loop_rate_warning(world: World) -> str | None:
     """Why the simulated autopilots' main loop will not stream ODOMETRY at the control rate
     on a regular clock (``sitl.autopilot.streams.LoopClock``), or None."""
-    loop_hz = int(world.autopilot.params.get("SCHED_LOOP_RATE", SPECS["SCHED_LOOP_RATE"].default))
+    loop = autopilot_loop(world.autopilot.params)
     rate_hz = world.fleet.controller.control_rate_hz
-    loop = LoopClock(loop_hz)
+    pattern = loop_pattern(loop, rate_hz)
+    if pattern is None:
+        return None
     sent_s = loop.cap(1.0 / rate_hz)
     ticks = sent_s / loop.period_s
-    if sent_s <= 1.0 / rate_hz + SAME_INSTANT_S and abs(ticks - round(ticks)) < 1e-6:
-        return None
     short_ms = math.floor(ticks + 1e-6) * loop.period_s * 1e3
     long_ms = math.ceil(ticks - 1e-6) * loop.period_s * 1e3
+    offline = (
+        "sitl offline samples the same"
+        if pattern == "uneven"
+        else "sitl offline cannot (its ticks are off the control grid) and samples evenly"
+    )
     return (
-        f"at {loop_hz} Hz the autopilots send ODOMETRY every {sent_s * 1e3:g} ms on "
-        f"{loop.period_s * 1e3:g} ms loop ticks ({short_ms:.4g} and {long_ms:.4g} ms apart), "
-        f"{1.0 / sent_s:.4g} Hz on average where controller.control_rate_hz asks {rate_hz:g} "
-        "Hz; networked companions sample so, the offline engine at the control rate"
+        f"at {loop.rate_hz} Hz the autopilots send ODOMETRY "
+        f"every {sent_s * 1e3:g} ms on {loop.period_s * 1e3:g} ms loop ticks ({short_ms:.4g} "
+        f"and {long_ms:.4g} ms apart), {1.0 / sent_s:.4g} Hz on average where "
+        f"controller.control_rate_hz asks {rate_hz:g} Hz; networked companions sample so, "
+        + offline
     )
 
 

@@ -17,7 +17,9 @@ channels (whole-percent throttle, centidegree steering, the dead zone),
 ``float32_telemetry`` gives the controllers what ODOMETRY carries (float32 states, the yaw from
 its float32 quaternion, whole-microsecond stamps on the autopilot's clock), and ``engage_s``
 starts the followers' control that long after the start, as a networked companion's arming
-and mode change do. All off by default: the paper's ideal loop. With the networked run's
+and mode change do. The samples are those the autopilots' main loop sends ODOMETRY on
+(``SCHED_LOOP_RATE``; every control sample at the fleet's 400 Hz). All off by default: the
+paper's ideal loop. With the networked run's
 timing (``bench/fidelity.py --lockstep``) the offline loop is the networked one to the bit.
 """
 
@@ -35,6 +37,7 @@ import numpy.typing as npt
 
 from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
 from sitl.autopilot.params import ParameterTable
+from sitl.autopilot.streams import autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
 from sitl.comms import newest_delivered
 from sitl.dynamics.fleet import advance
@@ -76,6 +79,7 @@ class OfflineRecord:
     leader_rows: npt.NDArray[np.int64]  # fleet row of each follower's leader
     leader_index: npt.NDArray[np.int64]  # (n_followers, samples): leader_schedule
     actuation_delays: npt.NDArray[np.int64]  # (n_followers, samples or 0): actuation_delays
+    sampled: npt.NDArray[np.bool_]  # (samples,): telemetry_samples
     physics_rate_hz: float
     final_states: list[ControllerState]
     wall_time_s: float
@@ -114,6 +118,7 @@ def _closed_loop(
     float32: bool,
     engage_k: int,
     clock0_s: float,
+    sampled: npt.NDArray[np.bool_],
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
@@ -123,7 +128,8 @@ def _closed_loop(
     follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once).
     ``channels`` (2, 4), when not empty: the throttle and steering channels' (min, max, trim,
     dead zone) through which Rover reads each command (``sitl.autopilot.channels``);
-    ``float32`` rounds the states the controllers see."""
+    ``float32`` rounds the states the controllers see. ``sampled[k]``: the autopilots sent
+    ODOMETRY at sample k (``telemetry_samples``); at the others the commands are held."""
     delayed = delays.shape[1] > 0
     dt_physics = dt_control_s / substeps
     depth = history.shape[0]
@@ -134,6 +140,14 @@ def _closed_loop(
             for c in range(6):
                 history[slot, i, c] = x[i, c]
         for f in range(follower_rows.shape[0]):
+            if not sampled[k]:
+                # no telemetry, no controller sample: its diagnostics hold the last log row's
+                if k % log_every == 0 and k > 0:
+                    row = k // log_every
+                    for g in range(follower_rows.shape[0]):
+                        for c in range(diag.shape[2]):
+                            diag[row, g, c] = diag[row - 1, g, c]
+                break
             i = follower_rows[f]
             j = leader_rows[f]
             idx = leader_index[f, k]
@@ -275,25 +289,61 @@ ACTUATION_STREAM = 0xAC7
 ProgressCallback = Callable[[float, float], None]
 
 
-def leader_schedule(world: World, k_last: int, pipeline_s: float) -> npt.NDArray[np.int64]:
+def leader_schedule(
+    world: World,
+    k_last: int,
+    pipeline_s: float,
+    sampled: npt.NDArray[np.bool_] | None = None,
+) -> npt.NDArray[np.int64]:
     """(n_followers, k_last + 1): the newest sample of its leader each follower has heard at
     each of its samples, over the scenario's radio (``sitl.comms``; range is not applied
     offline: a pair beyond it has already left its bounds). The first sample has the leader's
     initial state, as a networked follower has the leader's broadcasts from before its start;
-    until the first broadcast arrives it then holds its command."""
+    until the first broadcast arrives it then holds its command. With ``sampled``
+    (``telemetry_samples``), states are sent and heard at those samples only; between them a
+    follower's entry is that of its last one."""
     fleet = world.fleet
-    times = np.arange(k_last + 1) / world.control_rate_hz
+    all_k = np.arange(k_last + 1)
+    ks = all_k if sampled is None else np.flatnonzero(sampled)
+    times = ks / world.control_rate_hz
     model = world.sim.radio.link_model()
     rows = []
     for f in fleet.followers:
-        rows.append(
-            newest_delivered(
-                model, fleet.index_of(f.leader_id), fleet.index_of(f.id), times, pipeline_s
-            )
+        heard = newest_delivered(
+            model, fleet.index_of(f.leader_id), fleet.index_of(f.id), times, pipeline_s
         )
+        heard = np.where(heard >= 0, ks[np.maximum(heard, 0)], -1)
+        if sampled is not None:  # each sample's entry until the next one
+            heard = heard[np.searchsorted(ks, all_k, side="right") - 1]
+        rows.append(heard)
     schedule = np.array(rows, dtype=np.int64).reshape(len(rows), k_last + 1)
     schedule[:, 0] = np.maximum(schedule[:, 0], 0)
     return schedule
+
+
+def telemetry_samples(world: World, k_last: int) -> npt.NDArray[np.bool_]:
+    """(k_last + 1,): the control samples at which the autopilots send ODOMETRY, as the
+    networked autopilots' main loop does (``SCHED_LOOP_RATE``, ``sitl.autopilot.streams.
+    LoopClock``): asked for at the start, the stream is due every capped interval and sent on
+    the first loop tick at or after. Every sample when the loop lets the control rate through
+    evenly, or when its ticks do not fall on the control grid (then only warned,
+    ``sitl.cli.loop_rate_warning``). Sample 0 is kept: the offline start."""
+    mask = np.ones(k_last + 1, dtype=np.bool_)
+    loop = autopilot_loop(world.autopilot.params)
+    if loop_pattern(loop, world.control_rate_hz) != "uneven":
+        return mask
+    mask[:] = False
+    dt_c = 1.0 / world.control_rate_hz
+    interval = loop.cap(dt_c)
+    n = 1
+    while True:
+        k = round(loop.tick_at_or_after(n * interval) / dt_c)
+        if k > k_last:
+            break
+        mask[k] = True
+        n += 1
+    mask[0] = True
+    return mask
 
 
 def run_closed_loop(
@@ -345,7 +395,10 @@ def run_closed_loop(
     hold_samples = math.floor(cc.hold_last_s * control_rate_hz + 1e-9)
     history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
-    leader_index = leader_schedule(world, k_last, timing.leader_age_s)
+    sampled = telemetry_samples(world, k_last)
+    leader_index = leader_schedule(
+        world, k_last, timing.leader_age_s, None if sampled.all() else sampled
+    )
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
@@ -387,6 +440,7 @@ def run_closed_loop(
             timing.float32_telemetry,
             round(timing.engage_s * control_rate_hz),
             scenario.companion.start_s,
+            sampled,
         )
         k = k_end
         if progress is not None:
@@ -402,6 +456,7 @@ def run_closed_loop(
         leader_rows=leader_rows,
         leader_index=leader_index,
         actuation_delays=delays,
+        sampled=sampled,
         physics_rate_hz=world.sim.physics_rate_hz,
         final_states=list(states),
         wall_time_s=wall,
@@ -499,7 +554,7 @@ def leader_ages_used_ms(world: World, record: OfflineRecord) -> dict[str, dict[s
     out: dict[str, dict[str, float] | None] = {}
     for f, v in enumerate(world.fleet.followers):
         lag = np.arange(schedule.shape[1]) - schedule[f]
-        used = lag[(schedule[f] >= 0) & (lag <= max_age)] / rate * 1e3
+        used = lag[(schedule[f] >= 0) & (lag <= max_age) & record.sampled] / rate * 1e3
         out[str(v.id)] = (
             None
             if not len(used)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
+from sitl.autopilot.params import SPECS
 from sitl.clock import SAME_INSTANT_S, Ticks
 from usvlink.mavlink.codec import MAV
 
@@ -145,10 +147,11 @@ class LoopClock:
     Rover's loop runs at 50 Hz by default (``SCHEDULER_DEFAULT_LOOP_RATE``): ODOMETRY asked for
     at 50 Hz is then sent every 25 ms on 20 ms ticks, 40 Hz with intervals of 20 and 40 ms."""
 
-    __slots__ = ("anchor_s", "period_s", "period_us")
+    __slots__ = ("anchor_s", "period_s", "period_us", "rate_hz")
 
     def __init__(self, loop_rate_hz: int, anchor_s: float = 0.0) -> None:
-        self.period_us = 1_000_000 // int(loop_rate_hz)
+        self.rate_hz = int(loop_rate_hz)
+        self.period_us = 1_000_000 // self.rate_hz
         self.period_s = self.period_us * 1e-6
         self.anchor_s = anchor_s
 
@@ -162,6 +165,26 @@ class LoopClock:
         k = math.ceil((t_s - self.anchor_s - SAME_INSTANT_S) / self.period_s)
         tick = self.anchor_s + k * self.period_s
         return t_s if abs(tick - t_s) <= SAME_INSTANT_S else tick
+
+
+def autopilot_loop(params: Mapping[str, float]) -> LoopClock:
+    """The main loop of an autopilot with this parameter file (SCHED_LOOP_RATE)."""
+    spec = SPECS["SCHED_LOOP_RATE"]
+    return LoopClock(int(params.get(spec.name, spec.default)))
+
+
+def loop_pattern(loop: LoopClock, rate_hz: float) -> str | None:
+    """How ``loop`` sends a message asked for at ``rate_hz``: None, at that rate evenly;
+    ``"uneven"``, capped or between ticks, with the ticks on the grid of ``rate_hz`` (the
+    offline engine reproduces it, ``sitl.offline.telemetry_samples``); ``"off-grid"``, with
+    ticks between that grid's instants."""
+    period_s = 1.0 / rate_hz
+    interval = loop.cap(period_s)
+    per_tick = interval / loop.period_s
+    if interval <= period_s + SAME_INSTANT_S and abs(per_tick - round(per_tick)) < 1e-6:
+        return None
+    grid = loop.period_s / period_s
+    return "uneven" if abs(grid - round(grid)) < 1e-6 else "off-grid"
 
 
 def _interval(rate_hz: float) -> float:

@@ -408,3 +408,33 @@ def test_offline_time_series_carry_the_link_ages_the_summary_reports(tmp_path: P
         assert (d["actuation_delay_s"] >= 0).all()
     names = {name for name, fig in build_figures(tmp_path) if plt.close(fig) is None}
     assert names == set(FIGURE_NAMES)
+
+
+def test_the_offline_engine_samples_on_the_autopilots_loop_ticks() -> None:
+    """SCHED_LOOP_RATE 50 and ODOMETRY asked for at 50 Hz: the networked autopilot sends every
+    25 ms on 20 ms ticks (tests/sitl/test_streams.py), and ``sitl offline`` samples the same
+    ticks: 40, 60, 80, 100, 140 ms, ... Its followers' commands change at those ticks only, and
+    they count 40 samples a second. At the fleet's 400 Hz loop, or one whose ticks are off the
+    control grid (63 Hz), every control sample is taken."""
+    from sitl.offline import leader_ages_used_ms, telemetry_samples
+    from usvlink.control.formation import DIAGNOSTIC_COLUMNS
+
+    world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
+    assert telemetry_samples(world, 500).all()
+    loop50 = world.variant(
+        {"sim.autopilot.params.SCHED_LOOP_RATE": 50, "scenario.duration_s": 10.0}
+    )
+    mask = telemetry_samples(loop50, 500)
+    assert list(np.flatnonzero(mask[:16])) == [0, 2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15]
+    assert mask[1:501].sum() == 400  # 40 Hz over 10 s
+    assert telemetry_samples(world.variant({"sim.autopilot.params.SCHED_LOOP_RATE": 63}), 50).all()
+
+    r = run_closed_loop(loop50)
+    col = DIAGNOSTIC_COLUMNS.index("tau_u_cmd_n")
+    for f in range(len(r.follower_rows)):
+        # the controllers' own commands (their actions come up to one tick later, delayed)
+        changed = np.flatnonzero(np.diff(r.diagnostics[:, f, col]) != 0) + 1
+        assert len(changed) > 300 and mask[changed].all()
+
+    ages = leader_ages_used_ms(loop50, r)
+    assert all(a is not None and a["samples"] <= 401 for a in ages.values())
