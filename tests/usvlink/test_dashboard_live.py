@@ -114,14 +114,16 @@ def test_a_fleet_run_with_its_dashboard_ends_by_itself_cleanly(
 ) -> None:
     """At the natural end of a run (once printed ``FATAL: exception not rethrown``): exit 0,
     no fatal message from any process, the summary written. In lockstep, so that a busy
-    machine cannot change the run."""
+    machine cannot change the run. The dashboard is waited for by its header, which its first
+    frame draws: a lockstep run of 8 s can end within a second, before a frame says RUNNING
+    (CI on a clean clone once missed it)."""
     config, _ = paper_fleet_config(tmp_path, case2_path)
     out = tmp_path / "run"
     child = spawn(
         ["-m", "sitl", "fleet", str(config), "--out", str(out), "--duration", "8",
          "--lockstep"]
     )  # fmt: skip
-    child.expect(rb"RUNNING", timeout=120)
+    child.expect(rb"alarms", timeout=120)
     child.expect(pexpect.EOF, timeout=60)
     child.close()
     assert child.exitstatus == 0
