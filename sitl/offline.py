@@ -139,15 +139,13 @@ def _closed_loop(
         for i in range(x.shape[0]):
             for c in range(6):
                 history[slot, i, c] = x[i, c]
-        for f in range(follower_rows.shape[0]):
-            if not sampled[k]:
-                # no telemetry, no controller sample: its diagnostics hold the last log row's
-                if k % log_every == 0 and k > 0:
-                    row = k // log_every
-                    for g in range(follower_rows.shape[0]):
-                        for c in range(diag.shape[2]):
-                            diag[row, g, c] = diag[row - 1, g, c]
-                break
+        if not sampled[k] and k % log_every == 0:
+            # no telemetry, no controller sample: the diagnostics hold the last log row's
+            row = k // log_every
+            for f in range(follower_rows.shape[0]):
+                for c in range(diag.shape[2]):
+                    diag[row, f, c] = diag[row - 1, f, c]
+        for f in range(follower_rows.shape[0] if sampled[k] else 0):
             i = follower_rows[f]
             j = leader_rows[f]
             idx = leader_index[f, k]

@@ -22,14 +22,8 @@ import usvlink
 from sitl.autopilot.guided import Pose
 from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.mission import MissionItem, Send
-from sitl.autopilot.params import (
-    SPECS,
-    STREAM_GROUPS,
-    STREAM_PORTS,
-    format_parm,
-    stream_parameter,
-)
-from sitl.autopilot.streams import DATA_STREAMS, RateTable
+from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
+from sitl.autopilot.streams import DATA_STREAMS, RateTable, autopilot_loop
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame, micros
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
@@ -128,7 +122,7 @@ class AutopilotEndpoint(Closing):
         route = world.sim.leader_waypoints if leader else ()
         self._mission_link: VehicleLink | None = None
         # read at boot, as ArduPilot's AP_Scheduler does
-        loop_hz = int(ap.params.get("SCHED_LOOP_RATE", SPECS["SCHED_LOOP_RATE"].default))
+        loop_hz = autopilot_loop(ap.params).rate_hz
         self.own = VehicleLink(
             channel,
             _packer(self.sysid),

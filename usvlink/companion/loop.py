@@ -326,19 +326,14 @@ class Companion(Closing):
         return self.scenario.controller.control_rate_hz
 
     def _sample_rate_hz(self) -> float:
-        w = self._rate_window
-        if len(w) < 2 or w[-1] <= w[0]:
-            return 0.0
-        return (len(w) - 1) / (w[-1] - w[0])
+        return streamed_rate_hz(self._rate_window)
 
     def _judge_rate(self, t: float) -> None:
         """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
         self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
         if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
             return
-        found = measured_rate_findings(
-            self.scenario, self.vessel.id, streamed_rate_hz(list(self._rate_window))
-        )
+        found = measured_rate_findings(self.scenario, self.vessel.id, self._sample_rate_hz())
         if found and not self.rate_findings:
             self.rate_warnings += 1
             for finding in found:

@@ -36,39 +36,32 @@ class LoopGain(NamedTuple):
     per_sample: float  # K T, with the gains as the controller uses them (after any scaling)
 
 
-class _Rates(NamedTuple):
-    """K1 and K3 (per second) of one follower as its scenario writes the gains."""
+class _Loops(NamedTuple):
+    """One follower's outer loops: K1 and K3 (per second) as its scenario writes the gains,
+    and the factor ``controller.outer_gain_per_sample_max`` puts on k1-k3 (1: none)."""
 
     vessel_id: int
     position: int  # in scenario.vessels
     distance_per_s: float
     heading_per_s: float
+    scale: float
 
 
-def _rates(scenario: Scenario) -> list[_Rates]:
-    out: list[_Rates] = []
+def _loops(scenario: Scenario) -> list[_Loops]:
+    cap = scenario.controller.outer_gain_per_sample_max
+    period_s = 1.0 / scenario.controller.control_rate_hz
+    out: list[_Loops] = []
     for k, vessel in enumerate(scenario.vessels):
         f = vessel.follower
         if f is None:
             continue
         fs = f.funnels
-        span_m = fs.upper.final + fs.lower.final
-        out.append(
-            _Rates(
-                vessel.id,
-                k,
-                f.gains.k_distance * 4.0 / span_m,
-                f.gains.k_heading * 2.0 / fs.heading.final,
-            )
-        )
+        distance = f.gains.k_distance * 4.0 / (fs.upper.final + fs.lower.final)
+        heading = f.gains.k_heading * 2.0 / fs.heading.final
+        worst = max(distance, heading) * period_s
+        scale = 1.0 if cap is None or worst <= cap * (1.0 + 1e-9) else cap / worst
+        out.append(_Loops(vessel.id, k, distance, heading, scale))
     return out
-
-
-def _scale(rates: _Rates, period_s: float, cap: float | None) -> float:
-    if cap is None:
-        return 1.0
-    worst = max(rates.distance_per_s, rates.heading_per_s) * period_s
-    return 1.0 if worst <= cap * (1.0 + 1e-9) else cap / worst
 
 
 def outer_gain_scale(scenario: Scenario, vessel_id: int) -> float:
@@ -76,10 +69,9 @@ def outer_gain_scale(scenario: Scenario, vessel_id: int) -> float:
     loops at ``controller.outer_gain_per_sample_max`` per sample; 1 when that is unset or
     already met. One factor for all three keeps the proportion between the distance and
     bearing corrections, which has an edge of its own (docs/controller.md)."""
-    period_s = 1.0 / scenario.controller.control_rate_hz
-    for r in _rates(scenario):
-        if r.vessel_id == vessel_id:
-            return _scale(r, period_s, scenario.controller.outer_gain_per_sample_max)
+    for loops in _loops(scenario):
+        if loops.vessel_id == vessel_id:
+            return loops.scale
     raise ValueError(f"vessel {vessel_id} is not a follower")
 
 
@@ -87,21 +79,15 @@ def outer_gains_per_sample(scenario: Scenario, rate_hz: float | None = None) -> 
     """K T of every follower's distance and heading loops at the final funnel widths, with the
     gains as the controller uses them, at ``rate_hz`` (default: the scenario's control rate;
     the scaling is always the scenario's, as a companion sets its gains once)."""
-    cap = scenario.controller.outer_gain_per_sample_max
-    scaled_s = 1.0 / scenario.controller.control_rate_hz
-    period_s = scaled_s if rate_hz is None else 1.0 / rate_hz
+    period_s = 1.0 / (scenario.controller.control_rate_hz if rate_hz is None else rate_hz)
     gains: list[LoopGain] = []
-    for r in _rates(scenario):
-        s = _scale(r, scaled_s, cap)
+    for r in _loops(scenario):
         prefix = f"vessel[{r.position}].gains"
-        gains.append(
-            LoopGain(
-                r.vessel_id, f"{prefix}.k_distance", "distance", s * r.distance_per_s * period_s
-            )
-        )
-        gains.append(
-            LoopGain(r.vessel_id, f"{prefix}.k_heading", "heading", s * r.heading_per_s * period_s)
-        )
+        for key, loop, per_s in (
+            ("k_distance", "distance", r.distance_per_s),
+            ("k_heading", "heading", r.heading_per_s),
+        ):
+            gains.append(LoopGain(r.vessel_id, f"{prefix}.{key}", loop, r.scale * per_s * period_s))
     return gains
 
 
@@ -110,18 +96,15 @@ def scaling_notes(scenario: Scenario, vessel_id: int | None = None) -> list[tupl
     gains ``controller.outer_gain_per_sample_max`` scales down."""
     cap = scenario.controller.outer_gain_per_sample_max
     rate = scenario.controller.control_rate_hz
-    notes: list[tuple[str, str]] = []
-    for r in _rates(scenario):
-        s = _scale(r, 1.0 / rate, cap)
-        if s < 1.0 and vessel_id in (None, r.vessel_id):
-            notes.append(
-                (
-                    f"vessel[{r.position}].gains",
-                    f"k_distance, k_bearing and k_heading scaled by {s:.3f}, to {cap:g} of "
-                    f"the error per {rate:g} Hz sample (controller.outer_gain_per_sample_max)",
-                )
-            )
-    return notes
+    return [
+        (
+            f"vessel[{r.position}].gains",
+            f"k_distance, k_bearing and k_heading scaled by {r.scale:.3f}, to {cap:g} of "
+            f"the error per {rate:g} Hz sample (controller.outer_gain_per_sample_max)",
+        )
+        for r in _loops(scenario)
+        if r.scale < 1.0 and vessel_id in (None, r.vessel_id)
+    ]
 
 
 def sampling_warnings(
