@@ -8,8 +8,9 @@
 Each seed is ``sitl offline CONFIG --seed S`` (the radio's draws change; everything else is
 the scenario's, with any ``--set KEY=VALUE`` as ``sitl offline`` takes them). Prints, per pair
 and per follower's obstacle clearance, the range of the minimum and maximum distances over the
-seeds, the worst final distance error and saturated fraction after 30 s, and the seeds that
-broke a bound.
+seeds, the worst final distance error and saturated fraction after 30 s, per follower the rms
+and total variation per second of its applied surge force and yaw moment after 30 s (mean and
+range over the seeds), and the seeds that broke a bound.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import argparse
 import os
 import sys
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
@@ -45,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     broken: list[tuple[int, list[str]]] = []
     worst_error = worst_saturation = 0.0
     worst_bound = (0.0, 0)
+    actuation: dict[str, list[float]] = {}
     seeds = range(args.first, args.last + 1)
     for seed in seeds:
         w = world.variant({"sim.radio.seed": seed})
@@ -58,8 +62,17 @@ def main(argv: list[str] | None = None) -> int:
         for vid, o in s["obstacles"].items():
             spread.setdefault(f"vessel {vid} to obstacle", []).append((o["min_distance_m"], 0.0))
         late = r.t_s >= args.from_s
-        for i in r.follower_rows:
+        span = max(float(r.t_s[late][-1] - r.t_s[late][0]), 1e-9)
+        for f, i in zip(w.fleet.followers, r.follower_rows, strict=True):
             worst_saturation = max(worst_saturation, float(r.saturated[late, i].mean()))
+            for c, name in ((0, "tau_u (N)"), (1, "tau_r (N m)")):
+                x = r.applied[late, i, c]
+                actuation.setdefault(f"vessel {f.id} rms {name}", []).append(
+                    float(np.sqrt(np.mean(x**2)))
+                )
+                actuation.setdefault(f"vessel {f.id} TV {name[:-1]}/s)", []).append(
+                    float(np.abs(np.diff(x)).sum() / span)
+                )
         for f, i in zip(w.fleet.followers, r.follower_rows, strict=True):
             at_bound = at_law_bound(w, f.id, r.applied[:, i, :])
             if at_bound[late].mean() > worst_bound[0]:
@@ -83,6 +96,11 @@ def main(argv: list[str] | None = None) -> int:
     which = f" (seed {worst_bound[1]})" if worst_bound[0] > 0.0 else ""
     label = f"worst fraction at the law's own bound after {args.from_s:g} s"
     print(f"  {label} {worst_bound[0]:.3f}{which}")
+    for name, values in actuation.items():
+        print(
+            f"  {name} after {args.from_s:g} s: {np.mean(values):.2f} "
+            f"({min(values):.2f}..{max(values):.2f})"
+        )
     for seed, why in broken:
         print(f"  seed {seed}: {'; '.join(why)}")
     return 0

@@ -59,6 +59,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.control.prediction import predict_pose
+from usvlink.control.sampling import RATE_WINDOW, first_judged, held_period_s
 from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
@@ -344,6 +345,28 @@ def telemetry_samples(world: World, k_last: int) -> npt.NDArray[np.bool_]:
     return mask
 
 
+def held_params(
+    world: World, params: tuple[FollowerParams, ...], sampled: npt.NDArray[np.bool_]
+) -> tuple[tuple[FollowerParams, ...], int]:
+    """The followers' parameters with the hold their companions judge from the stream that
+    ``sampled`` describes (``usvlink.control.sampling.held_period_s``), and the sample from
+    which they hold: the one at which a companion taking every sample from the start first
+    judges it (``first_judged``). ``params`` from a sample past the end when nothing changes."""
+    never = len(sampled)
+    period_s = 1.0 / world.control_rate_hz
+    clock0_s = world.fleet.companion.start_s
+    ks = np.flatnonzero(sampled)
+    # as ODOMETRY stamps them: whole microseconds on the autopilot's clock
+    stamps = [micros(clock0_s + int(k) * period_s) * 1e-6 for k in ks]
+    n = first_judged(stamps)
+    if n is None:
+        return params, never
+    hold = held_period_s(stamps[max(0, n + 1 - RATE_WINDOW) : n + 1], period_s)
+    if hold == period_s:
+        return params, never
+    return tuple(p._replace(sample_period_s=hold) for p in params), int(ks[n])
+
+
 def run_closed_loop(
     world: World,
     progress: ProgressCallback | None = None,
@@ -401,15 +424,19 @@ def run_closed_loop(
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
 
+    held, k_held = held_params(world, params, sampled)
+
     chunk = max(1, round(chunk_s * control_rate_hz))
     start = time.perf_counter()
     k = 0
     while k <= k_last:
         k_end = min(k + chunk, k_last + 1)
+        if k < k_held < k_end:
+            k_end = k_held  # the companions' first judgement of their stream starts a chunk
         x = _closed_loop(
             x,
             model,
-            params,
+            held if k >= k_held else params,
             states,
             follower_rows,
             leader_rows,

@@ -166,7 +166,8 @@ def test_a_rover_left_at_its_default_loop_rate_streams_slower_and_the_companion_
 ) -> None:
     """SCHED_LOOP_RATE 50, Rover's default: ArduPilot sends no message faster than 0.8 x the
     loop, so the 50 Hz ODOMETRY each companion asks for arrives at 40 Hz, 20 and 40 ms apart.
-    Every follower's companion measures that, warns once and reports it in the summary."""
+    Every follower's companion measures that, warns once and reports it in the summary, and
+    caps its commands for the 40 ms holds (``usvlink.control.sampling.held_period_s``)."""
     base = free_port_block(7)
     config = tmp_path / "realistic.toml"
     text = with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base)
@@ -178,4 +179,7 @@ def test_a_rover_left_at_its_default_loop_rate_streams_slower_and_the_companion_
         assert c["telemetry_rate_warnings"] == 1
         (finding,) = c["telemetry_rate_findings"]  # 40 Hz puts no outer loop past the bound
         assert "ODOMETRY arrives at 40.0 Hz where 50 Hz was asked" in finding
+        # its authority limit assumes the stream's 40 ms holds, not the 20 ms asked
+        assert c["command_hold_ms"] == pytest.approx(40.0, abs=1e-6)
     assert s["controllers"]["0"]["telemetry_rate_findings"] == []  # the leader has no gains
+    assert s["controllers"]["0"]["command_hold_ms"] is None

@@ -438,3 +438,47 @@ def test_the_offline_engine_samples_on_the_autopilots_loop_ticks() -> None:
 
     ages = leader_ages_used_ms(loop50, r)
     assert all(a is not None and a["samples"] <= 401 for a in ages.values())
+
+
+def test_the_authority_limit_assumes_the_streams_longest_hold(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """At SCHED_LOOP_RATE 50 a follower's commands are held 20 or 40 ms. Capped at the dead-beat
+    command for 20 ms, a command held 40 ms removes twice its error, the edge of stability:
+    with the paper's yaw-rate funnel (final width 0.1 rad/s), where the cap binds, the yaw
+    moment then varies twice as much. From the sample at which a companion first judges its
+    stream (2 s in), the cap assumes 40 ms; at the fleet's 400 Hz loop nothing changes."""
+    import sitl.offline as offline
+    from usvlink.control.build import follower_params
+
+    world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
+    params = tuple(follower_params(world.fleet, v.id) for v in world.fleet.followers)
+    k_last = round(40.0 * world.control_rate_hz)
+    assert offline.held_params(world, params, offline.telemetry_samples(world, k_last)) == (
+        params,
+        k_last + 1,
+    )
+    tight = world.variant(
+        {
+            "sim.autopilot.params.SCHED_LOOP_RATE": 50,
+            "scenario.duration_s": 40.0,
+            "vessel[1].funnels.yaw_rate.final": 0.1,
+            "vessel[2].funnels.yaw_rate.final": 0.1,
+        }
+    )
+    held, k_held = offline.held_params(tight, params, offline.telemetry_samples(tight, k_last))
+    assert k_held == round(2.0 * world.control_rate_hz)
+    assert all(p.sample_period_s == pytest.approx(0.04, abs=1e-9) for p in held)
+
+    def yaw_variation(record: Any) -> list[float]:
+        late = record.t_s >= 20.0
+        return [
+            float(np.abs(np.diff(record.applied[late, i, 1])).sum() / 20.0)
+            for i in record.follower_rows[:2]
+        ]
+
+    assumed_long = yaw_variation(run_closed_loop(tight))
+    monkeypatch.setattr(offline, "held_params", lambda w, p, s: (p, len(s)))
+    assumed_asked = yaw_variation(run_closed_loop(tight))
+    for long, asked in zip(assumed_long, assumed_asked, strict=True):
+        assert long < 0.7 * asked, (assumed_long, assumed_asked)

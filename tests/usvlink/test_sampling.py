@@ -12,6 +12,10 @@ import pytest
 
 from usvlink.control.sampling import (
     EULER_BOUND,
+    RATE_JUDGED_EVERY_S,
+    RATE_JUDGED_FROM,
+    first_judged,
+    held_period_s,
     measured_rate_findings,
     outer_gain_scale,
     outer_gains_per_sample,
@@ -173,3 +177,41 @@ def test_the_streamed_rate_counts_loop_ticks_at_their_mean_and_leaves_gaps_out()
     gapped = regular[:50] + [t + 2.0 for t in regular[50:]]
     assert streamed_rate_hz(gapped) == pytest.approx(50.0)
     assert streamed_rate_hz([]) == streamed_rate_hz([1.0]) == streamed_rate_hz([1.0, 1.0]) == 0.0
+
+
+def loop_ticks(count: int) -> list[float]:
+    """ODOMETRY asked for at 50 Hz from a Rover at SCHED_LOOP_RATE 50: 20, 20, 20, 40 ms apart,
+    stamped in whole microseconds."""
+    stamps, t = [], 0.0
+    for k in range(count):
+        stamps.append(round(t * 1e6) * 1e-6)
+        t += 0.04 if k % 4 == 3 else 0.02
+    return stamps
+
+
+def test_the_hold_is_the_streams_long_interval_not_a_lost_sample_or_a_gap() -> None:
+    """The authority limit's T: the 40 ms of a 50 Hz loop's pattern; the control period for a
+    regular stream (whole-microsecond stamps included), for one lost sample in the window and
+    across a silence."""
+    assert held_period_s(loop_ticks(200), 0.02) == pytest.approx(0.04, abs=1e-9)
+    regular = [round(k * 5000) * 1e-6 for k in range(200)]  # 200 Hz
+    assert held_period_s(regular, 0.005) == 0.005
+    one_lost = regular[:90] + regular[91:]
+    assert held_period_s(one_lost, 0.005) == 0.005
+    gapped = regular[:100] + [t + 2.0 for t in regular[100:]]
+    assert held_period_s(gapped, 0.005) == 0.005
+    # every other sample lost: the stream is 100 Hz, each command held 10 ms
+    assert held_period_s(regular[::2], 0.005) == pytest.approx(0.01, abs=1e-9)
+    # a stream faster than the control rate is held no shorter than the control period
+    assert held_period_s(regular, 0.02) == 0.02
+    assert held_period_s([], 0.02) == held_period_s([1.0], 0.02) == 0.02
+
+
+def test_a_companion_first_judges_its_stream_once_it_holds_enough_stamps() -> None:
+    """Judged at the first stamp, then every RATE_JUDGED_EVERY_S, and counted from
+    RATE_JUDGED_FROM stamps on: at 40 Hz the first judgement that counts is at 2 s."""
+    stamps = loop_ticks(300)
+    n = first_judged(stamps)
+    assert n is not None and n + 1 >= RATE_JUDGED_FROM
+    assert stamps[n] == pytest.approx(2 * RATE_JUDGED_EVERY_S)
+    assert first_judged(stamps[: RATE_JUDGED_FROM - 1]) is None

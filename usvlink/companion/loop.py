@@ -69,6 +69,10 @@ from usvlink.control.formation import (
 )
 from usvlink.control.prediction import predict_pose
 from usvlink.control.sampling import (
+    RATE_JUDGED_EVERY_S,
+    RATE_JUDGED_FROM,
+    RATE_WINDOW,
+    held_period_s,
     measured_rate_findings,
     sampling_warnings,
     scaling_notes,
@@ -87,14 +91,8 @@ log = logging.getLogger(__name__)
 SETUP_PERIOD_S = 0.2
 #: The companion's own HEARTBEAT period.
 HEARTBEAT_PERIOD_S = 1.0
-#: Telemetry stamps kept for the measured sample rate.
-RATE_WINDOW = 200
 #: Below this fraction of the wanted rate, the companion asks for the rate again.
 RATE_SHORTFALL = 0.5
-#: Samples in the window before the measured rate is judged against the tuning, and how often
-#: (in seconds of telemetry time) it is judged.
-RATE_JUDGED_FROM = 50
-RATE_JUDGED_EVERY_S = 1.0
 #: Loop latencies kept, and how many of the newest the diagnostics report on.
 LATENCY_WINDOW = 2000
 LATENCY_REPORTED = 400
@@ -329,16 +327,33 @@ class Companion(Closing):
         return streamed_rate_hz(self._rate_window)
 
     def _judge_rate(self, t: float) -> None:
-        """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
+        """Warn, once per episode, when the autopilot streams slower than the tuning assumes;
+        then judge the hold (``_judge_hold``)."""
         self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
         if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
             return
+        self._judge_hold()
         found = measured_rate_findings(self.scenario, self.vessel.id, self._sample_rate_hz())
         if found and not self.rate_findings:
             self.rate_warnings += 1
             for finding in found:
                 log.warning("vessel %d: %s", self.vessel.id, finding)
         self.rate_findings = found
+
+    def _judge_hold(self) -> None:
+        """The authority limit's T set to the longest hold the stream shows
+        (``usvlink.control.sampling.held_period_s``): at least the control period."""
+        assert self.params is not None
+        hold = held_period_s(self._rate_window, 1.0 / self.scenario.controller.control_rate_hz)
+        if hold != self.params.sample_period_s:
+            log.info(
+                "vessel %d: the authority limit now assumes commands held %.1f ms (ODOMETRY's "
+                "interval; the control period is %.1f ms)",
+                self.vessel.id,
+                hold * 1e3,
+                1e3 / self.scenario.controller.control_rate_hz,
+            )
+            self.params = self.params._replace(sample_period_s=hold)
 
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum
@@ -360,6 +375,8 @@ class Companion(Closing):
         self.state = initial_state()
         self.policy_state = PolicyState()
         self.output = None
+        if self.params is not None:  # the restarted autopilot's stream is judged afresh
+            self.params = follower_params(self.scenario, self.vessel.id)
         self._rate_window.clear()
         self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
@@ -519,6 +536,8 @@ class Companion(Closing):
             "telemetry_rate_hz": self._sample_rate_hz(),
             "telemetry_rate_findings": list(self.rate_findings),
             "telemetry_rate_warnings": self.rate_warnings,
+            # the hold the authority limit assumes (ms; None for a leader)
+            "command_hold_ms": None if self.params is None else self.params.sample_period_s * 1e3,
             "leader_age_s": None if leader is None else t - leader.stamp_s,
             "obstacle_age_s": None if report is None else t - report.stamp_s,
             "bad_payloads": inputs.undecodable if inputs is not None else 0,

@@ -160,15 +160,69 @@ def measured_rate_findings(
 #: An interval this many times the median one is a gap in a stream, not its rate.
 RATE_GAP_FACTOR = 4.0
 
+#: The newest stamps a companion keeps to judge its stream.
+RATE_WINDOW = 200
+#: A companion judges its stream once it holds this many stamps, and then every this many
+#: seconds of telemetry time (the rate warning and the held period below).
+RATE_JUDGED_FROM = 50
+RATE_JUDGED_EVERY_S = 1.0
+
+
+def _regular_intervals(stamps_s: Sequence[float]) -> list[float]:
+    """The increasing intervals of a stream, sorted, leaving out gaps (over
+    ``RATE_GAP_FACTOR`` times the median); empty without two increasing stamps."""
+    steps = sorted(b - a for a, b in itertools.pairwise(stamps_s))
+    if not steps or steps[len(steps) // 2] <= 0.0:
+        return []
+    limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
+    return [d for d in steps if 0.0 < d <= limit]
+
 
 def streamed_rate_hz(stamps_s: Sequence[float]) -> float:
     """The mean rate of a stream from its sample times, leaving out gaps (intervals over
     ``RATE_GAP_FACTOR`` times the median): a silence does not lower it, and a stream sent on an
     autopilot's loop ticks (20, 20, 20, 40 ms) counts at its mean, 40 Hz. 0 without two
     increasing stamps."""
-    steps = sorted(b - a for a, b in itertools.pairwise(stamps_s))
-    if not steps or steps[len(steps) // 2] <= 0.0:
-        return 0.0
-    limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
-    kept = [d for d in steps if 0.0 < d <= limit]
-    return len(kept) / sum(kept)
+    kept = _regular_intervals(stamps_s)
+    return len(kept) / sum(kept) if kept else 0.0
+
+
+#: The hold is the interval this fraction of a stream's regular intervals do not exceed: an
+#: autopilot's loop pattern sets it (20, 20, 20, 40 ms: a quarter at 40), one lost sample in
+#: the window does not.
+HOLD_QUANTILE = 0.9
+#: A hold within this fraction of the control period is the control period (a stamp's
+#: microsecond rounding is not a longer hold).
+HOLD_TOLERANCE = 0.05
+
+
+def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
+    """How long a command is held before the next sample replaces it, for the sampled-data
+    authority limit: the ``HOLD_QUANTILE`` of the stream's regular intervals (gaps left out,
+    as ``streamed_rate_hz`` does) when it is more than ``HOLD_TOLERANCE`` longer than the
+    control period ``period_s``; else ``period_s``.
+
+    The limit caps a command at m |e| / T, dead-beat over a hold of T
+    (``usvlink.control.formation.authority_limited``). Held twice as long, that command
+    removes twice the error: the edge of the dead-beat loop's stability. A Rover at its
+    default SCHED_LOOP_RATE of 50 sends ODOMETRY asked for at 50 Hz 20 and 40 ms apart
+    (``GCS_MAVLINK::update_send`` on the loop's ticks); with T = 40 ms the cap is dead-beat on
+    the long holds and removes half the error on the short ones, which still converges."""
+    kept = _regular_intervals(stamps_s)
+    if not kept:
+        return period_s
+    hold = kept[min(len(kept) - 1, int(HOLD_QUANTILE * len(kept)))]
+    return hold if hold > period_s * (1.0 + HOLD_TOLERANCE) else period_s
+
+
+def first_judged(stamps_s: Sequence[float]) -> int | None:
+    """The index of the stamp at which a companion taking this stream from its first stamp
+    first judges it (``RATE_JUDGED_FROM`` stamps held, judged at most every
+    ``RATE_JUDGED_EVERY_S``); None when it never does."""
+    next_judged_s = 0.0
+    for n, t in enumerate(stamps_s):
+        if t >= next_judged_s:
+            next_judged_s = t + RATE_JUDGED_EVERY_S
+            if n + 1 >= RATE_JUDGED_FROM:
+                return n
+    return None
