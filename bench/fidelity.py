@@ -174,8 +174,15 @@ def networked_path(networked_dir: Path, config: Path) -> list[str]:
     for step, count in weights.items():
         dense[min(step, substeps - 1)] += count
     ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
-    period_ms = 1000.0 / world.control_rate_hz
-    age_s = round(float(np.median(ages)) / period_ms) * period_ms / 1000.0 if ages else 0.0
+    # the offline engine's sample grid: the control period, or the physics step when the
+    # autopilots' loop ticks fall between control samples
+    period_ms = 1000.0 / world.offline_grid_hz
+    if "lockstep" in summary:
+        # in lockstep a follower uses the leader's state of the sample before its own: with
+        # uneven intervals their median is no age the offline radio can hold it to
+        age_s = period_ms / 1000.0
+    else:
+        age_s = round(float(np.median(ages)) / period_ms) * period_ms / 1000.0 if ages else 0.0
     start_s = float(summary.get("summary_from_s") or 0.0)
     engage_ms = engage_delay_s(networked_dir, config, start_s) * 1000.0
     engage_s = round(engage_ms / period_ms) * period_ms / 1000.0

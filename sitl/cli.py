@@ -186,7 +186,8 @@ def loop_rate_warning(world: World) -> str | None:
     offline = (
         "sitl offline samples the same"
         if pattern == "uneven"
-        else "sitl offline cannot (its ticks are off the control grid) and samples evenly"
+        else "sitl offline samples the same on its physics steps (the ticks fall between "
+        "control samples)"
     )
     return (
         f"at {loop.rate_hz} Hz the autopilots send ODOMETRY "

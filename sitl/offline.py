@@ -18,13 +18,16 @@ channels (whole-percent throttle, centidegree steering, the dead zone),
 its float32 quaternion, whole-microsecond stamps on the autopilot's clock), and ``engage_s``
 starts the followers' control that long after the start, as a networked companion's arming
 and mode change do. The samples are those the autopilots' main loop sends ODOMETRY on
-(``SCHED_LOOP_RATE``; every control sample at the fleet's 400 Hz). All off by default: the
-paper's ideal loop. With the networked run's
-timing (``bench/fidelity.py --lockstep``) the offline loop is the networked one to the bit.
+(``SCHED_LOOP_RATE``; every control sample at the fleet's 400 Hz), on a grid of physics steps
+when its ticks fall between control samples (``World.offline_grid_hz``), and each follower's
+authority limit assumes the hold its companion judges from them (``held_params``). All off by
+default: the paper's ideal loop. With the networked run's timing (``bench/fidelity.py
+--lockstep``) the offline loop is the networked one to the bit.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -39,9 +42,10 @@ from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
 from sitl.autopilot.params import ParameterTable
 from sitl.autopilot.streams import autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
+from sitl.clock import SAME_INSTANT_S
 from sitl.comms import newest_delivered
 from sitl.dynamics.fleet import advance
-from sitl.dynamics.vessel import FleetModel
+from sitl.dynamics.vessel import KIND_HULL, KIND_SCHEDULE, FleetModel
 from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import Recorder
 from sitl.scenario import World
@@ -59,7 +63,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.control.prediction import predict_pose
-from usvlink.control.sampling import RATE_WINDOW, first_judged, held_period_s
+from usvlink.control.sampling import HOLD_JUDGED_FROM, HoldJudge
 from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
@@ -115,6 +119,7 @@ def _closed_loop(
     predict: bool,
     delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
+    act_at: npt.NDArray[np.int64],
     channels: npt.NDArray[np.int64],
     float32: bool,
     engage_k: int,
@@ -126,7 +131,8 @@ def _closed_loop(
     none); older than ``max_age_samples`` it is LINK_LOST: the last command is held
     ``hold_samples``, then zero, as the companion's policy does. ``last_good[f]`` is the last
     sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample;
-    follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once).
+    follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once), at
+    physics step ``act_at[f]`` counted from the start (before its next sample).
     ``channels`` (2, 4), when not empty: the throttle and steering channels' (min, max, trim,
     dead zone) through which Rover reads each command (``sitl.autopilot.channels``);
     ``float32`` rounds the states the controllers see. ``sampled[k]``: the autopilots sent
@@ -151,6 +157,8 @@ def _closed_loop(
             j = leader_rows[f]
             idx = leader_index[f, k]
             lag = k - idx
+            if delayed:
+                act_at[f] = k * substeps + delays[f, k]
             if k < engage_k:
                 pending[i, 0] = 0.0
                 pending[i, 1] = 0.0
@@ -225,7 +233,7 @@ def _closed_loop(
                 # each follower's new command from its own delay on, the previous one before
                 for step in range(substeps):
                     for f in range(follower_rows.shape[0]):
-                        if delays[f, k] == step:
+                        if act_at[f] == k * substeps + step:
                             i = follower_rows[f]
                             model.commands[i, 0] = pending[i, 0]
                             model.commands[i, 1] = pending[i, 1]
@@ -262,23 +270,31 @@ def rover_channels(world: World) -> npt.NDArray[np.int64]:
     )
 
 
-def actuation_delays(world: World, k_last: int) -> npt.NDArray[np.int64]:
-    """(n_followers, k_last + 1) physics steps from each sample to its command's action, or
-    (n_followers, 0) when every command acts at its sample (the ideal loop). Drawn from
-    ``[sim.offline] actuation_delay_weights`` (seeded by the radio's seed) on top of
-    ``actuation_delay_s``, each below one sample."""
+def actuation_delays(
+    world: World, k_last: int, sampled: npt.NDArray[np.bool_] | None = None
+) -> npt.NDArray[np.int64]:
+    """(n_followers, k_last + 1) physics steps from each sample (of the grid,
+    ``World.offline_grid_hz``) to its command's action, or (n_followers, 0) when every command acts
+    at its sample (the ideal loop). Drawn from ``[sim.offline] actuation_delay_weights``
+    (seeded by the radio's seed) on top of ``actuation_delay_s``, each acting before the
+    next grid step, or with ``sampled`` (``telemetry_samples``) before the next sample."""
     timing = world.sim.offline
     n = len(world.fleet.followers)
     base = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
     if base == 0 and not timing.actuation_delay_weights:
         return np.zeros((n, 0), dtype=np.int64)
-    substeps = round(world.sim.physics_rate_hz / world.control_rate_hz)
+    substeps = round(world.sim.physics_rate_hz / world.offline_grid_hz)
     delays = np.full((n, k_last + 1), base, dtype=np.int64)
     weights = np.array(timing.actuation_delay_weights, dtype=float)
     if weights.size:
         rng = np.random.default_rng([world.sim.radio.seed, ACTUATION_STREAM])
         delays += rng.choice(weights.size, size=delays.shape, p=weights / weights.sum())
-    return np.minimum(delays, substeps - 1)
+    room = np.full(k_last + 1, substeps - 1, dtype=np.int64)
+    if sampled is not None and not sampled.all():
+        ks = np.flatnonzero(sampled)
+        gaps = np.diff(np.append(ks, k_last + 1))  # grid steps to the next sample
+        room[ks] = np.maximum(gaps * substeps - 1, substeps - 1)
+    return np.minimum(delays, room)
 
 
 #: the actuation delays' random stream, apart from the radio's
@@ -304,7 +320,7 @@ def leader_schedule(
     fleet = world.fleet
     all_k = np.arange(k_last + 1)
     ks = all_k if sampled is None else np.flatnonzero(sampled)
-    times = ks / world.control_rate_hz
+    times = ks / world.offline_grid_hz
     model = world.sim.radio.link_model()
     rows = []
     for f in fleet.followers:
@@ -320,51 +336,100 @@ def leader_schedule(
     return schedule
 
 
+def odometry_steps(world: World, k_last: int) -> npt.NDArray[np.int64]:
+    """The grid steps (``World.offline_grid_hz``, counted from the autopilots' boot, ``[companion]
+    start_s`` before the offline start) at which the autopilots send ODOMETRY, up to the
+    offline step ``k_last``, as the networked autopilots' main loop does (``SCHED_LOOP_RATE``,
+    ``sitl.autopilot.streams.LoopClock``): asked for at boot, the stream is due every capped
+    interval of the control rate and sent on the first loop tick at or after, which the
+    simulator reaches at the first physics step at or after it (``sitl.clock.steps_until``)."""
+    loop = autopilot_loop(world.autopilot.params)
+    dt_grid = 1.0 / world.offline_grid_hz
+    end = k_last + round(world.fleet.companion.start_s / dt_grid)
+    interval = loop.cap(1.0 / world.control_rate_hz)
+    due = np.arange(1, math.ceil((end + 1) * dt_grid / interval) + 2, dtype=np.float64) * interval
+    # steps_until(0, tick, dt) of every tick
+    steps = np.maximum(0, np.ceil((loop.ticks_at_or_after(due) - SAME_INSTANT_S) / dt_grid))
+    steps = steps.astype(np.int64)
+    return steps[steps <= end]
+
+
+def first_sample_s(world: World) -> float:
+    """Offline seconds from the start to the autopilots' first ODOMETRY at or after it: 0 when
+    the loop streams evenly or its ticks fall on the control grid at the start; on an off-grid
+    loop, the networked leader's companion sets AUTO at that sample (its path starts there)
+    and a follower's companion asks for MANUAL there."""
+    if loop_pattern(autopilot_loop(world.autopilot.params), world.control_rate_hz) is None:
+        return 0.0
+    offset = round(world.fleet.companion.start_s * world.offline_grid_hz)
+    steps = odometry_steps(world, round(world.offline_grid_hz))  # the first second
+    later = steps[steps >= offset]
+    return float(later[0] - offset) / world.offline_grid_hz if len(later) else 0.0
+
+
 def telemetry_samples(world: World, k_last: int) -> npt.NDArray[np.bool_]:
-    """(k_last + 1,): the control samples at which the autopilots send ODOMETRY, as the
-    networked autopilots' main loop does (``SCHED_LOOP_RATE``, ``sitl.autopilot.streams.
-    LoopClock``): asked for at the start, the stream is due every capped interval and sent on
-    the first loop tick at or after. Every sample when the loop lets the control rate through
-    evenly, or when its ticks do not fall on the control grid (then only warned,
-    ``sitl.cli.loop_rate_warning``). Sample 0 is kept: the offline start."""
+    """(k_last + 1,): the offline grid steps at which the autopilots send ODOMETRY
+    (``odometry_steps``); every step when the loop lets the control rate through evenly.
+    Step 0 is kept: the offline start."""
     mask = np.ones(k_last + 1, dtype=np.bool_)
     loop = autopilot_loop(world.autopilot.params)
-    if loop_pattern(loop, world.control_rate_hz) != "uneven":
+    if loop_pattern(loop, world.control_rate_hz) is None:
         return mask
     mask[:] = False
-    dt_c = 1.0 / world.control_rate_hz
-    interval = loop.cap(dt_c)
-    n = 1
-    while True:
-        k = round(loop.tick_at_or_after(n * interval) / dt_c)
-        if k > k_last:
-            break
-        mask[k] = True
-        n += 1
+    steps = odometry_steps(world, k_last) - round(
+        world.fleet.companion.start_s * world.offline_grid_hz
+    )
+    mask[steps[steps >= 0]] = True
     mask[0] = True
     return mask
 
 
 def held_params(
-    world: World, params: tuple[FollowerParams, ...], sampled: npt.NDArray[np.bool_]
-) -> tuple[tuple[FollowerParams, ...], int]:
-    """The followers' parameters with the hold their companions judge from the stream that
-    ``sampled`` describes (``usvlink.control.sampling.held_period_s``), and the sample from
-    which they hold: the one at which a companion taking every sample from the start first
-    judges it (``first_judged``). ``params`` from a sample past the end when nothing changes."""
-    never = len(sampled)
-    period_s = 1.0 / world.control_rate_hz
-    clock0_s = world.fleet.companion.start_s
-    ks = np.flatnonzero(sampled)
-    # as ODOMETRY stamps them: whole microseconds on the autopilot's clock
-    stamps = [micros(clock0_s + int(k) * period_s) * 1e-6 for k in ks]
-    n = first_judged(stamps)
-    if n is None:
-        return params, never
-    hold = held_period_s(stamps[max(0, n + 1 - RATE_WINDOW) : n + 1], period_s)
-    if hold == period_s:
-        return params, never
-    return tuple(p._replace(sample_period_s=hold) for p in params), int(ks[n])
+    world: World, params: tuple[FollowerParams, ...], k_last: int
+) -> list[tuple[int, tuple[FollowerParams, ...]]]:
+    """(first offline step, the followers' parameters) from the start to ``k_last``: the hold
+    the authority limit assumes, as the companions judge it at every sample from their
+    stream (``usvlink.control.sampling.HoldJudge``, from ``HOLD_JUDGED_FROM`` stamps on; the
+    stream's whole-microsecond stamps from boot, ``odometry_steps``). One entry, ``params``,
+    when the loop streams the control rate evenly."""
+    loop = autopilot_loop(world.autopilot.params)
+    if loop_pattern(loop, world.control_rate_hz) is None:
+        return [(0, params)]
+    dt_grid = 1.0 / world.offline_grid_hz
+    schedule = _hold_schedule(
+        tuple(odometry_steps(world, k_last).tolist()),
+        round(world.fleet.companion.start_s / dt_grid),
+        dt_grid,
+        1.0 / world.control_rate_hz,
+    )
+    out: list[tuple[int, tuple[FollowerParams, ...]]] = [(0, params)]
+    for k, hold in schedule:
+        entry = (k, tuple(p._replace(sample_period_s=hold) for p in params))
+        if k == out[-1][0]:
+            out[-1] = entry
+        else:
+            out.append(entry)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _hold_schedule(
+    steps: tuple[int, ...], offset: int, dt_grid: float, period_s: float
+) -> tuple[tuple[int, float], ...]:
+    """(offline step, hold) wherever the judged hold changes (the same for every seed of a
+    scenario: kept for the next)."""
+    judge = HoldJudge()
+    out: list[tuple[int, float]] = []
+    hold = period_s
+    for k in steps:
+        judge.add(micros(k * dt_grid))  # as ODOMETRY stamps it
+        if len(judge) < HOLD_JUDGED_FROM:
+            continue
+        judged = judge.hold_s(period_s)
+        if judged != hold:
+            hold = judged
+            out.append((max(0, k - offset), hold))
+    return tuple(out)
 
 
 def run_closed_loop(
@@ -380,14 +445,22 @@ def run_closed_loop(
             "networked (sitl run, sitl fleet)",
         )
     scenario = world.fleet
-    control_rate_hz = world.control_rate_hz
-    dt_c = 1.0 / control_rate_hz
-    substeps = round(world.sim.physics_rate_hz / control_rate_hz)
-    log_every = round(control_rate_hz / world.log_rate_hz)
-    k_last = round(scenario.duration_s * control_rate_hz)
+    grid_hz = world.offline_grid_hz  # the control rate, unless the loop's ticks are between
+    dt_c = 1.0 / grid_hz
+    substeps = round(world.sim.physics_rate_hz / grid_hz)
+    log_every = round(grid_hz / world.log_rate_hz)
+    k_last = round(scenario.duration_s * grid_hz)
     n_log = k_last // log_every + 1
 
     model = build_fleet_model(world)
+    # the leader's path starts at its autopilot's first sample at or after the start; until
+    # then it lies at rest, as a hull without commands
+    scheduled = model.kinds == KIND_SCHEDULE
+    lead_s = first_sample_s(world)
+    k_lead = round(lead_s * grid_hz)
+    model.schedule_start_s[scheduled] = lead_s
+    if k_lead > 0:
+        model.kinds[scheduled] = KIND_HULL
     x = initial_fleet_state(world, model)
     followers = scenario.followers
     follower_rows = np.array([scenario.index_of(v.id) for v in followers], dtype=np.int64)
@@ -410,13 +483,14 @@ def run_closed_loop(
     diag = np.zeros((n_log, len(followers), len(DIAGNOSTIC_COLUMNS)))
 
     timing = world.sim.offline
-    delays = actuation_delays(world, k_last)
+    sampled = telemetry_samples(world, k_last)
+    delays = actuation_delays(world, k_last, sampled)
     cc = scenario.companion
-    max_age_samples = math.floor(cc.leader_max_age_s * control_rate_hz + 1e-9)
-    hold_samples = math.floor(cc.hold_last_s * control_rate_hz + 1e-9)
+    max_age_samples = math.floor(cc.leader_max_age_s * grid_hz + 1e-9)
+    hold_samples = math.floor(cc.hold_last_s * grid_hz + 1e-9)
     history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
-    sampled = telemetry_samples(world, k_last)
+    act_at = np.full(len(followers), -1, dtype=np.int64)
     leader_index = leader_schedule(
         world, k_last, timing.leader_age_s, None if sampled.all() else sampled
     )
@@ -424,19 +498,24 @@ def run_closed_loop(
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
 
-    held, k_held = held_params(world, params, sampled)
+    holds = held_params(world, params, k_last)
 
-    chunk = max(1, round(chunk_s * control_rate_hz))
+    chunk = max(1, round(chunk_s * grid_hz))
     start = time.perf_counter()
     k = 0
     while k <= k_last:
         k_end = min(k + chunk, k_last + 1)
-        if k < k_held < k_end:
-            k_end = k_held  # the companions' first judgement of their stream starts a chunk
+        # the followers' parameters from k, and a chunk ends where they change
+        current = [q for k_from, q in holds if k_from <= k][-1]
+        k_end = min([k_end, *(k_from for k_from, _ in holds if k < k_from)])
+        if k < k_lead:
+            k_end = min(k_end, k_lead)
+        elif k_lead > 0:
+            model.kinds[scheduled] = KIND_SCHEDULE
         x = _closed_loop(
             x,
             model,
-            held if k >= k_held else params,
+            current,
             states,
             follower_rows,
             leader_rows,
@@ -461,9 +540,10 @@ def run_closed_loop(
             predict,
             delays,
             pending,
+            act_at,
             channels,
             timing.float32_telemetry,
-            round(timing.engage_s * control_rate_hz),
+            round(timing.engage_s * grid_hz),
             scenario.companion.start_s,
             sampled,
         )
@@ -505,7 +585,7 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
     """(m, n_followers, 2) at each log sample: the age of the newest leader state the follower
     had heard (``leader_schedule``; NaN before any) and the delay from its sample to its
     command's action (``actuation_delays``), in seconds."""
-    rate = world.control_rate_hz
+    rate = world.offline_grid_hz
     log_every = round(rate / world.log_rate_hz)
     ks = np.arange(len(record.t_s)) * log_every
     out = np.zeros((len(ks), len(world.fleet.followers), len(LINK_COLUMNS)))
@@ -573,7 +653,7 @@ def run_offline(
 def leader_ages_used_ms(world: World, record: OfflineRecord) -> dict[str, dict[str, float] | None]:
     """Per follower, the age of the leader state at the samples that used one (not older than
     ``leader_max_age_s``): p50, p99, max in ms, as the networked companions report it."""
-    rate = world.control_rate_hz
+    rate = world.offline_grid_hz
     schedule = record.leader_index
     max_age = math.floor(world.fleet.companion.leader_max_age_s * rate + 1e-9)
     out: dict[str, dict[str, float] | None] = {}

@@ -22,7 +22,13 @@ import numpy.typing as npt
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from sitl.autopilot.params import check_assignments
-from sitl.autopilot.streams import DEFAULT_GCS_RATES_HZ, DEFAULT_RATES_HZ, TELEMETRY_MESSAGES
+from sitl.autopilot.streams import (
+    DEFAULT_GCS_RATES_HZ,
+    DEFAULT_RATES_HZ,
+    TELEMETRY_MESSAGES,
+    autopilot_loop,
+    loop_pattern,
+)
 from sitl.comms import LinkModel
 from sitl.dynamics.hull import HULL_PRESETS, HullParams, control_point_offset_m
 from usvlink.control.formation import VesselPose
@@ -256,7 +262,7 @@ class RouterSection(Model):
 class OfflineTiming(Model):
     """``[sim.offline]``: a networked loop's timing for ``sitl offline`` to reproduce."""
 
-    leader_age_s: NonNegative = 0.0  # a whole number of control samples
+    leader_age_s: NonNegative = 0.0  # a whole number of offline samples (World.offline_grid_hz)
     actuation_delay_s: NonNegative = 0.0  # a whole number of physics steps, below one sample
     # Drawn delays on top, per follower and sample: the weight of 0, 1, 2, ... more physics
     # steps (a networked summary's actuation_delay_ms count_by_ms, at 1 kHz physics); a delay
@@ -405,6 +411,17 @@ class World:
         return self.control_rate_hz if rate is None else rate
 
     @property
+    def offline_grid_hz(self) -> float:
+        """The rate of ``sitl offline``'s sample grid: the control rate, or the physics rate
+        when the autopilots' loop ticks fall between control samples (``loop_pattern``
+        "off-grid": SCHED_LOOP_RATE 63 for 50 Hz), whose ticks the networked simulator takes at
+        the first physics step at or after them (``sitl.clock.steps_until``)."""
+        loop = autopilot_loop(self.autopilot.params)
+        if loop_pattern(loop, self.control_rate_hz) == "off-grid":
+            return self.sim.physics_rate_hz
+        return self.control_rate_hz
+
+    @property
     def obstacles(self) -> tuple[Obstacle, ...]:
         return self.sim.obstacles
 
@@ -452,7 +469,7 @@ def _check(world: World) -> None:
         )
     timing = sim.offline
     for key, value, rate, what in (
-        ("leader_age_s", timing.leader_age_s, control, "control samples"),
+        ("leader_age_s", timing.leader_age_s, world.offline_grid_hz, "offline samples"),
         ("actuation_delay_s", timing.actuation_delay_s, sim.physics_rate_hz, "physics steps"),
     ):
         steps = value * rate

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import numpy as np
+import numpy.typing as npt
+
 from sitl.autopilot.params import SPECS
 from sitl.clock import SAME_INSTANT_S, Ticks
 from usvlink.mavlink.codec import MAV
@@ -166,6 +169,12 @@ class LoopClock:
         tick = self.anchor_s + k * self.period_s
         return t_s if abs(tick - t_s) <= SAME_INSTANT_S else tick
 
+    def ticks_at_or_after(self, t_s: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """``tick_at_or_after`` of every element, in the same floating-point operations."""
+        k = np.ceil((t_s - self.anchor_s - SAME_INSTANT_S) / self.period_s)
+        tick = self.anchor_s + k * self.period_s
+        return np.where(np.abs(tick - t_s) <= SAME_INSTANT_S, t_s, tick)
+
 
 def autopilot_loop(params: Mapping[str, float]) -> LoopClock:
     """The main loop of an autopilot with this parameter file (SCHED_LOOP_RATE)."""
@@ -176,8 +185,9 @@ def autopilot_loop(params: Mapping[str, float]) -> LoopClock:
 def loop_pattern(loop: LoopClock, rate_hz: float) -> str | None:
     """How ``loop`` sends a message asked for at ``rate_hz``: None, at that rate evenly;
     ``"uneven"``, capped or between ticks, with the ticks on the grid of ``rate_hz`` (the
-    offline engine reproduces it, ``sitl.offline.telemetry_samples``); ``"off-grid"``, with
-    ticks between that grid's instants."""
+    offline engine samples on that grid, ``sitl.offline.telemetry_samples``); ``"off-grid"``,
+    with ticks between that grid's instants (it samples on its physics steps,
+    ``World.offline_grid_hz``)."""
     period_s = 1.0 / rate_hz
     interval = loop.cap(period_s)
     per_tick = interval / loop.period_s

@@ -134,6 +134,58 @@ def test_lockstep_is_the_offline_loop_sample_for_sample(
             assert np.array_equal(net[name][keep][1:], offline), (f.id, name)
 
 
+def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_path: Path) -> None:
+    """SCHED_LOOP_RATE 300 and ODOMETRY at 200 Hz: the autopilots send on 3.333 ms loop ticks,
+    which the simulator reaches at the next 1 ms physics step, so the samples come 3 and 7 ms
+    apart, and the pattern drifts with the ticks' whole microseconds. ``sitl offline`` then
+    samples on the physics steps, starts the leader at its first sample after the start, and
+    follows the companions' judgement of their hold, which changes within the first 10 s:
+    every follower's pose, velocities and applied force and moment at every logged row are the
+    networked run's, to the 9 digits the CSV keeps."""
+    from sitl.offline import held_params
+    from usvlink.control.build import follower_params
+
+    config, _ = case2_config(
+        tmp_path, case2_path, "autopilot = { params = { SCHED_LOOP_RATE = 300 } }\n"
+    )
+    out = tmp_path / "run"
+    proc = lockstep_fleet(config, out, "--duration", str(SECONDS))
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+
+    world = load_world(config).variant(
+        {
+            "scenario.duration_s": SECONDS,
+            "sim.offline.leader_age_s": 0.001,  # the sample before: 3 or 7 ms
+            "sim.offline.engage_s": 0.005,  # MANUAL asked at 4 ms, controlled from 7 ms
+            "sim.offline.quantise_commands": True,
+            "sim.offline.float32_telemetry": True,
+        }
+    )
+    assert world.offline_grid_hz == world.sim.physics_rate_hz
+    params = tuple(follower_params(world.fleet, v.id) for v in world.fleet.followers)
+    holds = held_params(world, params, round(SECONDS * world.offline_grid_hz))
+    assert len(holds) > 1 and {q[0].sample_period_s for _, q in holds} == {0.006, 0.007}
+    r = run_closed_loop(world)
+    start = float(summary_of(out)["summary_from_s"])
+    columns = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
+    for f in world.fleet.followers:
+        row = world.fleet.index_of(f.id)
+        net = read_timeseries(out / f"vessel-{f.id}.csv")
+        keep = net["t_s"] >= start - 1e-9
+        assert keep.sum() == r.t_s.size
+        for c, name in enumerate(columns):
+            offline = np.array([float(f"{v:.9g}") for v in r.truth[:, row, c]])
+            differ = np.flatnonzero(net[name][keep] != offline)
+            assert differ.size == 0, (f.id, name, float(r.t_s[differ[0]]))
+        # the rows fall between samples: both show the command of the sample before
+        for c, name in enumerate(("tau_u_n", "tau_r_nm")):
+            offline = np.array([float(f"{v:.9g}") for v in r.applied[:, row, c]])
+            assert np.array_equal(net[name][keep], offline), (f.id, name)
+        hold_ms = summary_of(out)["controllers"][str(f.id)]["command_hold_ms"]
+        assert hold_ms == pytest.approx(holds[-1][1][0].sample_period_s * 1e3)
+
+
 def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path) -> None:
     """Time moves a control period at a time: no step between samples (a telemetry schedule
     that slipped a physics step, or a stream a repeated request shifted, would add them)."""

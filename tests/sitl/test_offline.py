@@ -239,7 +239,7 @@ def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:
         case2_doc,
         lambda d: d["sim"].update(offline={"leader_age_s": 0.0072}),
         "sim.offline.leader_age_s",
-        "whole number of control samples",
+        "whole number of offline samples",
     )
     assert_refused(
         parse_world,
@@ -414,8 +414,10 @@ def test_the_offline_engine_samples_on_the_autopilots_loop_ticks() -> None:
     """SCHED_LOOP_RATE 50 and ODOMETRY asked for at 50 Hz: the networked autopilot sends every
     25 ms on 20 ms ticks (tests/sitl/test_streams.py), and ``sitl offline`` samples the same
     ticks: 40, 60, 80, 100, 140 ms, ... Its followers' commands change at those ticks only, and
-    they count 40 samples a second. At the fleet's 400 Hz loop, or one whose ticks are off the
-    control grid (63 Hz), every control sample is taken."""
+    they count 40 samples a second. At the fleet's 400 Hz loop every control sample is taken.
+    At 63 Hz the ticks (15.873 ms) fall between control samples: the offline grid is then the
+    physics step, and the samples are the steps at or after the ticks, as the simulator takes
+    them (tests/sitl/test_lockstep.py compares the two at 300 Hz)."""
     from sitl.offline import leader_ages_used_ms, telemetry_samples
     from usvlink.control.formation import DIAGNOSTIC_COLUMNS
 
@@ -427,7 +429,12 @@ def test_the_offline_engine_samples_on_the_autopilots_loop_ticks() -> None:
     mask = telemetry_samples(loop50, 500)
     assert list(np.flatnonzero(mask[:16])) == [0, 2, 3, 4, 5, 7, 8, 9, 10, 12, 13, 14, 15]
     assert mask[1:501].sum() == 400  # 40 Hz over 10 s
-    assert telemetry_samples(world.variant({"sim.autopilot.params.SCHED_LOOP_RATE": 63}), 50).all()
+    loop63 = world.variant({"sim.autopilot.params.SCHED_LOOP_RATE": 63})
+    assert loop63.offline_grid_hz == 1000.0 and loop50.offline_grid_hz == 50.0
+    # due every 20 ms from boot (1 s before the start), sent at the next 15.873 ms tick
+    # (1015.872, 1031.745, 1047.618, 1063.491, 1095.237 ms, ...), taken at the next 1 ms step
+    first = np.flatnonzero(telemetry_samples(loop63, 130))
+    assert list(first) == [0, 16, 32, 48, 64, 96, 112, 127]
 
     r = run_closed_loop(loop50)
     col = DIAGNOSTIC_COLUMNS.index("tau_u_cmd_n")
@@ -446,18 +453,15 @@ def test_the_authority_limit_assumes_the_streams_longest_hold(
     """At SCHED_LOOP_RATE 50 a follower's commands are held 20 or 40 ms. Capped at the dead-beat
     command for 20 ms, a command held 40 ms removes twice its error, the edge of stability:
     with the paper's yaw-rate funnel (final width 0.1 rad/s), where the cap binds, the yaw
-    moment then varies twice as much. From the sample at which a companion first judges its
-    stream (2 s in), the cap assumes 40 ms; at the fleet's 400 Hz loop nothing changes."""
+    moment then varies twice as much. Judged from the stream before the start, the cap
+    assumes 40 ms; at the fleet's 400 Hz loop nothing changes."""
     import sitl.offline as offline
     from usvlink.control.build import follower_params
 
     world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
     params = tuple(follower_params(world.fleet, v.id) for v in world.fleet.followers)
     k_last = round(40.0 * world.control_rate_hz)
-    assert offline.held_params(world, params, offline.telemetry_samples(world, k_last)) == (
-        params,
-        k_last + 1,
-    )
+    assert offline.held_params(world, params, k_last) == [(0, params)]
     tight = world.variant(
         {
             "sim.autopilot.params.SCHED_LOOP_RATE": 50,
@@ -466,9 +470,9 @@ def test_the_authority_limit_assumes_the_streams_longest_hold(
             "vessel[2].funnels.yaw_rate.final": 0.1,
         }
     )
-    held, k_held = offline.held_params(tight, params, offline.telemetry_samples(tight, k_last))
-    assert k_held == round(2.0 * world.control_rate_hz)
-    assert all(p.sample_period_s == pytest.approx(0.04, abs=1e-9) for p in held)
+    ((k_held, held),) = offline.held_params(tight, params, k_last)
+    # judged from the stream before the start (asked for at boot, a second before)
+    assert k_held == 0 and all(p.sample_period_s == 0.04 for p in held)
 
     def yaw_variation(record: Any) -> list[float]:
         late = record.t_s >= 20.0
@@ -478,7 +482,7 @@ def test_the_authority_limit_assumes_the_streams_longest_hold(
         ]
 
     assumed_long = yaw_variation(run_closed_loop(tight))
-    monkeypatch.setattr(offline, "held_params", lambda w, p, s: (p, len(s)))
+    monkeypatch.setattr(offline, "held_params", lambda w, p, k: [(0, p)])
     assumed_asked = yaw_variation(run_closed_loop(tight))
     for long, asked in zip(assumed_long, assumed_asked, strict=True):
         assert long < 0.7 * asked, (assumed_long, assumed_asked)

@@ -150,3 +150,17 @@ def test_an_interval_between_ticks_waits_for_the_next_tick() -> None:
     gaps = {b - a for a, b in itertools.pairwise(sent)}
     assert all(ms % 10 == 0 for ms in sent) and gaps == {30, 40}
     assert len(sent) == 900
+
+
+@pytest.mark.parametrize("loop_hz", [50, 63, 300, 400])
+def test_the_vectorised_ticks_are_the_scalar_ones(loop_hz: int) -> None:
+    """``sitl offline`` finds its samples' ticks all at once (``LoopClock.ticks_at_or_after``):
+    the same floats as the endpoint's one at a time, on and between ticks, over 200 s."""
+    import numpy as np
+
+    from sitl.autopilot.streams import LoopClock
+
+    loop = LoopClock(loop_hz)
+    times = np.concatenate([np.arange(1, 40_001) * 0.005, np.arange(1, 10_001) * 0.02])
+    many = loop.ticks_at_or_after(times)
+    assert [float(t) for t in many] == [loop.tick_at_or_after(float(t)) for t in times]

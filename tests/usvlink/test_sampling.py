@@ -12,9 +12,7 @@ import pytest
 
 from usvlink.control.sampling import (
     EULER_BOUND,
-    RATE_JUDGED_EVERY_S,
-    RATE_JUDGED_FROM,
-    first_judged,
+    HoldJudge,
     held_period_s,
     measured_rate_findings,
     outer_gain_scale,
@@ -117,6 +115,7 @@ def test_the_simulator_commands_print_the_warnings(capsys: pytest.CaptureFixture
     warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 63}}))
     err = capsys.readouterr().err
     assert "every 20 ms on 15.873 ms loop ticks (15.87 and 31.75 ms apart), 50 Hz" in err
+    assert "sitl offline samples the same on its physics steps" in err
     warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 100}}))
     assert capsys.readouterr().err == ""
 
@@ -207,11 +206,27 @@ def test_the_hold_is_the_streams_long_interval_not_a_lost_sample_or_a_gap() -> N
     assert held_period_s([], 0.02) == held_period_s([1.0], 0.02) == 0.02
 
 
-def test_a_companion_first_judges_its_stream_once_it_holds_enough_stamps() -> None:
-    """Judged at the first stamp, then every RATE_JUDGED_EVERY_S, and counted from
-    RATE_JUDGED_FROM stamps on: at 40 Hz the first judgement that counts is at 2 s."""
-    stamps = loop_ticks(300)
-    n = first_judged(stamps)
-    assert n is not None and n + 1 >= RATE_JUDGED_FROM
-    assert stamps[n] == pytest.approx(2 * RATE_JUDGED_EVERY_S)
-    assert first_judged(stamps[: RATE_JUDGED_FROM - 1]) is None
+def test_the_hold_judge_keeps_its_window_as_interval_counts() -> None:
+    """Fed one stamp at a time, as a companion feeds it, the judge gives at every sample the
+    hold of its newest 200 stamps: a stream that turns from 20 ms to the 20/40 ms pattern and
+    back is judged 20, then 40, then 20 ms again once the pattern has left the window."""
+    stamps = [k * 20_000 for k in range(300)]
+    t = stamps[-1]
+    for k in range(300):
+        t += 40_000 if k % 4 == 3 else 20_000
+        stamps.append(t)
+    for _ in range(300):
+        t += 20_000
+        stamps.append(t)
+    judge = HoldJudge()
+    seen = []
+    for n, stamp in enumerate(stamps):
+        judge.add(stamp)
+        hold = judge.hold_s(0.02)
+        assert hold == held_period_s([s * 1e-6 for s in stamps[max(0, n - 199) : n + 1]], 0.02)
+        if not seen or seen[-1] != hold:
+            seen.append(hold)
+    assert seen == [0.02, 0.04, 0.02]
+    assert len(judge) == 200
+    judge.clear()
+    assert len(judge) == 0 and judge.hold_s(0.02) == 0.02

@@ -69,10 +69,11 @@ from usvlink.control.formation import (
 )
 from usvlink.control.prediction import predict_pose
 from usvlink.control.sampling import (
+    HOLD_JUDGED_FROM,
     RATE_JUDGED_EVERY_S,
     RATE_JUDGED_FROM,
     RATE_WINDOW,
-    held_period_s,
+    HoldJudge,
     measured_rate_findings,
     sampling_warnings,
     scaling_notes,
@@ -164,6 +165,7 @@ class Companion(Closing):
         self._jump_run = 0
         self.started = False
         self._rate_window: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._hold = HoldJudge()  # the same stamps, in whole microseconds
         #: what the measured rate means for the tuning (usvlink.control.sampling), and how
         #: often it started to mean something
         self.rate_findings: list[str] = []
@@ -327,12 +329,10 @@ class Companion(Closing):
         return streamed_rate_hz(self._rate_window)
 
     def _judge_rate(self, t: float) -> None:
-        """Warn, once per episode, when the autopilot streams slower than the tuning assumes;
-        then judge the hold (``_judge_hold``)."""
+        """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
         self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
         if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
             return
-        self._judge_hold()
         found = measured_rate_findings(self.scenario, self.vessel.id, self._sample_rate_hz())
         if found and not self.rate_findings:
             self.rate_warnings += 1
@@ -341,10 +341,11 @@ class Companion(Closing):
         self.rate_findings = found
 
     def _judge_hold(self) -> None:
-        """The authority limit's T set to the longest hold the stream shows
-        (``usvlink.control.sampling.held_period_s``): at least the control period."""
-        assert self.params is not None
-        hold = held_period_s(self._rate_window, 1.0 / self.scenario.controller.control_rate_hz)
+        """The authority limit's T, at every sample: how long the stream holds a command
+        (``usvlink.control.sampling.held_period_s``), at least the control period."""
+        if self.params is None or len(self._hold) < HOLD_JUDGED_FROM:
+            return
+        hold = self._hold.hold_s(1.0 / self.scenario.controller.control_rate_hz)
         if hold != self.params.sample_period_s:
             log.info(
                 "vessel %d: the authority limit now assumes commands held %.1f ms (ODOMETRY's "
@@ -378,6 +379,7 @@ class Companion(Closing):
         if self.params is not None:  # the restarted autopilot's stream is judged afresh
             self.params = follower_params(self.scenario, self.vessel.id)
         self._rate_window.clear()
+        self._hold.clear()
         self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
         self._next_setup = 0.0
@@ -425,6 +427,8 @@ class Companion(Closing):
         self.last_sample_s = t
         self._taken_wall = wall_s
         self._rate_window.append(t)
+        self._hold.add(msg.time_usec)
+        self._judge_hold()
         if t >= self._next_rate_judged_s:
             self._judge_rate(t)
         if not self.lockstep:

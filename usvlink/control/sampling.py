@@ -18,6 +18,7 @@ set, scales a follower's k1-k3 down by one factor to stay below a chosen K T
 from __future__ import annotations
 
 import itertools
+from collections import Counter, deque
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -162,8 +163,8 @@ RATE_GAP_FACTOR = 4.0
 
 #: The newest stamps a companion keeps to judge its stream.
 RATE_WINDOW = 200
-#: A companion judges its stream once it holds this many stamps, and then every this many
-#: seconds of telemetry time (the rate warning and the held period below).
+#: A companion judges its stream's rate once it holds this many stamps, and then every this
+#: many seconds of telemetry time.
 RATE_JUDGED_FROM = 50
 RATE_JUDGED_EVERY_S = 1.0
 
@@ -194,13 +195,19 @@ HOLD_QUANTILE = 0.9
 #: A hold within this fraction of the control period is the control period (a stamp's
 #: microsecond rounding is not a longer hold).
 HOLD_TOLERANCE = 0.05
+#: A companion judges the hold at every sample once its window holds this many stamps (by the
+#: start of a run at any rate from 20 Hz, with the stream asked for a second before).
+HOLD_JUDGED_FROM = 20
 
 
-def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
-    """How long a command is held before the next sample replaces it, for the sampled-data
-    authority limit: the ``HOLD_QUANTILE`` of the stream's regular intervals (gaps left out,
-    as ``streamed_rate_hz`` does) when it is more than ``HOLD_TOLERANCE`` longer than the
-    control period ``period_s``; else ``period_s``.
+class HoldJudge:
+    """How long a stream holds each command, for the sampled-data authority limit, judged over
+    its newest ``window`` stamps in whole microseconds (as ODOMETRY's ``time_usec``), kept as
+    counts of their intervals so that a sample costs a few dictionary updates.
+
+    The hold is the ``HOLD_QUANTILE`` of the regular intervals (gaps, over
+    ``RATE_GAP_FACTOR`` times the median, left out, as ``streamed_rate_hz`` does), when it is
+    more than ``HOLD_TOLERANCE`` longer than the control period; else the control period.
 
     The limit caps a command at m |e| / T, dead-beat over a hold of T
     (``usvlink.control.formation.authority_limited``). Held twice as long, that command
@@ -208,21 +215,62 @@ def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
     default SCHED_LOOP_RATE of 50 sends ODOMETRY asked for at 50 Hz 20 and 40 ms apart
     (``GCS_MAVLINK::update_send`` on the loop's ticks); with T = 40 ms the cap is dead-beat on
     the long holds and removes half the error on the short ones, which still converges."""
-    kept = _regular_intervals(stamps_s)
-    if not kept:
-        return period_s
-    hold = kept[min(len(kept) - 1, int(HOLD_QUANTILE * len(kept)))]
-    return hold if hold > period_s * (1.0 + HOLD_TOLERANCE) else period_s
+
+    def __init__(self, window: int = RATE_WINDOW) -> None:
+        self._stamps: deque[int] = deque()
+        self._window = window
+        self._counts: Counter[int] = Counter()
+
+    def __len__(self) -> int:
+        return len(self._stamps)
+
+    def add(self, stamp_us: int) -> None:
+        """The stream's next stamp."""
+        stamps, counts = self._stamps, self._counts
+        if len(stamps) == self._window:
+            first = stamps.popleft()
+            step = stamps[0] - first
+            counts[step] -= 1
+            if not counts[step]:
+                del counts[step]
+        if stamps:
+            counts[stamp_us - stamps[-1]] += 1
+        stamps.append(stamp_us)
+
+    def clear(self) -> None:
+        self._stamps.clear()
+        self._counts.clear()
+
+    def hold_s(self, period_s: float) -> float:
+        """The hold T for a control period ``period_s``: at least ``period_s``."""
+        counts = self._counts
+        total = sum(counts.values())
+        if not total:
+            return period_s
+        steps = sorted(counts)
+        median = _nth(steps, counts, total // 2)
+        if median <= 0:
+            return period_s
+        limit = RATE_GAP_FACTOR * median
+        kept = [d for d in steps if 0 < d <= limit]
+        n_kept = sum(counts[d] for d in kept)
+        hold = _nth(kept, counts, min(n_kept - 1, int(HOLD_QUANTILE * n_kept))) / 1e6
+        return hold if hold > period_s * (1.0 + HOLD_TOLERANCE) else period_s
 
 
-def first_judged(stamps_s: Sequence[float]) -> int | None:
-    """The index of the stamp at which a companion taking this stream from its first stamp
-    first judges it (``RATE_JUDGED_FROM`` stamps held, judged at most every
-    ``RATE_JUDGED_EVERY_S``); None when it never does."""
-    next_judged_s = 0.0
-    for n, t in enumerate(stamps_s):
-        if t >= next_judged_s:
-            next_judged_s = t + RATE_JUDGED_EVERY_S
-            if n + 1 >= RATE_JUDGED_FROM:
-                return n
-    return None
+def _nth(steps: Sequence[int], counts: Counter[int], n: int) -> int:
+    """The n-th (from 0) of the sorted multiset ``steps`` with multiplicities ``counts``."""
+    for d in steps:
+        n -= counts[d]
+        if n < 0:
+            return d
+    raise IndexError(n)
+
+
+def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
+    """``HoldJudge``'s hold for a stream with these sample times (seconds, taken to whole
+    microseconds), at a control period of ``period_s``."""
+    judge = HoldJudge(max(len(stamps_s), 1))
+    for t in stamps_s:
+        judge.add(round(t * 1e6))
+    return judge.hold_s(period_s)
