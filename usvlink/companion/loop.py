@@ -342,7 +342,7 @@ class Companion(Closing):
 
     def _judge_hold(self) -> None:
         """The authority limit's T, at every sample: how long the stream holds a command
-        (``usvlink.control.sampling.held_period_s``), at least the control period."""
+        (``usvlink.control.sampling.HoldJudge``), at least the control period."""
         if self.params is None or len(self._hold) < HOLD_JUDGED_FROM:
             return
         hold = self._hold.hold_s(1.0 / self.scenario.controller.control_rate_hz)
