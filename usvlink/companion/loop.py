@@ -92,6 +92,9 @@ log = logging.getLogger(__name__)
 SETUP_PERIOD_S = 0.2
 #: The companion's own HEARTBEAT period.
 HEARTBEAT_PERIOD_S = 1.0
+#: A change of the assumed hold is logged at INFO when it moves this fraction from the last
+#: one logged so (at DEBUG otherwise).
+HOLD_SAID_CHANGE = 0.25
 #: Below this fraction of the wanted rate, the companion asks for the rate again.
 RATE_SHORTFALL = 0.5
 #: Loop latencies kept, and how many of the newest the diagnostics report on.
@@ -166,6 +169,7 @@ class Companion(Closing):
         self.started = False
         self._rate_window: deque[float] = deque(maxlen=RATE_WINDOW)
         self._hold = HoldJudge()  # the same stamps, in whole microseconds
+        self._hold_said_s = 1.0 / scenario.controller.control_rate_hz  # the hold last logged
         #: what the measured rate means for the tuning (usvlink.control.sampling), and how
         #: often it started to mean something
         self.rate_findings: list[str] = []
@@ -346,15 +350,22 @@ class Companion(Closing):
         if self.params is None or len(self._hold) < HOLD_JUDGED_FROM:
             return
         hold = self._hold.hold_s(1.0 / self.scenario.controller.control_rate_hz)
-        if hold != self.params.sample_period_s:
-            log.info(
-                "vessel %d: the authority limit now assumes commands held %.1f ms (ODOMETRY's "
-                "interval; the control period is %.1f ms)",
-                self.vessel.id,
-                hold * 1e3,
-                1e3 / self.scenario.controller.control_rate_hz,
-            )
-            self.params = self.params._replace(sample_period_s=hold)
+        if hold == self.params.sample_period_s:
+            return
+        # said once per quarter of change: a jittery stream may move it every few samples
+        said = self._hold_said_s
+        level = logging.INFO if abs(hold - said) > HOLD_SAID_CHANGE * said else logging.DEBUG
+        if level == logging.INFO:
+            self._hold_said_s = hold
+        log.log(
+            level,
+            "vessel %d: the authority limit now assumes commands held %.1f ms (ODOMETRY's "
+            "interval; the control period is %.1f ms)",
+            self.vessel.id,
+            hold * 1e3,
+            1e3 / self.scenario.controller.control_rate_hz,
+        )
+        self.params = self.params._replace(sample_period_s=hold)
 
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum
@@ -380,6 +391,7 @@ class Companion(Closing):
             self.params = follower_params(self.scenario, self.vessel.id)
         self._rate_window.clear()
         self._hold.clear()
+        self._hold_said_s = 1.0 / self.scenario.controller.control_rate_hz
         self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
         self._next_setup = 0.0
