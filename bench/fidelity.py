@@ -3,6 +3,7 @@
     python bench/fidelity.py                          # the paper's Case 2, about 4 minutes
     python bench/fidelity.py --config configs/paper_case2.toml --from 30
     python bench/fidelity.py --lockstep --out runs/fidelity-lockstep
+    python bench/fidelity.py --lockstep --params loop300.parm   # SCHED_LOOP_RATE 300
 
 With ``--lockstep`` the networked run is ``sitl fleet --lockstep``: the same processes, links
 and codecs, on the simulator's clock instead of the wall clock. The comparison then separates
@@ -46,6 +47,8 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from sitl.autopilot.params import load_parm  # noqa: E402
+from sitl.cli import with_params  # noqa: E402
 from sitl.scenario import load_world  # noqa: E402
 from usvlink.mavlink.codec import RoverMode  # noqa: E402
 from usvlink.rundir import read_timeseries  # noqa: E402
@@ -158,11 +161,12 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def networked_path(networked_dir: Path, config: Path) -> list[str]:
+def networked_path(networked_dir: Path, config: Path, params: str | None = None) -> list[str]:
     """``--set`` arguments for ``sitl offline`` that reproduce a networked run's command path:
-    MAVLink command steps, float32 states, its actuation delays and its leader state's age."""
+    MAVLink command steps, float32 states, its actuation delays and its leader state's age
+    (``params``: the ``.parm`` file the autopilots had on top of the scenario's)."""
     summary = json.loads((networked_dir / "summary.json").read_text())
-    world = load_world(config)
+    world = with_params(load_world(config), params)
     physics_hz = world.sim.physics_rate_hz
     weights: dict[int, int] = {}
     for per_vessel in summary["actuation_delay_ms"].values():
@@ -195,6 +199,14 @@ def networked_path(networked_dir: Path, config: Path) -> list[str]:
     ]  # fmt: skip
 
 
+def parm_settings(path: Path) -> list[str]:
+    """A ``.parm`` file as ``sitl offline --set sim.autopilot.params.NAME=VALUE`` arguments."""
+    out: list[str] = []
+    for name, value in load_parm(path).items():
+        out += ["--set", f"sim.autopilot.params.{name}={value!r}"]
+    return out
+
+
 def engage_delay_s(networked_dir: Path, config: Path, start: float) -> float:
     """The median over followers of the time from the start (``start`` s of the run's time) to
     the first sample at which the autopilot is armed in MANUAL: the companion controls from
@@ -221,6 +233,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--path-seeds", type=int, default=5, help="offline networked-path runs (delay seeds)"
     )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="a .parm file for every autopilot (sitl fleet --params), e.g. SCHED_LOOP_RATE 300; "
+        "the offline runs get the same as --set keys",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     offline, networked = out / "offline", out / "networked"
@@ -234,14 +252,17 @@ def main(argv: list[str] | None = None) -> int:
         start = time.monotonic()
         subprocess.run(
             [py, "-m", "sitl", "fleet", args.config, "--headless", "--out", str(networked)]
-            + (["--lockstep"] if args.lockstep else []),
+            + (["--lockstep"] if args.lockstep else [])
+            + (["--params", args.params] if args.params else []),
             check=True,
             stdout=subprocess.DEVNULL,
         )
         print(f"networked run: {time.monotonic() - start:.0f} s wall", file=sys.stderr)
-        settings = networked_path(networked, Path(args.config))
+        settings = networked_path(networked, Path(args.config), args.params)
         print("offline, networked path: " + " ".join(settings), file=sys.stderr)
-        runs = [(offline, [])]
+        same = [] if args.params is None else parm_settings(Path(args.params))
+        settings = [*same, *settings]
+        runs = [(offline, same)]
         # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
