@@ -40,7 +40,7 @@ import numpy.typing as npt
 
 from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
 from sitl.autopilot.params import ParameterTable
-from sitl.autopilot.streams import autopilot_loop, loop_pattern
+from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
 from sitl.clock import SAME_INSTANT_S
 from sitl.comms import newest_delivered
@@ -63,7 +63,7 @@ from usvlink.control.formation import (
     write_output_row,
 )
 from usvlink.control.prediction import predict_pose
-from usvlink.control.sampling import HOLD_JUDGED_FROM, HoldJudge
+from usvlink.control.sampling import HOLD_JUDGED_FROM, StampWindow
 from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
@@ -343,15 +343,38 @@ def odometry_steps(world: World, k_last: int) -> npt.NDArray[np.int64]:
     ``sitl.autopilot.streams.LoopClock``): asked for at boot, the stream is due every capped
     interval of the control rate and sent on the first loop tick at or after, which the
     simulator reaches at the first physics step at or after it (``sitl.clock.steps_until``)."""
+    return _odometry_steps(*_stream_key(world, k_last))
+
+
+def _stream_key(world: World, k_last: int) -> tuple[int, float, float, int]:
+    """What the autopilots' ODOMETRY schedule depends on: the loop rate, the control and grid
+    rates and the last grid step counted from boot."""
     loop = autopilot_loop(world.autopilot.params)
-    dt_grid = 1.0 / world.offline_grid_hz
-    end = k_last + round(world.fleet.companion.start_s / dt_grid)
-    interval = loop.cap(1.0 / world.control_rate_hz)
+    grid_hz = world.offline_grid_hz
+    return loop.rate_hz, world.control_rate_hz, grid_hz, k_last + _start_step(world)
+
+
+def _start_step(world: World) -> int:
+    """The offline start's grid step, counted from the autopilots' boot."""
+    return round(world.fleet.companion.start_s * world.offline_grid_hz)
+
+
+@functools.lru_cache(maxsize=8)
+def _odometry_steps(
+    loop_rate_hz: int, control_rate_hz: float, grid_hz: float, end: int
+) -> npt.NDArray[np.int64]:
+    """``odometry_steps`` up to the grid step ``end`` from boot (read-only: kept for the next
+    seed of a scenario, which has the same)."""
+    loop = LoopClock(loop_rate_hz)
+    dt_grid = 1.0 / grid_hz
+    interval = loop.cap(1.0 / control_rate_hz)
     due = np.arange(1, math.ceil((end + 1) * dt_grid / interval) + 2, dtype=np.float64) * interval
     # steps_until(0, tick, dt) of every tick
     steps = np.maximum(0, np.ceil((loop.ticks_at_or_after(due) - SAME_INSTANT_S) / dt_grid))
     steps = steps.astype(np.int64)
-    return steps[steps <= end]
+    steps = steps[steps <= end]
+    steps.flags.writeable = False
+    return steps
 
 
 def first_sample_s(world: World) -> float:
@@ -361,7 +384,7 @@ def first_sample_s(world: World) -> float:
     and a follower's companion asks for MANUAL there."""
     if loop_pattern(autopilot_loop(world.autopilot.params), world.control_rate_hz) is None:
         return 0.0
-    offset = round(world.fleet.companion.start_s * world.offline_grid_hz)
+    offset = _start_step(world)
     steps = odometry_steps(world, round(world.offline_grid_hz))  # the first second
     later = steps[steps >= offset]
     return float(later[0] - offset) / world.offline_grid_hz if len(later) else 0.0
@@ -376,9 +399,7 @@ def telemetry_samples(world: World, k_last: int) -> npt.NDArray[np.bool_]:
     if loop_pattern(loop, world.control_rate_hz) is None:
         return mask
     mask[:] = False
-    steps = odometry_steps(world, k_last) - round(
-        world.fleet.companion.start_s * world.offline_grid_hz
-    )
+    steps = odometry_steps(world, k_last) - _start_step(world)
     mask[steps[steps >= 0]] = True
     mask[0] = True
     return mask
@@ -389,19 +410,13 @@ def held_params(
 ) -> list[tuple[int, tuple[FollowerParams, ...]]]:
     """(first offline step, the followers' parameters) from the start to ``k_last``: the hold
     the authority limit assumes, as the companions judge it at every sample from their
-    stream (``usvlink.control.sampling.HoldJudge``, from ``HOLD_JUDGED_FROM`` stamps on; the
+    stream (``usvlink.control.sampling.StampWindow``, from ``HOLD_JUDGED_FROM`` stamps on; the
     stream's whole-microsecond stamps from boot, ``odometry_steps``). One entry, ``params``,
     when the loop streams the control rate evenly."""
     loop = autopilot_loop(world.autopilot.params)
     if loop_pattern(loop, world.control_rate_hz) is None:
         return [(0, params)]
-    dt_grid = 1.0 / world.offline_grid_hz
-    schedule = _hold_schedule(
-        tuple(odometry_steps(world, k_last).tolist()),
-        round(world.fleet.companion.start_s / dt_grid),
-        dt_grid,
-        1.0 / world.control_rate_hz,
-    )
+    schedule = _hold_schedule(*_stream_key(world, k_last), _start_step(world))
     out: list[tuple[int, tuple[FollowerParams, ...]]] = [(0, params)]
     for k, hold in schedule:
         entry = (k, tuple(p._replace(sample_period_s=hold) for p in params))
@@ -414,14 +429,16 @@ def held_params(
 
 @functools.lru_cache(maxsize=8)
 def _hold_schedule(
-    steps: tuple[int, ...], offset: int, dt_grid: float, period_s: float
+    loop_rate_hz: int, control_rate_hz: float, grid_hz: float, end: int, offset: int
 ) -> tuple[tuple[int, float], ...]:
     """(offline step, hold) wherever the judged hold changes (the same for every seed of a
     scenario: kept for the next)."""
-    judge = HoldJudge()
+    dt_grid = 1.0 / grid_hz
+    period_s = 1.0 / control_rate_hz
+    judge = StampWindow()
     out: list[tuple[int, float]] = []
     hold = period_s
-    for k in steps:
+    for k in _odometry_steps(loop_rate_hz, control_rate_hz, grid_hz, end).tolist():
         judge.add(micros(k * dt_grid))  # as ODOMETRY stamps it
         if len(judge) < HOLD_JUDGED_FROM:
             continue

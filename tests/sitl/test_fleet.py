@@ -167,7 +167,7 @@ def test_a_rover_left_at_its_default_loop_rate_streams_slower_and_the_companion_
     """SCHED_LOOP_RATE 50, Rover's default: ArduPilot sends no message faster than 0.8 x the
     loop, so the 50 Hz ODOMETRY each companion asks for arrives at 40 Hz, 20 and 40 ms apart.
     Every follower's companion measures that, warns once and reports it in the summary, and
-    caps its commands for the 40 ms holds (``usvlink.control.sampling.held_period_s``)."""
+    caps its commands for the 40 ms holds (``usvlink.control.sampling.StampWindow``)."""
     base = free_port_block(7)
     config = tmp_path / "realistic.toml"
     text = with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base)

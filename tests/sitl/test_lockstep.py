@@ -115,8 +115,14 @@ def test_lockstep_is_the_offline_loop_sample_for_sample(
             "sim.offline.float32_telemetry": True,
         }
     )
-    r = run_closed_loop(world)
-    networked = two_runs[0]
+    # a networked row's force acted over the sample before it; an offline row's, after it
+    assert_rows_are_offline(world, run_closed_loop(world), two_runs[0], applied_lag=1)
+
+
+def assert_rows_are_offline(world: Any, r: Any, networked: Path, applied_lag: int) -> None:
+    """Every follower's pose, velocities and applied force and moment in the networked run's
+    rows from the start are the offline record's, to the 9 digits the CSV keeps; the networked
+    forces ``applied_lag`` rows behind the offline ones."""
     start = float(summary_of(networked)["summary_from_s"])
     columns = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
     for f in world.fleet.followers:
@@ -128,10 +134,10 @@ def test_lockstep_is_the_offline_loop_sample_for_sample(
             offline = np.array([float(f"{v:.9g}") for v in r.truth[:, row, c]])
             differ = np.flatnonzero(net[name][keep] != offline)
             assert differ.size == 0, (f.id, name, float(r.t_s[differ[0]]))
-        # a networked row's force acted over the sample before it; an offline row's, after it
         for c, name in enumerate(("tau_u_n", "tau_r_nm")):
-            offline = np.array([float(f"{v:.9g}") for v in r.applied[:-1, row, c]])
-            assert np.array_equal(net[name][keep][1:], offline), (f.id, name)
+            applied = r.applied[: r.t_s.size - applied_lag, row, c]
+            offline = np.array([float(f"{v:.9g}") for v in applied])
+            assert np.array_equal(net[name][keep][applied_lag:], offline), (f.id, name)
 
 
 def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_path: Path) -> None:
@@ -166,22 +172,9 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
     params = tuple(follower_params(world.fleet, v.id) for v in world.fleet.followers)
     holds = held_params(world, params, round(SECONDS * world.offline_grid_hz))
     assert len(holds) > 1 and {q[0].sample_period_s for _, q in holds} == {0.006, 0.007}
-    r = run_closed_loop(world)
-    start = float(summary_of(out)["summary_from_s"])
-    columns = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
+    # the rows fall between samples: both show the command of the sample before
+    assert_rows_are_offline(world, run_closed_loop(world), out, applied_lag=0)
     for f in world.fleet.followers:
-        row = world.fleet.index_of(f.id)
-        net = read_timeseries(out / f"vessel-{f.id}.csv")
-        keep = net["t_s"] >= start - 1e-9
-        assert keep.sum() == r.t_s.size
-        for c, name in enumerate(columns):
-            offline = np.array([float(f"{v:.9g}") for v in r.truth[:, row, c]])
-            differ = np.flatnonzero(net[name][keep] != offline)
-            assert differ.size == 0, (f.id, name, float(r.t_s[differ[0]]))
-        # the rows fall between samples: both show the command of the sample before
-        for c, name in enumerate(("tau_u_n", "tau_r_nm")):
-            offline = np.array([float(f"{v:.9g}") for v in r.applied[:, row, c]])
-            assert np.array_equal(net[name][keep], offline), (f.id, name)
         hold_ms = summary_of(out)["controllers"][str(f.id)]["command_hold_ms"]
         assert hold_ms == pytest.approx(holds[-1][1][0].sample_period_s * 1e3)
 

@@ -12,7 +12,7 @@ import pytest
 
 from usvlink.control.sampling import (
     EULER_BOUND,
-    HoldJudge,
+    StampWindow,
     held_period_s,
     measured_rate_findings,
     outer_gain_scale,
@@ -218,7 +218,7 @@ def test_the_hold_judge_keeps_its_window_as_interval_counts() -> None:
     for _ in range(300):
         t += 20_000
         stamps.append(t)
-    judge = HoldJudge()
+    judge = StampWindow()
     seen = []
     for n, stamp in enumerate(stamps):
         judge.add(stamp)

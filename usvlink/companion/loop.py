@@ -72,12 +72,10 @@ from usvlink.control.sampling import (
     HOLD_JUDGED_FROM,
     RATE_JUDGED_EVERY_S,
     RATE_JUDGED_FROM,
-    RATE_WINDOW,
-    HoldJudge,
+    StampWindow,
     measured_rate_findings,
     sampling_warnings,
     scaling_notes,
-    streamed_rate_hz,
 )
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
@@ -167,8 +165,7 @@ class Companion(Closing):
         self.samples_skipped = 0
         self._jump_run = 0
         self.started = False
-        self._rate_window: deque[float] = deque(maxlen=RATE_WINDOW)
-        self._hold = HoldJudge()  # the same stamps, in whole microseconds
+        self._stamps = StampWindow()  # the newest ODOMETRY stamps: rate and hold
         self._hold_said_s = 1.0 / scenario.controller.control_rate_hz  # the hold last logged
         #: what the measured rate means for the tuning (usvlink.control.sampling), and how
         #: often it started to mean something
@@ -330,12 +327,12 @@ class Companion(Closing):
         return self.scenario.controller.control_rate_hz
 
     def _sample_rate_hz(self) -> float:
-        return streamed_rate_hz(self._rate_window)
+        return self._stamps.rate_hz()
 
     def _judge_rate(self, t: float) -> None:
         """Warn, once per episode, when the autopilot streams slower than the tuning assumes."""
         self._next_rate_judged_s = t + RATE_JUDGED_EVERY_S
-        if self.params is None or len(self._rate_window) < RATE_JUDGED_FROM:
+        if self.params is None or len(self._stamps) < RATE_JUDGED_FROM:
             return
         found = measured_rate_findings(self.scenario, self.vessel.id, self._sample_rate_hz())
         if found and not self.rate_findings:
@@ -346,10 +343,10 @@ class Companion(Closing):
 
     def _judge_hold(self) -> None:
         """The authority limit's T, at every sample: how long the stream holds a command
-        (``usvlink.control.sampling.HoldJudge``), at least the control period."""
-        if self.params is None or len(self._hold) < HOLD_JUDGED_FROM:
+        (``usvlink.control.sampling.StampWindow``), at least the control period."""
+        if self.params is None or len(self._stamps) < HOLD_JUDGED_FROM:
             return
-        hold = self._hold.hold_s(1.0 / self.scenario.controller.control_rate_hz)
+        hold = self._stamps.hold_s(1.0 / self.scenario.controller.control_rate_hz)
         if hold == self.params.sample_period_s:
             return
         # said once per quarter of change: a jittery stream may move it every few samples
@@ -389,8 +386,7 @@ class Companion(Closing):
         self.output = None
         if self.params is not None:  # the restarted autopilot's stream is judged afresh
             self.params = follower_params(self.scenario, self.vessel.id)
-        self._rate_window.clear()
-        self._hold.clear()
+        self._stamps.clear()
         self._hold_said_s = 1.0 / self.scenario.controller.control_rate_hz
         self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
@@ -438,8 +434,7 @@ class Companion(Closing):
             return None
         self.last_sample_s = t
         self._taken_wall = wall_s
-        self._rate_window.append(t)
-        self._hold.add(msg.time_usec)
+        self._stamps.add(msg.time_usec)
         self._judge_hold()
         if t >= self._next_rate_judged_s:
             self._judge_rate(t)

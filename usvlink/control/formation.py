@@ -64,7 +64,7 @@ class FollowerParams(NamedTuple):
     z_limit: float  # |z| saturation just inside 1
     # Sampled-data authority limit (0: off, the paper's law): the hull's surge mass m11 and yaw
     # inertia m33 (rigid body and added mass) and the hold T (the control period, or the
-    # stream's longer interval: usvlink.control.sampling.HoldJudge). A command is capped at
+    # stream's longer interval: usvlink.control.sampling.StampWindow). A command is capped at
     # m |e| / T, what removes the velocity error in one held sample and no more.
     surge_inertia_kg: float
     yaw_inertia_kgm2: float

@@ -17,7 +17,6 @@ set, scales a follower's k1-k3 down by one factor to stay below a chosen K T
 
 from __future__ import annotations
 
-import itertools
 from collections import Counter, deque
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -169,25 +168,6 @@ RATE_JUDGED_FROM = 50
 RATE_JUDGED_EVERY_S = 1.0
 
 
-def _regular_intervals(stamps_s: Sequence[float]) -> list[float]:
-    """The increasing intervals of a stream, sorted, leaving out gaps (over
-    ``RATE_GAP_FACTOR`` times the median); empty without two increasing stamps."""
-    steps = sorted(b - a for a, b in itertools.pairwise(stamps_s))
-    if not steps or steps[len(steps) // 2] <= 0.0:
-        return []
-    limit = RATE_GAP_FACTOR * steps[len(steps) // 2]
-    return [d for d in steps if 0.0 < d <= limit]
-
-
-def streamed_rate_hz(stamps_s: Sequence[float]) -> float:
-    """The mean rate of a stream from its sample times, leaving out gaps (intervals over
-    ``RATE_GAP_FACTOR`` times the median): a silence does not lower it, and a stream sent on an
-    autopilot's loop ticks (20, 20, 20, 40 ms) counts at its mean, 40 Hz. 0 without two
-    increasing stamps."""
-    kept = _regular_intervals(stamps_s)
-    return len(kept) / sum(kept) if kept else 0.0
-
-
 #: The hold is the interval this fraction of a stream's regular intervals do not exceed: an
 #: autopilot's loop pattern sets it (20, 20, 20, 40 ms: a quarter at 40), one lost sample in
 #: the window does not.
@@ -200,21 +180,13 @@ HOLD_TOLERANCE = 0.05
 HOLD_JUDGED_FROM = 20
 
 
-class HoldJudge:
-    """How long a stream holds each command, for the sampled-data authority limit, judged over
-    its newest ``window`` stamps in whole microseconds (as ODOMETRY's ``time_usec``), kept as
-    counts of their intervals so that a sample costs a few dictionary updates.
+class StampWindow:
+    """The newest ``window`` stamps of a stream in whole microseconds (as ODOMETRY's
+    ``time_usec``), kept as counts of their intervals so that a sample costs a few dictionary
+    updates, and what they say: the stream's rate and how long it holds each command.
 
-    The hold is the ``HOLD_QUANTILE`` of the regular intervals (gaps, over
-    ``RATE_GAP_FACTOR`` times the median, left out, as ``streamed_rate_hz`` does), when it is
-    more than ``HOLD_TOLERANCE`` longer than the control period; else the control period.
-
-    The limit caps a command at m |e| / T, dead-beat over a hold of T
-    (``usvlink.control.formation.authority_limited``). Held twice as long, that command
-    removes twice the error: the edge of the dead-beat loop's stability. A Rover at its
-    default SCHED_LOOP_RATE of 50 sends ODOMETRY asked for at 50 Hz 20 and 40 ms apart
-    (``GCS_MAVLINK::update_send`` on the loop's ticks); with T = 40 ms the cap is dead-beat on
-    the long holds and removes half the error on the short ones, which still converges."""
+    Both leave gaps out (intervals over ``RATE_GAP_FACTOR`` times the median): a silence does
+    not lower the rate, nor lengthen the hold."""
 
     def __init__(self, window: int = RATE_WINDOW) -> None:
         self._stamps: deque[int] = deque()
@@ -241,20 +213,42 @@ class HoldJudge:
         self._stamps.clear()
         self._counts.clear()
 
-    def hold_s(self, period_s: float) -> float:
-        """The hold T for a control period ``period_s``: at least ``period_s``."""
+    def _regular(self) -> tuple[list[int], int]:
+        """The increasing intervals that are no gap, sorted and distinct, and how many there
+        are with their multiplicities; ([], 0) without two increasing stamps."""
         counts = self._counts
         total = sum(counts.values())
         if not total:
-            return period_s
+            return [], 0
         steps = sorted(counts)
         median = _nth(steps, counts, total // 2)
         if median <= 0:
+            return [], 0
+        kept = [d for d in steps if 0 < d <= RATE_GAP_FACTOR * median]
+        return kept, sum(counts[d] for d in kept)
+
+    def rate_hz(self) -> float:
+        """The mean rate of the regular intervals: a stream sent on an autopilot's loop ticks
+        (20, 20, 20, 40 ms) counts at its mean, 40 Hz. 0 without two increasing stamps."""
+        kept, n = self._regular()
+        return n / (sum(d * self._counts[d] for d in kept) * 1e-6) if n else 0.0
+
+    def hold_s(self, period_s: float) -> float:
+        """The hold T the sampled-data authority limit assumes for a control period
+        ``period_s``: the ``HOLD_QUANTILE`` of the regular intervals when it is more than
+        ``HOLD_TOLERANCE`` longer than ``period_s``; else ``period_s``.
+
+        The limit caps a command at m |e| / T, dead-beat over a hold of T
+        (``usvlink.control.formation.authority_limited``). Held twice as long, that command
+        removes twice the error: the edge of the dead-beat loop's stability. A Rover at its
+        default SCHED_LOOP_RATE of 50 sends ODOMETRY asked for at 50 Hz 20 and 40 ms apart
+        (``GCS_MAVLINK::update_send`` on the loop's ticks); with T = 40 ms the cap is dead-beat
+        on the long holds and removes half the error on the short ones, which still
+        converges."""
+        kept, n = self._regular()
+        if not n:
             return period_s
-        limit = RATE_GAP_FACTOR * median
-        kept = [d for d in steps if 0 < d <= limit]
-        n_kept = sum(counts[d] for d in kept)
-        hold = _nth(kept, counts, min(n_kept - 1, int(HOLD_QUANTILE * n_kept))) / 1e6
+        hold = _nth(kept, self._counts, min(n - 1, int(HOLD_QUANTILE * n))) / 1e6
         return hold if hold > period_s * (1.0 + HOLD_TOLERANCE) else period_s
 
 
@@ -267,10 +261,19 @@ def _nth(steps: Sequence[int], counts: Counter[int], n: int) -> int:
     raise IndexError(n)
 
 
-def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
-    """``HoldJudge``'s hold for a stream with these sample times (seconds, taken to whole
-    microseconds), at a control period of ``period_s``."""
-    judge = HoldJudge(max(len(stamps_s), 1))
+def stamp_window(stamps_s: Sequence[float]) -> StampWindow:
+    """A ``StampWindow`` of all these sample times (seconds, taken to whole microseconds)."""
+    window = StampWindow(max(len(stamps_s), 1))
     for t in stamps_s:
-        judge.add(round(t * 1e6))
-    return judge.hold_s(period_s)
+        window.add(round(t * 1e6))
+    return window
+
+
+def streamed_rate_hz(stamps_s: Sequence[float]) -> float:
+    """``StampWindow.rate_hz`` of a stream with these sample times."""
+    return stamp_window(stamps_s).rate_hz()
+
+
+def held_period_s(stamps_s: Sequence[float], period_s: float) -> float:
+    """``StampWindow.hold_s`` of a stream with these sample times."""
+    return stamp_window(stamps_s).hold_s(period_s)
