@@ -10,7 +10,7 @@ and codecs, on the simulator's clock instead of the wall clock. The comparison t
 what the networked pipeline does (nothing, if its figures equal the networked-path run's) from
 what the wall clock's timing does (a paced run's difference from it).
 
-Runs ``sitl fleet --headless`` once and ``sitl offline`` twice, of one scenario, in one
+Runs ``sitl fleet --headless`` once and ``sitl offline`` three ways, of one scenario, in one
 invocation (never while another fleet runs: the networked loop's timing is what is measured).
 The first offline run is the ideal loop: exact states, commands as computed, acting at their
 sample. The second reproduces the networked loop's command path (``--set`` keys of
@@ -19,8 +19,11 @@ companion sends (1/1000 of full scale), states rounded to float32 as ODOMETRY ca
 each command acting after a delay drawn from the networked run's own distribution (once per
 delay seed: ``--path-seeds``, 5 by default)
 (``summary.json`` ``actuation_delay_ms``), and the leader state as old as the networked
-median. Prints, per follower over the window (from ``--from`` seconds after the start to the
-end): the rms of the applied surge force and yaw moment, their total variation per second (sum
+median. A third offline run replays the networked run's own timing (``sitl offline
+--timing-from``: the samples its companions took, the leader states they used, the steps their
+setpoints acted on), whose figures the networked run's should equal (the last columns).
+Prints, per follower over the window (from ``--from`` seconds after the start to the end): the
+rms of the applied surge force and yaw moment, their total variation per second (sum
 of |change| over the window's length, N/s and N m/s), the fraction of samples with a command at
 its limit, and the minimum distances to the leader and to the obstacles, side by side, with the
 targets of the fidelity criterion (rms and total variation within 25 % of offline, or within
@@ -100,17 +103,20 @@ def compare(
     networked_dir: Path,
     config: Path,
     from_s: float,
+    replay_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Per follower and quantity: the ideal loop, the networked-path runs (the first, and the
     spread over all their delay seeds), the networked run, and whether it is within target of
     the ideal loop, of the first path run, and of the path runs' spread (between its ends, or
-    within target of one of them)."""
+    within target of one of them); with ``replay_dir``, also the offline replay of the
+    networked run's own timing and whether the networked run equals it (to 1e-9 relative)."""
     scenario = load_scenario(config)
     result: dict[str, Any] = {}
     for f in scenario.followers:
         off = metrics(offline_dir, f.id, from_s)
         paths = [metrics(d, f.id, from_s) for d in path_dirs]
         net = metrics(networked_dir, f.id, from_s)
+        rep = metrics(replay_dir, f.id, from_s) if replay_dir is not None else None
         rows = {}
         for k in off:
             values = [pm[k] for pm in paths]
@@ -128,25 +134,39 @@ def compare(
                     (finite and lo <= net[k] <= hi) or any(within(k, v, net[k]) for v in values)
                 ),
             }
+            if rep is not None:
+                rows[k]["offline_replayed"] = rep[k]
+                rows[k]["equals_replay"] = bool(
+                    (np.isnan(rep[k]) and np.isnan(net[k]))
+                    or abs(rep[k] - net[k]) <= 1e-9 * max(1.0, abs(rep[k]))
+                )
         result[str(f.id)] = rows
     return result
 
 
 def table(result: dict[str, Any]) -> str:
-    lines = [
+    replayed = all("offline_replayed" in r for rows in result.values() for r in rows.values())
+    head = (
         "| vessel | quantity | offline, ideal | offline, networked path (seeds' spread) "
-        "| networked | within target of ideal | of the path run | of the path spread |",
-        "| --- | --- | ---: | ---: | ---: | --- | --- | --- |",
-    ]
+        "| networked | within target of ideal | of the path run | of the path spread |"
+    )
+    rule = "| --- | --- | ---: | ---: | ---: | --- | --- | --- |"
+    if replayed:
+        head += " offline, the run's own timing | equal |"
+        rule += " ---: | --- |"
+    lines = [head, rule]
     yes = {True: "yes", False: "NO"}
     for vid, rows in result.items():
         for key, r in rows.items():
-            lines.append(
+            line = (
                 f"| {vid} | {key} | {r['offline']:.4g} | {r['offline_networked_path']:.4g} "
                 f"({r['path_min']:.4g}..{r['path_max']:.4g}) | {r['networked']:.4g} | "
                 f"{yes[r['within']]} | {yes[r['within_networked_path']]} | "
                 f"{yes[r['within_path_spread']]} |"
             )
+            if replayed:
+                line += f" {r['offline_replayed']:.4g} | {yes[r['equals_replay']]} |"
+            lines.append(line)
     total = sum(len(rows) for rows in result.values())
 
     def count(field: str) -> int:
@@ -158,6 +178,11 @@ def table(result: dict[str, Any]) -> str:
         f"{count('within_networked_path')} of {total} against the networked path's first run, "
         f"{count('within_path_spread')} of {total} against its spread over delay seeds"
     )
+    if replayed:
+        lines.append(
+            f"equal to the offline replay of the run's own timing: {count('equals_replay')} "
+            f"of {total}"
+        )
     return "\n".join(lines)
 
 
@@ -242,10 +267,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     out = Path(args.out)
     offline, networked = out / "offline", out / "networked"
+    replayed = out / "offline-replayed"
     paths = [out / f"offline-networked-path-{k}" for k in range(1, args.path_seeds + 1)]
     if not args.reuse:
         out.mkdir(parents=True, exist_ok=True)
-        for d in (offline, networked, *paths):
+        for d in (offline, networked, replayed, *paths):
             if d.exists():
                 raise SystemExit(f"{d} exists: choose another --out, or --reuse it")
         py = sys.executable
@@ -262,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         print("offline, networked path: " + " ".join(settings), file=sys.stderr)
         same = [] if args.params is None else parm_settings(Path(args.params))
         settings = [*same, *settings]
-        runs = [(offline, same)]
+        runs = [(offline, same), (replayed, [*same, "--timing-from", str(networked)])]
         # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
@@ -271,7 +297,14 @@ def main(argv: list[str] | None = None) -> int:
                 check=True,
                 stdout=subprocess.DEVNULL,
             )
-    result = compare(offline, paths, networked, Path(args.config), args.from_s)
+    result = compare(
+        offline,
+        paths,
+        networked,
+        Path(args.config),
+        args.from_s,
+        replayed if replayed.exists() else None,
+    )
     stepped = "lockstep" in json.loads((networked / "summary.json").read_text())
     pace = "in lockstep" if stepped else "paced by the wall clock"
     print(

@@ -87,13 +87,20 @@ def with_params(world: World, path: str | None) -> World:
 
 def _offline(args: argparse.Namespace) -> int:
     from sitl.offline import run_offline
+    from sitl.replay import read_networked_timing, replay_world
 
     world = with_settings(with_seed(load_world(args.config), args.seed), args.set)
+    replay = None
+    if args.timing_from is not None:
+        world = replay_world(world, Path(args.timing_from))
+        replay = read_networked_timing(world, Path(args.timing_from))
+        for what, count in replay.notes.items():
+            print(f"note: replay approximated at {count} samples: {what}", file=sys.stderr)
     warn_sampling(world)
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.quiet
     with progress_bar(show, world.name) as update:
-        summary = run_offline(world, out, update)  # type: ignore[arg-type]
+        summary = run_offline(world, out, update, replay)  # type: ignore[arg-type]
     print(format_summary(summary))
     print(f"run directory: {out}")
     return 0
@@ -369,6 +376,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=parse_setting,
         metavar="KEY=VALUE",
         help="change a scenario key for this run (repeatable), e.g. scenario.duration_s=20",
+    )
+    off.add_argument(
+        "--timing-from",
+        metavar="RUN_DIR",
+        help="replay a networked run's own timing (sitl fleet's run directory of the same "
+        "scenario): its companions' samples and leader states, its setpoints' actions",
     )
     off.set_defaults(func=_offline)
     run = sub.add_parser("run", help="the fleet in real time behind MAVLink endpoints")

@@ -21,6 +21,7 @@ from sitl.scenario import World
 from sitl.supervisor import Supervisor
 from usvlink.bus.access import vessel_user
 from usvlink.errors import UsvlinkError
+from usvlink.rundir import sample_log_path
 
 log = logging.getLogger(__name__)
 READY_TIMEOUT_S = 90.0
@@ -34,10 +35,12 @@ class FleetError(UsvlinkError):
 
 
 def companion_args(
-    vid: int, signing: SigningPlan, secure: BusPlan | None, lockstep: bool = False
+    vid: int, out: Path, signing: SigningPlan, secure: BusPlan | None, lockstep: bool = False
 ) -> list[str]:
-    """What a companion is told of the run's secrets, and whether it runs in lockstep."""
+    """What a companion is told of the run's secrets, whether it runs in lockstep, and where it
+    records its control samples."""
     args = ["--lockstep"] if lockstep else []
+    args += ["--sample-log", str(sample_log_path(out, vid))]
     if vid in signing.files:
         args += ["--signing-key", str(signing.files[vid])]
     if secure is not None:
@@ -76,7 +79,7 @@ def run_fleet(
             out,
             ids,
             restart=world.sim.restart_companions,
-            extra_args={vid: companion_args(vid, signing, secure, lockstep) for vid in ids},
+            extra_args={vid: companion_args(vid, out, signing, secure, lockstep) for vid in ids},
         )
         try:
             with supervisor:

@@ -22,7 +22,8 @@ and mode change do. The samples are those the autopilots' main loop sends ODOMET
 when its ticks fall between control samples (``World.offline_grid_hz``), and each follower's
 authority limit assumes the hold its companion judges from them (``held_params``). All off by
 default: the paper's ideal loop. With the networked run's timing (``bench/fidelity.py
---lockstep``) the offline loop is the networked one to the bit.
+--lockstep``) the offline loop is the networked one to the bit; a paced run's own timing
+(``sitl.replay``, ``sitl offline --timing-from``) it replays on the physics steps.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -68,7 +70,13 @@ from usvlink.errors import ScenarioError
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
 
+if TYPE_CHECKING:
+    from sitl.replay import NetworkedTiming
+
 log = logging.getLogger(__name__)
+
+#: ``leader_index`` at a sample the follower's companion did not take (``sitl.replay``)
+NOT_SAMPLED = -2
 
 
 @dataclass
@@ -86,6 +94,7 @@ class OfflineRecord:
     actuation_delays: npt.NDArray[np.int64]  # (n_followers, samples or 0): actuation_delays
     sampled: npt.NDArray[np.bool_]  # (samples,): telemetry_samples
     physics_rate_hz: float
+    grid_hz: float  # the samples' grid (``World.offline_grid_hz``; a replay's physics steps)
     final_states: list[ControllerState]
     wall_time_s: float
 
@@ -119,25 +128,43 @@ def _closed_loop(
     predict: bool,
     delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
-    act_at: npt.NDArray[np.int64],
+    queue: npt.NDArray[np.float64],
+    queue_at: npt.NDArray[np.int64],
+    heads: npt.NDArray[np.int64],
+    tails: npt.NDArray[np.int64],
     channels: npt.NDArray[np.int64],
     float32: bool,
     engage_k: int,
     clock0_s: float,
     sampled: npt.NDArray[np.bool_],
+    last_diag: npt.NDArray[np.float64],
+    waits: npt.NDArray[np.int64],
+    waits_head: npt.NDArray[np.int64],
+    waits_tail: npt.NDArray[np.int64],
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
-    none); older than ``max_age_samples`` it is LINK_LOST: the last command is held
-    ``hold_samples``, then zero, as the companion's policy does. ``last_good[f]`` is the last
-    sample f controlled on. ``pending`` (n, 2) holds the commands computed at the sample;
-    follower f's acts ``delays[f, k]`` physics steps later (``delays`` of width 0: at once), at
-    physics step ``act_at[f]`` counted from the start (before its next sample).
+    none; ``NOT_SAMPLED``: f's companion took no sample there); older than
+    ``max_age_samples`` it is LINK_LOST: the last command is held ``hold_samples``, then zero,
+    as the companion's policy does. ``last_good[f]`` is the last sample f controlled on.
+    ``pending`` (n, 2) holds the commands computed at the sample; follower f's acts
+    ``delays[f, k]`` physics steps later (``delays`` of width 0: at once; -1: never), through
+    f's queue (``queue`` (n_followers, depth, 2) of commands, ``queue_at`` their physics steps
+    from the start, ``heads``/``tails`` the next to act and the next free, counting on), in
+    the order of their samples.
     ``channels`` (2, 4), when not empty: the throttle and steering channels' (min, max, trim,
     dead zone) through which Rover reads each command (``sitl.autopilot.channels``);
     ``float32`` rounds the states the controllers see. ``sampled[k]``: the autopilots sent
-    ODOMETRY at sample k (``telemetry_samples``); at the others the commands are held."""
+    ODOMETRY at sample k (``telemetry_samples``); at the others the commands are held.
+    ``last_diag`` (n_followers, columns): each follower's last controller output, which every
+    log row records (as a companion's diagnostics say its last). ``waits`` (n_followers,
+    depth): a follower's samples whose leader state is from a later step than their own (a
+    replayed companion that took its sample late, ``sitl.replay``), from ``waits_head`` to
+    ``waits_tail``: each is taken at that later step, on its own state of its sample, and the
+    samples after it wait behind it."""
     delayed = delays.shape[1] > 0
+    depth_q = queue_at.shape[1]
+    depth_w = waits.shape[1]
     dt_physics = dt_control_s / substeps
     depth = history.shape[0]
     for k in range(k_begin, k_end):
@@ -146,66 +173,81 @@ def _closed_loop(
         for i in range(x.shape[0]):
             for c in range(6):
                 history[slot, i, c] = x[i, c]
-        if not sampled[k] and k % log_every == 0:
-            # no telemetry, no controller sample: the diagnostics hold the last log row's
-            row = k // log_every
-            for f in range(follower_rows.shape[0]):
-                for c in range(diag.shape[2]):
-                    diag[row, f, c] = diag[row - 1, f, c]
-        for f in range(follower_rows.shape[0] if sampled[k] else 0):
+        for f in range(follower_rows.shape[0]):
             i = follower_rows[f]
             j = leader_rows[f]
-            idx = leader_index[f, k]
-            lag = k - idx
-            if delayed:
-                act_at[f] = k * substeps + delays[f, k]
-            if k < engage_k:
-                pending[i, 0] = 0.0
-                pending[i, 1] = 0.0
-                continue
-            if idx < 0 or lag > max_age_samples:
-                # no leader state young enough: hold, then zero; the controller waits
-                if last_good[f] < 0 or k - last_good[f] > hold_samples:
+            # this step's sample, unless its leader state is from later (a replayed companion
+            # that took it late) or an earlier one still waits: then it waits, in order
+            ready = -1
+            if sampled[k] and leader_index[f, k] != NOT_SAMPLED:
+                if leader_index[f, k] > k or waits_tail[f] > waits_head[f]:
+                    waits[f, waits_tail[f] % depth_w] = k
+                    waits_tail[f] += 1
+                else:
+                    ready = k
+            while waits_head[f] < waits_tail[f] or ready >= 0:
+                if waits_head[f] < waits_tail[f]:
+                    ks = waits[f, waits_head[f] % depth_w]
+                    if leader_index[f, ks] > k:
+                        break
+                    waits_head[f] += 1
+                else:
+                    ks = ready
+                    ready = -1
+                idx = leader_index[f, ks]
+                lag = ks - idx
+                if ks < engage_k:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
-                continue
-            old = history[idx % depth]
-            own = _seen(x[i], float32)
-            lead = _seen(old[j], float32)
-            t_seen = t
-            age = lag * dt_control_s
-            if float32:
-                # the autopilot's clock in whole microseconds, as ODOMETRY stamps a sample
-                t_seen = micros(clock0_s + t) * 1e-6
-                age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
-            if predict and lag > 0:
-                lead = predict_pose(lead, age)
-            new_state, out = follower_step(params[f], states[f], own, lead, obstacles, t_seen)
-            states[f] = new_state
-            last_good[f] = k
-            pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
-            pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
-            if channels.shape[0] > 0:
-                pending[i, 0] = rover_applied(
-                    pending[i, 0],
-                    limits[i, 0],
-                    channels[0, 0],
-                    channels[0, 1],
-                    channels[0, 2],
-                    channels[0, 3],
-                    THROTTLE_HIGH,
-                )
-                pending[i, 1] = rover_applied(
-                    pending[i, 1],
-                    limits[i, 1],
-                    channels[1, 0],
-                    channels[1, 1],
-                    channels[1, 2],
-                    channels[1, 3],
-                    STEERING_HIGH,
-                )
-            if k % log_every == 0:
-                write_output_row(out, diag[k // log_every, f])
+                elif idx < 0 or lag > max_age_samples:
+                    # no leader state young enough: hold, then zero; the controller waits
+                    if last_good[f] < 0 or ks - last_good[f] > hold_samples:
+                        pending[i, 0] = 0.0
+                        pending[i, 1] = 0.0
+                else:
+                    own = _seen(history[ks % depth, i], float32)
+                    lead = _seen(history[idx % depth, j], float32)
+                    t_seen = ks * dt_control_s
+                    age = lag * dt_control_s
+                    if float32:
+                        # the autopilot's clock in whole microseconds, as ODOMETRY stamps it
+                        t_seen = micros(clock0_s + ks * dt_control_s) * 1e-6
+                        age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
+                    if predict and lag != 0:
+                        lead = predict_pose(lead, age)
+                    new_state, out = follower_step(
+                        params[f], states[f], own, lead, obstacles, t_seen
+                    )
+                    states[f] = new_state
+                    pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
+                    pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
+                    if channels.shape[0] > 0:
+                        pending[i, 0] = rover_applied(
+                            pending[i, 0],
+                            limits[i, 0],
+                            channels[0, 0],
+                            channels[0, 1],
+                            channels[0, 2],
+                            channels[0, 3],
+                            THROTTLE_HIGH,
+                        )
+                        pending[i, 1] = rover_applied(
+                            pending[i, 1],
+                            limits[i, 1],
+                            channels[1, 0],
+                            channels[1, 1],
+                            channels[1, 2],
+                            channels[1, 3],
+                            STEERING_HIGH,
+                        )
+                    write_output_row(out, last_diag[f])
+                    last_good[f] = ks
+                if delayed and ks > 0 and delays[f, ks] >= 0:
+                    q = tails[f] % depth_q
+                    queue_at[f, q] = ks * substeps + delays[f, ks]
+                    queue[f, q, 0] = pending[i, 0]
+                    queue[f, q, 1] = pending[i, 1]
+                    tails[f] += 1
         if not delayed or k == 0:  # the commands act at their sample
             for f in range(follower_rows.shape[0]):
                 i = follower_rows[f]
@@ -214,6 +256,9 @@ def _closed_loop(
         if k % log_every == 0:
             row = k // log_every
             t_log[row] = t
+            for f in range(follower_rows.shape[0]):
+                for c in range(diag.shape[2]):
+                    diag[row, f, c] = last_diag[f, c]
             for i in range(x.shape[0]):
                 for c in range(6):
                     truth[row, i, c] = x[i, c]
@@ -230,13 +275,16 @@ def _closed_loop(
             if not delayed or k == 0:
                 x = advance(t, x, dt_physics, substeps, model)
             else:
-                # each follower's new command from its own delay on, the previous one before
+                # each follower's commands from their own delays on, the previous one before
                 for step in range(substeps):
+                    g = k * substeps + step
                     for f in range(follower_rows.shape[0]):
-                        if act_at[f] == k * substeps + step:
+                        while heads[f] < tails[f] and queue_at[f, heads[f] % depth_q] <= g:
+                            q = heads[f] % depth_q
                             i = follower_rows[f]
-                            model.commands[i, 0] = pending[i, 0]
-                            model.commands[i, 1] = pending[i, 1]
+                            model.commands[i, 0] = queue[f, q, 0]
+                            model.commands[i, 1] = queue[f, q, 1]
+                            heads[f] += 1
                     x = advance(t + step * dt_physics, x, dt_physics, 1, model)
     return x
 
@@ -453,8 +501,11 @@ def run_closed_loop(
     world: World,
     progress: ProgressCallback | None = None,
     chunk_s: float = 5.0,
+    replay: NetworkedTiming | None = None,
 ) -> OfflineRecord:
-    """Simulate the scenario's whole duration; ``progress(t_sim, duration)`` after each chunk."""
+    """Simulate the scenario's whole duration; ``progress(t_sim, duration)`` after each chunk.
+    ``replay``: a networked run's own timing (``sitl.replay``) instead of the scenario's models of
+    the radio, the actuation delays and the hold."""
     if world.sim.leader_waypoints:
         raise ScenarioError(
             "sim.leader_waypoints",
@@ -462,7 +513,8 @@ def run_closed_loop(
             "networked (sitl run, sitl fleet)",
         )
     scenario = world.fleet
-    grid_hz = world.offline_grid_hz  # the control rate, unless the loop's ticks are between
+    # the control rate, unless the loop's ticks are between (a replay: the physics steps)
+    grid_hz = world.offline_grid_hz if replay is None else replay.grid_hz
     dt_c = 1.0 / grid_hz
     substeps = round(world.sim.physics_rate_hz / grid_hz)
     log_every = round(grid_hz / world.log_rate_hz)
@@ -473,7 +525,7 @@ def run_closed_loop(
     # the leader's path starts at its autopilot's first sample at or after the start; until
     # then it lies at rest, as a hull without commands
     scheduled = model.kinds == KIND_SCHEDULE
-    lead_s = first_sample_s(world)
+    lead_s = first_sample_s(world) if replay is None else replay.path_start_s
     k_lead = round(lead_s * grid_hz)
     model.schedule_start_s[scheduled] = lead_s
     if k_lead > 0:
@@ -498,24 +550,39 @@ def run_closed_loop(
     applied = np.zeros((n_log, n, 2))
     saturated = np.zeros((n_log, n))
     diag = np.zeros((n_log, len(followers), len(DIAGNOSTIC_COLUMNS)))
+    last_diag = np.zeros((len(followers), len(DIAGNOSTIC_COLUMNS)))
 
     timing = world.sim.offline
-    sampled = telemetry_samples(world, k_last)
-    delays = actuation_delays(world, k_last, sampled)
+    sampled = telemetry_samples(world, k_last) if replay is None else replay.sampled
+    delays = actuation_delays(world, k_last, sampled) if replay is None else replay.delays
     cc = scenario.companion
     max_age_samples = math.floor(cc.leader_max_age_s * grid_hz + 1e-9)
     hold_samples = math.floor(cc.hold_last_s * grid_hz + 1e-9)
     history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
-    act_at = np.full(len(followers), -1, dtype=np.int64)
-    leader_index = leader_schedule(
-        world, k_last, timing.leader_age_s, None if sampled.all() else sampled
-    )
+    # each follower's commands in flight: as many as can be between a sample and its action
+    depth_q = int(delays.max(initial=0)) // substeps + 2
+    queue = np.zeros((len(followers), depth_q, 2))
+    queue_at = np.zeros((len(followers), depth_q), dtype=np.int64)
+    heads = np.zeros(len(followers), dtype=np.int64)
+    tails = np.zeros(len(followers), dtype=np.int64)
+    if replay is None:
+        leader_index = leader_schedule(
+            world, k_last, timing.leader_age_s, None if sampled.all() else sampled
+        )
+        holds = held_params(world, params, k_last)
+    else:
+        leader_index = replay.leader_index
+        holds = replayed_params(params, replay.hold_s)
+    # samples that wait for a leader state from a later step: as many as that can be later
+    ahead = leader_index - np.arange(leader_index.shape[1])
+    depth_w = int(ahead.max(initial=0)) + 2
+    waits = np.zeros((len(followers), depth_w), dtype=np.int64)
+    waits_head = np.zeros(len(followers), dtype=np.int64)
+    waits_tail = np.zeros(len(followers), dtype=np.int64)
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
-
-    holds = held_params(world, params, k_last)
 
     chunk = max(1, round(chunk_s * grid_hz))
     start = time.perf_counter()
@@ -557,12 +624,19 @@ def run_closed_loop(
             predict,
             delays,
             pending,
-            act_at,
+            queue,
+            queue_at,
+            heads,
+            tails,
             channels,
             timing.float32_telemetry,
             round(timing.engage_s * grid_hz),
             scenario.companion.start_s,
             sampled,
+            last_diag,
+            waits,
+            waits_head,
+            waits_tail,
         )
         k = k_end
         if progress is not None:
@@ -580,9 +654,24 @@ def run_closed_loop(
         actuation_delays=delays,
         sampled=sampled,
         physics_rate_hz=world.sim.physics_rate_hz,
+        grid_hz=grid_hz,
         final_states=list(states),
         wall_time_s=wall,
     )
+
+
+def replayed_params(
+    params: tuple[FollowerParams, ...], hold_s: npt.NDArray[np.float64]
+) -> list[tuple[int, tuple[FollowerParams, ...]]]:
+    """``held_params`` from the holds each companion assumed (``NetworkedTiming.hold_s``)."""
+    changes = np.flatnonzero(np.any(np.diff(hold_s, axis=1) != 0.0, axis=0)) + 1
+    return [
+        (
+            int(k),
+            tuple(p._replace(sample_period_s=float(hold_s[f, k])) for f, p in enumerate(params)),
+        )
+        for k in [0, *changes.tolist()]
+    ]
 
 
 def outside_masks(world: World, record: OfflineRecord) -> dict[int, npt.NDArray[np.int64]]:
@@ -602,14 +691,22 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
     """(m, n_followers, 2) at each log sample: the age of the newest leader state the follower
     had heard (``leader_schedule``; NaN before any) and the delay from its sample to its
     command's action (``actuation_delays``), in seconds."""
-    rate = world.offline_grid_hz
+    rate = record.grid_hz
     log_every = round(rate / world.log_rate_hz)
-    ks = np.arange(len(record.t_s)) * log_every
-    out = np.zeros((len(ks), len(world.fleet.followers), len(LINK_COLUMNS)))
-    idx = record.leader_index[:, ks]
-    out[:, :, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan).T
-    if record.actuation_delays.shape[1]:
-        out[:, :, 1] = record.actuation_delays[:, ks].T / record.physics_rate_hz
+    rows = np.arange(len(record.t_s)) * log_every
+    out = np.zeros((len(rows), len(world.fleet.followers), len(LINK_COLUMNS)))
+    schedule = record.leader_index
+    for f in range(schedule.shape[0]):
+        # at each row, the follower's last sample at or before it (a replay's companions
+        # sample on their own phases)
+        taken = schedule[f] != NOT_SAMPLED
+        last = np.maximum.accumulate(np.where(taken, np.arange(schedule.shape[1]), 0))
+        ks = last[rows]
+        idx = schedule[f, ks]
+        out[:, f, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan)
+        if record.actuation_delays.shape[1]:
+            steps = record.actuation_delays[f, ks]
+            out[:, f, 1] = np.where(steps >= 0, steps / record.physics_rate_hz, np.nan)
     return out
 
 
@@ -644,11 +741,15 @@ def write_run_directory(
 
 
 def run_offline(
-    world: World, out_dir: Path, progress: ProgressCallback | None = None
+    world: World,
+    out_dir: Path,
+    progress: ProgressCallback | None = None,
+    replay: NetworkedTiming | None = None,
 ) -> dict[str, object]:
-    """Check the start conditions, run the world offline and write its run directory."""
+    """Check the start conditions, run the world offline (``replay``: on a networked run's
+    timing, ``sitl.replay``) and write its run directory."""
     check_funnel_conditions(world.fleet, world.initial_poses(), world.obstacle_table())
-    record = run_closed_loop(world, progress)
+    record = run_closed_loop(world, progress, replay=replay)
     fleet = world.fleet
     saturation = {
         str(v.id): float(record.saturated[:, i].mean()) for i, v in enumerate(fleet.vessels)
@@ -663,6 +764,8 @@ def run_offline(
         },
     }
     extra["leader_age_used_ms"] = leader_ages_used_ms(world, record)
+    if replay is not None:
+        extra["replayed_timing"] = {"from": str(replay.source), "approximated": replay.notes}
     log.info("closed loop of %.1f s simulated in %.2f s", world.duration_s, record.wall_time_s)
     return write_run_directory(world, record, out_dir, extra)
 
@@ -670,7 +773,7 @@ def run_offline(
 def leader_ages_used_ms(world: World, record: OfflineRecord) -> dict[str, dict[str, float] | None]:
     """Per follower, the age of the leader state at the samples that used one (not older than
     ``leader_max_age_s``): p50, p99, max in ms, as the networked companions report it."""
-    rate = world.offline_grid_hz
+    rate = record.grid_hz
     schedule = record.leader_index
     max_age = math.floor(world.fleet.companion.leader_max_age_s * rate + 1e-9)
     out: dict[str, dict[str, float] | None] = {}

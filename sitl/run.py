@@ -49,8 +49,10 @@ from usvlink.bus.access import SIM_USER, load_credentials
 from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
 from usvlink.rundir import (
+    SETPOINT_LOG_COLUMNS,
     create_run_directory,
     gcs_tlog_path,
+    setpoint_log_path,
     tlog_path,
     write_obstacles,
     write_scenario,
@@ -619,6 +621,12 @@ class FleetSim(Closing):
             extra.update(supervision)
         for ep in self.endpoints:
             ep.save_parameters(self.out_dir / f"vessel-{ep.vessel_id}.parm")
+            if ep.setpoint_sample_ms:
+                write_timeseries(
+                    setpoint_log_path(self.out_dir, ep.vessel_id),
+                    list(SETPOINT_LOG_COLUMNS),
+                    ep.setpoint_record(),
+                )
         summary = summarise(self.world, "sitl", t, truth, None, extra, applied)
         mark_uncontrolled(summary)
         write_summary(self.out_dir, summary)

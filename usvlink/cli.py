@@ -27,11 +27,13 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _control(args: argparse.Namespace) -> int:
+    import contextlib
     import signal
 
     from usvlink.bus.access import load_credentials
     from usvlink.bus.session import BusConfig, open_session
     from usvlink.companion.loop import Companion
+    from usvlink.companion.samplelog import SampleLog
     from usvlink.mavlink.link import AutopilotLink
     from usvlink.mavlink.signing import load_key
     from usvlink.scenario import load_scenario
@@ -82,8 +84,16 @@ def _control(args: argparse.Namespace) -> int:
                 credentials=creds,
             )
         ) as session,
-        Companion(scenario, vessel.id, link, session, prefix, args.lockstep) as companion,
+        contextlib.ExitStack() as resources,
     ):
+        sample_log = (
+            resources.enter_context(SampleLog(Path(args.sample_log)))
+            if args.sample_log and vessel.follower is not None
+            else None
+        )
+        companion = resources.enter_context(
+            Companion(scenario, vessel.id, link, session, prefix, args.lockstep, sample_log)
+        )
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
         companion.run(lambda: bool(stop))
@@ -243,6 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--lockstep",
         action="store_true",
         help="simulation only: run on the simulator's lockstep clock (sitl fleet --lockstep)",
+    )
+    ctl.add_argument(
+        "--sample-log",
+        metavar="FILE",
+        help="append each control sample's timing to this CSV (a follower's: its ODOMETRY "
+        "time, its leader state's stamp, the hold it assumed)",
     )
     ctl.set_defaults(func=_control)
     dash = sub.add_parser("dashboard", help="live terminal view of the fleet (q quits)")

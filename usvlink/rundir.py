@@ -54,6 +54,20 @@ def tlog_path(run_dir: Path, vessel_id: int) -> Path:
     return run_dir / f"vessel-{vessel_id}.tlog"
 
 
+def sample_log_path(run_dir: Path, vessel_id: int) -> Path:
+    """A follower's companion's record of its control samples (``usvlink.companion.samplelog``)."""
+    return run_dir / f"samples-{vessel_id}.csv"
+
+
+#: the setpoint record's columns: the sample a setpoint answers, the step it acted from
+SETPOINT_LOG_COLUMNS = ("sample_ms", "acted_ms")
+
+
+def setpoint_log_path(run_dir: Path, vessel_id: int) -> Path:
+    """The simulated autopilot's record of when each of its companion's setpoints acted."""
+    return run_dir / f"setpoints-{vessel_id}.csv"
+
+
 def gcs_tlog_path(run_dir: Path) -> Path:
     """The tlog of the fleet GCS stream: one link, every vessel on it."""
     return run_dir / "gcs.tlog"

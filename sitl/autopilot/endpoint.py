@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -183,6 +184,10 @@ class AutopilotEndpoint(Closing):
         self.latency_s: list[float] = []
         # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
         self.actuation_delay = AgeHistogram()
+        #: each of the companion's setpoints: the ms of the sample it answers, the ms it acted
+        #: from (what ``sitl offline --timing-from`` replays)
+        self.setpoint_sample_ms: array[int] = array("q")
+        self.setpoint_acted_ms: array[int] = array("q")
         mv = world.fleet.mavlink
         self.companion = (mv.companion_sysid, mv.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
@@ -229,8 +234,11 @@ class AutopilotEndpoint(Closing):
         step it first acts on: what ``[sim.offline] actuation_delay_s`` models)."""
         self.companion_setpoints += 1
         if 0 <= tag < LATENCY_TAG_MODULUS:
-            delay_ms = (round(t_s * 1000.0) - tag) % LATENCY_TAG_MODULUS
+            acted_ms = round(t_s * 1000.0)
+            delay_ms = (acted_ms - tag) % LATENCY_TAG_MODULUS
             self.actuation_delay.add(delay_ms / 1000.0)
+            self.setpoint_sample_ms.append(acted_ms - delay_ms)
+            self.setpoint_acted_ms.append(acted_ms)
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
@@ -532,6 +540,12 @@ class AutopilotEndpoint(Closing):
             "samples": len(ms),
         }
 
+    def setpoint_record(self) -> npt.NDArray[np.float64]:
+        """(n, 2): each companion setpoint's sample and the simulated time it acted from, ms."""
+        return np.column_stack(
+            [np.array(self.setpoint_sample_ms, float), np.array(self.setpoint_acted_ms, float)]
+        ).reshape(-1, 2)
+
     def actuation_delay_stats(self) -> dict[str, object] | None:
         """The simulated delay from sample to action: p50, p99, max (ms), and the count per ms."""
         summary = self.actuation_delay.summary_ms()
@@ -549,6 +563,8 @@ class AutopilotEndpoint(Closing):
             "bad_frames": self.parser.stats.bad_frames,
             "unknown_ids": self.parser.stats.unknown_ids,
             "companion_setpoints": self.companion_setpoints,
+            # when the scripted path started (AUTO, armed), simulated s; None: not on it
+            "path_start_s": ap.mission_start_s if ap.follows_path else None,
             "signing": None
             if self.signing_key is None
             else {

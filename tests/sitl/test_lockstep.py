@@ -14,9 +14,9 @@ import threading
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 from mavhelpers import ROOT, free_port_block, kill_companion_in_formation, until
+from offlinehelpers import assert_rows_are_offline
 from pymavlink import mavutil
 
 from sitl.offline import run_closed_loop
@@ -24,7 +24,6 @@ from sitl.scenario import load_world
 from sitl.summary import WALL_CLOCK, reproducible
 from sitl.synthetic import with_ports
 from usvlink.mavlink.codec import MAV
-from usvlink.rundir import read_timeseries
 
 SECONDS = 10.0
 VESSEL_FILES = ("vessel-0.csv", "vessel-1.csv", "vessel-2.csv", "vessel-3.csv")
@@ -117,27 +116,6 @@ def test_lockstep_is_the_offline_loop_sample_for_sample(
     )
     # a networked row's force acted over the sample before it; an offline row's, after it
     assert_rows_are_offline(world, run_closed_loop(world), two_runs[0], applied_lag=1)
-
-
-def assert_rows_are_offline(world: Any, r: Any, networked: Path, applied_lag: int) -> None:
-    """Every follower's pose, velocities and applied force and moment in the networked run's
-    rows from the start are the offline record's, to the 9 digits the CSV keeps; the networked
-    forces ``applied_lag`` rows behind the offline ones."""
-    start = float(summary_of(networked)["summary_from_s"])
-    columns = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
-    for f in world.fleet.followers:
-        row = world.fleet.index_of(f.id)
-        net = read_timeseries(networked / f"vessel-{f.id}.csv")
-        keep = net["t_s"] >= start - 1e-9
-        assert keep.sum() == r.t_s.size
-        for c, name in enumerate(columns):
-            offline = np.array([float(f"{v:.9g}") for v in r.truth[:, row, c]])
-            differ = np.flatnonzero(net[name][keep] != offline)
-            assert differ.size == 0, (f.id, name, float(r.t_s[differ[0]]))
-        for c, name in enumerate(("tau_u_n", "tau_r_nm")):
-            applied = r.applied[: r.t_s.size - applied_lag, row, c]
-            offline = np.array([float(f"{v:.9g}") for v in applied])
-            assert np.array_equal(net[name][keep][applied_lag:], offline), (f.id, name)
 
 
 def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_path: Path) -> None:

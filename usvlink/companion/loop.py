@@ -59,6 +59,7 @@ from usvlink.companion.policy import (
     decide,
     judge_sample,
 )
+from usvlink.companion.samplelog import SampleLog
 from usvlink.control.build import follower_params
 from usvlink.control.formation import (
     ControlOutput,
@@ -121,9 +122,12 @@ class Companion(Closing):
         session: zenoh.Session,
         prefix: str,
         lockstep: bool = False,
+        sample_log: SampleLog | None = None,
     ) -> None:
         self.scenario = scenario
         self.lockstep = lockstep
+        #: where each control sample's timing is recorded (``sitl offline --timing-from``)
+        self.sample_log = sample_log
         self.vessel = scenario.vessel(vessel_id)
         self.link = link
         self.session = session
@@ -504,6 +508,14 @@ class Companion(Closing):
             command = self._step(own, lead, table, t)
         self.policy_state = after(self.policy_state, decision, t, command)
         self.samples += 1
+        if self.sample_log is not None:
+            self.sample_log.add(
+                t,
+                None if leader is None else leader.stamp_s,
+                self.params.sample_period_s,
+                None if report is None else report.stamp_s,
+                len(report.detections) if report is not None and decision.use_obstacles else 0,
+            )
         self.link.manual_control(command[0], command[1], latency_tag(t))
 
     def _step(

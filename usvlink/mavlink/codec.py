@@ -155,6 +155,8 @@ class ManualControl(NamedTuple):
 
 #: latency tags count milliseconds modulo this (below INT16_MAX, the "unused" aux value)
 LATENCY_TAG_MODULUS = 30000
+#: aux1 of a setpoint that answers no telemetry sample (the companion's stop)
+NO_SAMPLE_TAG = LATENCY_TAG_MODULUS
 
 
 def latency_tag(telemetry_t_s: float) -> int:

@@ -13,7 +13,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from usvlink.errors import EndpointError
-from usvlink.mavlink.codec import MAV, MAVLink, RoverMode, axis_from_unit
+from usvlink.mavlink.codec import MAV, NO_SAMPLE_TAG, MAVLink, RoverMode, axis_from_unit
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.resources import Closing
 
@@ -151,8 +151,9 @@ class AutopilotLink(Closing):
         self._pending_arm = arm
         self.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
 
-    def manual_control(self, throttle: float, steering: float, tag: int = 0) -> None:
-        """Throttle and steering in [-1, 1] (z and y axes); ``tag`` goes in aux1 (ignored)."""
+    def manual_control(self, throttle: float, steering: float, tag: int = NO_SAMPLE_TAG) -> None:
+        """Throttle and steering in [-1, 1] (z and y axes); ``tag`` goes in aux1 (ignored by
+        autopilots; ``latency_tag``, or ``NO_SAMPLE_TAG``)."""
         self.conn.mav.manual_control_send(
             self.target,
             0,

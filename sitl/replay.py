@@ -1,0 +1,187 @@
+"""A networked run's own timing, for ``sitl offline --timing-from RUN_DIR`` to replay.
+
+A run paced by the wall clock has timing no seed can draw again: which samples each companion
+took, how old its leader's state was at each, and on which physics step each setpoint acted.
+``sitl fleet`` records all of it: each follower's companion writes its samples
+(``samples-<id>.csv``, ``usvlink.companion.samplelog``), and each simulated autopilot the
+setpoints it took from its companion (``setpoints-<id>.csv``: the sample each answers, from
+the ``MANUAL_CONTROL.aux1`` tag, and the ms it acted from). ``read_networked_timing`` turns
+them into the offline engine's per-sample schedule, so that the offline loop can be compared
+with that one run sample by sample.
+
+A companion that took a sample late may have had a leader state from after it; the offline
+loop then takes that sample when it has simulated that state, on the follower's own state of
+its sample, as the companion did. What a replay approximates is counted, not hidden
+(``NetworkedTiming.notes``): a leader state stamped before the start is taken as the start's
+(exact while the leader lay at rest there). A companion that restarted cannot be replayed (its
+controller started again), nor a record whose times are off the physics steps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from sitl.offline import NOT_SAMPLED
+from sitl.scenario import World
+from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
+from usvlink.errors import RunDirectoryError
+from usvlink.rundir import read_timeseries, sample_log_path, setpoint_log_path
+
+#: How far (in grid steps) a recorded time may lie from the offline grid.
+ON_GRID = 1e-3
+
+
+@dataclass(frozen=True)
+class NetworkedTiming:
+    """Per follower (scenario order) and offline sample: what the networked loop did."""
+
+    grid_hz: float  # the samples' grid: the physics steps (each ODOMETRY stream has its phase)
+    sampled: npt.NDArray[np.bool_]  # (k_last + 1,): a follower's companion took a sample
+    leader_index: npt.NDArray[np.int64]  # (n_followers, k_last + 1): ``_closed_loop``'s
+    delays: npt.NDArray[np.int64]  # (n_followers, k_last + 1): physics steps; -1 never acted
+    hold_s: npt.NDArray[np.float64]  # (n_followers, k_last + 1): the hold assumed from there
+    path_start_s: float  # when the leader's scripted path started, from the start
+    source: Path  # the networked run directory
+    notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
+
+
+def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
+    """The timing of the networked run in ``run_dir`` of ``world``'s scenario."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        start_s = float(summary.get("summary_from_s") or 0.0)
+    except (OSError, ValueError) as exc:
+        raise RunDirectoryError(f"{run_dir}: no networked summary to replay: {exc}") from exc
+    # the physics steps: each autopilot's ODOMETRY stream started when its companion asked
+    physics_hz = grid_hz = world.sim.physics_rate_hz
+    k_last = round(world.fleet.duration_s * grid_hz)
+    followers = world.fleet.followers
+    shape = (len(followers), k_last + 1)
+    leader_index = np.full(shape, NOT_SAMPLED, dtype=np.int64)
+    delays = np.full(shape, -1, dtype=np.int64)
+    hold_s = np.full(shape, 1.0 / world.control_rate_hz)
+    notes = {"leader_state_from_before_the_start": 0}
+    max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
+
+    def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
+        exact = (t_s - start_s) * grid_hz
+        k = np.rint(exact)
+        if np.any(np.abs(exact - k) > ON_GRID):
+            bad = float(t_s[np.argmax(np.abs(exact - k) > ON_GRID)])
+            raise RunDirectoryError(f"{path}: t = {bad:.6f} s is off the offline grid")
+        return k.astype(np.int64)
+
+    for f, vessel in enumerate(followers):
+        path = sample_log_path(run_dir, vessel.id)
+        t, leader_t, hold = _read_samples(path)
+        k = steps(t, path)
+        keep = (k >= 0) & (k <= k_last)
+        k, leader_t, hold = k[keep], leader_t[keep], hold[keep]
+        heard = np.isfinite(leader_t)
+        idx = np.full(k.size, -1, dtype=np.int64)
+        idx[heard] = steps(leader_t[heard], path)
+        before = heard & (idx < 0)
+        notes["leader_state_from_before_the_start"] += int(before.sum())
+        idx[before] = 0
+        if np.any(idx - k > max_ahead):
+            bad = float(t[keep][np.argmax(idx - k > max_ahead)])
+            raise RunDirectoryError(
+                f"{path}: the sample at t = {bad:.6f} s has a leader state from more than "
+                "leader_max_age_s later"
+            )
+        leader_index[f, k] = idx
+        # the hold assumed from each sample on, until the next
+        hold_s[f, k] = hold
+        taken = np.zeros(k_last + 1, dtype=bool)
+        taken[k] = True
+        last = np.maximum.accumulate(np.where(taken, np.arange(k_last + 1), 0))
+        hold_s[f] = hold_s[f, last]
+
+        spath = setpoint_log_path(run_dir, vessel.id)
+        if not spath.exists():
+            continue  # no setpoint acted (a run that ended before its companion engaged)
+        cols = read_timeseries(spath)
+        sample_s = cols["sample_ms"] / 1000.0
+        ks = steps(sample_s, spath)
+        inside = (ks >= 0) & (ks <= k_last)
+        acted = np.rint(
+            (cols["acted_ms"][inside] - cols["sample_ms"][inside]) / 1000.0 * physics_hz
+        )
+        delays[f, ks[inside]] = acted.astype(np.int64)
+    sampled = np.any(leader_index != NOT_SAMPLED, axis=0)
+    sampled[0] = True
+    leaders = [v.id for v in world.fleet.vessels if v.follower is None]
+    starts = [
+        summary.get("autopilots", {}).get(str(vid), {}).get("path_start_s") for vid in leaders
+    ]
+    # on the physics steps, as the simulator started it (a float's last bit off the step
+    # would start the path within it)
+    known = [round((float(t) - start_s) * grid_hz) / grid_hz for t in starts if t is not None]
+    return NetworkedTiming(
+        grid_hz,
+        sampled,
+        leader_index,
+        delays,
+        hold_s,
+        max(0.0, min(known)) if known else 0.0,
+        run_dir,
+        {k: v for k, v in notes.items() if v},
+    )
+
+
+def replay_world(world: World, run_dir: Path) -> World:
+    """``world`` as the networked run in ``run_dir`` sailed it: its duration, the command path
+    through MAVLink and Rover's RC reading, float32 ODOMETRY, and no engage delay of its own
+    (the companions' samples say when they controlled)."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        duration_s = float(summary["duration_s"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise RunDirectoryError(f"{run_dir}: no networked summary to replay: {exc}") from exc
+    if summary.get("mode") == "offline":
+        raise RunDirectoryError(f"{run_dir}: an offline run; replay a networked one")
+    return world.variant(
+        {
+            "scenario.duration_s": duration_s,
+            "sim.offline.quantise_commands": True,
+            "sim.offline.float32_telemetry": True,
+            "sim.offline.engage_s": 0.0,
+        }
+    )
+
+
+def _read_samples(
+    path: Path,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """A companion's sample log: its samples' times, their leader stamps (NaN: none), holds."""
+    header = ",".join(SAMPLE_LOG_COLUMNS)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RunDirectoryError(f"{path}: no sample log to replay: {exc}") from exc
+    lines = text.splitlines()
+    if lines and not text.endswith("\n"):
+        lines.pop()  # the row a killed companion was writing
+    if lines.count(header) != 1 or lines[0] != header:
+        raise RunDirectoryError(
+            f"{path}: {lines.count(header)} companion processes wrote this log; a replay "
+            "follows one (a restarted companion's controller started again)"
+        )
+    t, leader, hold = [], [], []
+    for n, line in enumerate(lines[1:], 2):
+        parts = line.split(",")
+        try:
+            if len(parts) != len(SAMPLE_LOG_COLUMNS):
+                raise ValueError(f"{len(parts)} fields")
+            t.append(float(parts[0]))
+            leader.append(float(parts[1]) if parts[1] else math.nan)
+            hold.append(float(parts[2]))
+        except ValueError as exc:
+            raise RunDirectoryError(f"{path}:{n}: not a sample row: {exc}") from exc
+    return np.array(t), np.array(leader), np.array(hold)

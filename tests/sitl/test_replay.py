@@ -1,0 +1,193 @@
+"""``sitl offline --timing-from``: a paced networked run replayed offline on its own timing.
+
+The records it reads (``samples-<id>.csv`` of each follower's companion, ``setpoints-<id>.csv``
+of each simulated autopilot) are judged like any input: a restarted companion, a row off the
+grid or a torn last row are named. The end-to-end test is the claim itself: a fleet paced by
+the wall clock of this machine, whatever its delays were, is the offline loop on them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mavhelpers import ROOT, free_port_block
+from offlinehelpers import assert_rows_are_offline
+
+from sitl.offline import NOT_SAMPLED, run_closed_loop
+from sitl.replay import read_networked_timing, replay_world
+from sitl.scenario import World, load_world
+from sitl.synthetic import with_ports
+from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS, SampleLog
+from usvlink.errors import RunDirectoryError
+from usvlink.rundir import SETPOINT_LOG_COLUMNS, sample_log_path, setpoint_log_path
+
+SECONDS = 10.0
+
+
+def small_world(case2_path: Path) -> World:
+    return load_world(case2_path).variant({"scenario.duration_s": 1.0})
+
+
+def write_run(
+    run: Path,
+    world: World,
+    samples: dict[int, list[tuple[float, float | None, float]]],
+    setpoints: dict[int, list[tuple[int, int]]],
+    start_s: float = 1.0,
+) -> None:
+    """A networked run directory with only what a replay reads."""
+    run.mkdir(parents=True, exist_ok=True)
+    summary = {
+        "mode": "sitl",
+        "duration_s": world.fleet.duration_s,
+        "summary_from_s": start_s,
+        "autopilots": {"0": {"path_start_s": start_s + 0.002}},
+    }
+    (run / "summary.json").write_text(json.dumps(summary))
+    for vid, rows in samples.items():
+        with SampleLog(sample_log_path(run, vid)) as log:
+            for t, leader, hold in rows:
+                log.add(t, leader, hold, None, 0)
+    for vid, pairs in setpoints.items():
+        lines = [",".join(SETPOINT_LOG_COLUMNS)] + [f"{a},{b}" for a, b in pairs]
+        setpoint_log_path(run, vid).write_text("\n".join(lines) + "\n")
+
+
+def test_a_record_becomes_the_offline_schedule(tmp_path: Path, case2_path: Path) -> None:
+    """Samples on the physics steps from the start, each with its leader state's step (one
+    from before the start taken as the start's, and counted), its hold from there on, and its
+    setpoint's delay; a sample without a setpoint never acts, a step without a sample is not
+    sampled."""
+    world = small_world(case2_path)
+    samples: dict[int, list[tuple[float, float | None, float]]] = {
+        1: [(1.003, 0.998, 0.005), (1.008, 1.003, 0.005), (1.013, None, 0.04)],
+        2: [(1.003, 1.004, 0.005)],  # a leader state from after the sample
+        3: [],
+    }
+    setpoints = {1: [(1003, 1005), (1008, 1021)], 2: [(1003, 1003)]}
+    write_run(tmp_path, world, samples, setpoints)
+    timing = read_networked_timing(world, tmp_path)
+    assert timing.grid_hz == world.sim.physics_rate_hz
+    assert timing.path_start_s == pytest.approx(0.002)
+    assert timing.leader_index[0, 3] == 0  # 0.998 is before the start: the start's state
+    assert timing.leader_index[0, 8] == 3
+    assert timing.leader_index[0, 13] == -1  # no leader state
+    assert timing.leader_index[1, 3] == 4  # from after the sample (taken late)
+    assert timing.notes == {"leader_state_from_before_the_start": 1}
+    assert (timing.leader_index[2] == NOT_SAMPLED).all()
+    assert timing.leader_index[0, 4] == NOT_SAMPLED
+    assert list(timing.delays[0, [3, 8, 13]]) == [2, 13, -1]
+    assert timing.delays[1, 3] == 0
+    assert timing.hold_s[0, 12] == 0.005 and timing.hold_s[0, 13] == 0.04
+    assert timing.hold_s[0, 500] == 0.04
+    assert list(np.flatnonzero(timing.sampled)) == [0, 3, 8, 13]
+
+
+def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_path: Path) -> None:
+    """Vessel 1's companion took its sample of 1.005 s late, with the leader's state of
+    1.010 s, and its setpoint acted at 1.012 s: the offline loop computes that command when it
+    has simulated 1.010 s, on vessel 1's own state of 1.005 s and the leader's of 1.010 s
+    brought back 5 ms, and it acts from 1.012 s, not before."""
+    from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
+    from sitl.autopilot.telemetry import micros
+    from sitl.offline import _seen, rover_channels
+    from usvlink.control.build import follower_params
+    from usvlink.control.formation import follower_step, initial_state
+    from usvlink.control.prediction import predict_pose
+    from usvlink.numeric import clip_symmetric
+
+    world = small_world(case2_path).variant({"scenario.duration_s": 0.02})
+    write_run(tmp_path, world, {1: [(1.005, 1.01, 0.005)], 2: [], 3: []}, {1: [(1005, 1012)]})
+    world = replay_world(world, tmp_path)
+    timing = read_networked_timing(world, tmp_path)
+    r = run_closed_loop(world, replay=timing)
+    fleet = world.fleet
+    i, j = fleet.index_of(1), fleet.index_of(fleet.vessel(1).leader_id)
+    own, lead = _seen(r.truth[1, i], True), _seen(r.truth[2, j], True)  # rows of 1.005, 1.010
+    clock0 = fleet.companion.start_s
+    age = micros(clock0 + 0.005) * 1e-6 - micros(clock0 + 0.010) * 1e-6
+    _, out = follower_step(
+        follower_params(fleet, 1),
+        initial_state(),
+        own,
+        predict_pose(lead, age),
+        world.obstacle_table(),
+        micros(clock0 + 0.005) * 1e-6,
+    )
+    vessel = fleet.vessel(1)
+    ch = rover_channels(world)
+    want = (
+        rover_applied(
+            clip_symmetric(out.surge_force_n, vessel.max_surge_force_n),
+            vessel.max_surge_force_n, *ch[0], THROTTLE_HIGH,
+        ),
+        rover_applied(
+            clip_symmetric(out.yaw_moment_nm, vessel.max_yaw_moment_nm),
+            vessel.max_yaw_moment_nm, *ch[1], STEERING_HIGH,
+        ),
+    )  # fmt: skip
+    assert want != (0.0, 0.0)
+    assert tuple(r.applied[2, i]) == (0.0, 0.0)  # 1.010 s: not yet
+    assert tuple(r.applied[3, i]) == want  # 1.015 s: since 1.012 s
+
+
+def test_a_restarted_companion_cannot_be_replayed(tmp_path: Path, case2_path: Path) -> None:
+    world = small_world(case2_path)
+    write_run(tmp_path, world, {1: [(1.005, 1.0, 0.005)], 2: [], 3: []}, {})
+    with SampleLog(sample_log_path(tmp_path, 1)) as log:  # the second process
+        log.add(1.5, 1.495, 0.005)
+    with pytest.raises(RunDirectoryError, match="2 companion processes"):
+        read_networked_timing(world, tmp_path)
+
+
+def test_a_stamp_off_the_physics_steps_is_named(tmp_path: Path, case2_path: Path) -> None:
+    world = small_world(case2_path)
+    write_run(tmp_path, world, {1: [(1.0035, 1.0, 0.005)], 2: [], 3: []}, {})
+    with pytest.raises(RunDirectoryError, match=r"samples-1\.csv: t = 1\.003500 s is off"):
+        read_networked_timing(world, tmp_path)
+
+
+def test_a_torn_last_row_is_dropped_and_a_bad_one_named(tmp_path: Path, case2_path: Path) -> None:
+    world = small_world(case2_path)
+    write_run(tmp_path, world, {1: [(1.005, 1.0, 0.005)], 2: [], 3: []}, {})
+    path = sample_log_path(tmp_path, 1)
+    path.write_text(path.read_text() + "1.01,1.00")  # a killed companion's half row
+    timing = read_networked_timing(world, tmp_path)
+    assert np.flatnonzero(timing.leader_index[0] != NOT_SAMPLED).tolist() == [5]
+    path.write_text(",".join(SAMPLE_LOG_COLUMNS) + "\n1.01,x,0.005,,0\n")
+    with pytest.raises(RunDirectoryError, match=r"samples-1\.csv:2: not a sample row"):
+        read_networked_timing(world, tmp_path)
+
+
+def test_an_offline_run_is_not_replayed(tmp_path: Path, case2_path: Path) -> None:
+    (tmp_path / "summary.json").write_text(json.dumps({"mode": "offline", "duration_s": 1.0}))
+    with pytest.raises(RunDirectoryError, match="an offline run"):
+        replay_world(small_world(case2_path), tmp_path)
+
+
+@pytest.mark.realtime  # the wall clock's pacing is what is replayed
+def test_a_paced_fleet_is_the_offline_loop_on_its_own_timing(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """The paper's Case 2 paced by the wall clock for 10 s, then ``sitl offline --timing-from``
+    it: every follower's pose, velocities and applied force and moment at every row are the
+    networked run's, to the 9 digits the CSV keeps, whatever delays this machine gave it."""
+    config = tmp_path / "case2.toml"
+    config.write_text(with_ports(case2_path.read_text(), free_port_block(7)))
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless",
+         "--duration", str(SECONDS), "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    delays = json.loads((out / "summary.json").read_text())["actuation_delay_ms"]
+    assert set(delays) == {"1", "2", "3"}
+    world = replay_world(load_world(config), out)
+    timing = read_networked_timing(world, out)
+    assert "leader_state_from_after_the_sample" not in timing.notes
+    assert_rows_are_offline(world, run_closed_loop(world, replay=timing), out, applied_lag=0)
