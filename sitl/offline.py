@@ -467,7 +467,7 @@ def held_params(
     schedule = _hold_schedule(*_stream_key(world, k_last), _start_step(world))
     out: list[tuple[int, tuple[FollowerParams, ...]]] = [(0, params)]
     for k, hold in schedule:
-        entry = (k, tuple(p._replace(sample_period_s=hold) for p in params))
+        entry = (k, tuple(follower_params(world.fleet, v.id, hold) for v in world.fleet.followers))
         if k == out[-1][0]:
             out[-1] = entry
         else:
@@ -573,7 +573,7 @@ def run_closed_loop(
         holds = held_params(world, params, k_last)
     else:
         leader_index = replay.leader_index
-        holds = replayed_params(params, replay.hold_s)
+        holds = replayed_params(world, replay.hold_s)
     # samples that wait for a leader state from a later step: as many as that can be later
     ahead = leader_index - np.arange(leader_index.shape[1])
     depth_w = int(ahead.max(initial=0)) + 2
@@ -661,14 +661,18 @@ def run_closed_loop(
 
 
 def replayed_params(
-    params: tuple[FollowerParams, ...], hold_s: npt.NDArray[np.float64]
+    world: World, hold_s: npt.NDArray[np.float64]
 ) -> list[tuple[int, tuple[FollowerParams, ...]]]:
     """``held_params`` from the holds each companion assumed (``NetworkedTiming.hold_s``)."""
     changes = np.flatnonzero(np.any(np.diff(hold_s, axis=1) != 0.0, axis=0)) + 1
+    followers = world.fleet.followers
     return [
         (
             int(k),
-            tuple(p._replace(sample_period_s=float(hold_s[f, k])) for f, p in enumerate(params)),
+            tuple(
+                follower_params(world.fleet, v.id, float(hold_s[f, k]))
+                for f, v in enumerate(followers)
+            ),
         )
         for k in [0, *changes.tolist()]
     ]

@@ -123,7 +123,8 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
     which the simulator reaches at the next 1 ms physics step, so the samples come 3 and 7 ms
     apart, and the pattern drifts with the ticks' whole microseconds. ``sitl offline`` then
     samples on the physics steps, starts the leader at its first sample after the start, and
-    follows the companions' judgement of their hold, which changes within the first 10 s:
+    follows the companions' judgement of their hold, which changes within the first 10 s, and
+    the outer gains each hold takes under ``outer_gain_per_sample_max``:
     every follower's pose, velocities and applied force and moment at every logged row are the
     networked run's, to the 9 digits the CSV keeps."""
     from sitl.offline import held_params
@@ -131,6 +132,13 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
 
     config, _ = case2_config(
         tmp_path, case2_path, "autopilot = { params = { SCHED_LOOP_RATE = 300 } }\n"
+    )
+    # the paper's outer gains correct 1.0 of their error per 5 ms sample: capped at 1.1, they
+    # are scaled for the 6 and 7 ms holds, each its own way, in the companions and offline
+    config.write_text(
+        config.read_text().replace(
+            "[controller]\n", "[controller]\nouter_gain_per_sample_max = 1.1\n", 1
+        )
     )
     out = tmp_path / "run"
     proc = lockstep_fleet(config, out, "--duration", str(SECONDS))
@@ -150,6 +158,10 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
     params = tuple(follower_params(world.fleet, v.id) for v in world.fleet.followers)
     holds = held_params(world, params, round(SECONDS * world.offline_grid_hz))
     assert len(holds) > 1 and {q[0].sample_period_s for _, q in holds} == {0.006, 0.007}
+    k1 = world.fleet.vessel(1).follower.gains.k_distance  # type: ignore[union-attr]
+    scaled = {q[0].sample_period_s: q[0].k_distance / k1 for _, q in holds}
+    assert params[0].k_distance == k1
+    assert scaled[0.006] == pytest.approx(1.1 / 1.2) and scaled[0.007] == pytest.approx(1.1 / 1.4)
     # the rows fall between samples: both show the command of the sample before
     assert_rows_are_offline(world, run_closed_loop(world), out, applied_lag=0)
     for f in world.fleet.followers:

@@ -170,14 +170,18 @@ def test_an_offline_run_is_not_replayed(tmp_path: Path, case2_path: Path) -> Non
 
 
 @pytest.mark.realtime  # the wall clock's pacing is what is replayed
+@pytest.mark.parametrize("name", ["paper_case2.toml", "realistic_case2.toml"])
 def test_a_paced_fleet_is_the_offline_loop_on_its_own_timing(
-    tmp_path: Path, case2_path: Path
+    tmp_path: Path, case2_path: Path, name: str
 ) -> None:
-    """The paper's Case 2 paced by the wall clock for 10 s, then ``sitl offline --timing-from``
-    it: every follower's pose, velocities and applied force and moment at every row are the
-    networked run's, to the 9 digits the CSV keeps, whatever delays this machine gave it."""
-    config = tmp_path / "case2.toml"
-    config.write_text(with_ports(case2_path.read_text(), free_port_block(7)))
+    """The paper's Case 2, and the realistic one (ODOMETRY at 50 Hz, the leader's state over a
+    10 Hz radio with latency, jitter and bursty loss), paced by the wall clock for 10 s, then
+    ``sitl offline --timing-from`` it: every follower's pose, velocities and applied force and
+    moment at every row are the networked run's, to the 9 digits the CSV keeps, whatever
+    delays this machine gave it."""
+    config = tmp_path / name
+    source = case2_path.parent / name
+    config.write_text(with_ports(source.read_text(), free_port_block(7)))
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "sitl", "fleet", str(config), "--headless",

@@ -145,6 +145,24 @@ def test_the_cap_scales_the_three_outer_gains_by_one_factor() -> None:
     assert scaling_notes(fifty) == []
 
 
+def test_the_cap_is_judged_at_the_hold_the_stream_gives() -> None:
+    """At 50 Hz asked, a Rover at SCHED_LOOP_RATE 50 holds commands up to 40 ms: the shipped
+    gains are still inside the cap there (K1 T = 1.0), so nothing changes; gains twice as
+    stiff would remove 2.0 of the error per 40 ms hold, and are scaled to the cap for it
+    (not at the 20 ms the file asks for, where they are at 1.0)."""
+    from usvlink.control.build import follower_params
+
+    fifty = at_rate("realistic_case2.toml", 50.0)
+    assert follower_params(fifty, 1, 0.04).k_distance == fifty.vessel(1).follower.gains.k_distance
+    assert follower_params(fifty, 1, 0.04).sample_period_s == 0.04
+    doc = tomllib.loads((CONFIGS / "realistic_case2.toml").read_text())
+    k1 = 2 * doc["vessel"][1]["gains"]["k_distance"]
+    doc["vessel"][1]["gains"]["k_distance"] = k1
+    stiff = parse_scenario(doc)
+    assert follower_params(stiff, 1).k_distance == k1
+    assert follower_params(stiff, 1, 0.04).k_distance == pytest.approx(k1 * 1.25 / 2)
+
+
 @pytest.mark.parametrize("cap", [0.0, 2.0, 3.0])
 def test_a_cap_at_or_past_the_bound_is_refused_by_key(cap: float) -> None:
     with pytest.raises(ScenarioError, match=r"controller\.outer_gain_per_sample_max"):
@@ -157,8 +175,10 @@ def test_a_measured_rate_short_of_the_asked_one_is_named_with_what_it_breaks() -
     assert measured_rate_findings(scenario, 1, 49.0) == []  # within 10 %
     (shortfall,) = measured_rate_findings(scenario, 1, 40.0)
     assert "ODOMETRY arrives at 40.0 Hz where 50 Hz was asked" in shortfall
-    # at 8 Hz the (unscaled) distance loops of 1-0 reach 2 per sample: named too
-    found = measured_rate_findings(scenario, 1, 8.0)
+    # at 8 Hz the distance loop of 1-0 would reach 2 per sample: the cap scales it for the
+    # hold, so only the shortfall is said; without the cap it is named too
+    assert len(measured_rate_findings(scenario, 1, 8.0)) == 1
+    found = measured_rate_findings(at_rate("realistic_case2.toml", 50.0, uncapped=True), 1, 8.0)
     assert len(found) == 2 and found[1].startswith("vessel[1].gains.k_distance: ")
     # a loop already past the bound at the asked rate was warned at the start, not again
     paper = at_rate("paper_case2.toml", 50.0)

@@ -366,7 +366,17 @@ class Companion(Closing):
             hold * 1e3,
             1e3 / self.scenario.controller.control_rate_hz,
         )
-        self.params = self.params._replace(sample_period_s=hold)
+        before = self.params.k_distance
+        self.params = follower_params(self.scenario, self.vessel.id, hold)
+        follower = self.vessel.follower
+        if self.params.k_distance != before and follower is not None:
+            log.info(
+                "vessel %d: outer gains k1-k3 now %.3f of the scenario's, for %.1f ms holds "
+                "(controller.outer_gain_per_sample_max)",
+                self.vessel.id,
+                self.params.k_distance / follower.gains.k_distance,
+                hold * 1e3,
+            )
 
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum

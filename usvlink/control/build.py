@@ -29,16 +29,22 @@ def _funnel(spec: FunnelSpec) -> Funnel:
     return Funnel(spec.initial, spec.final, spec.decay_per_s)
 
 
-def follower_params(scenario: Scenario, vessel_id: int) -> FollowerParams:
+def follower_params(
+    scenario: Scenario, vessel_id: int, hold_s: float | None = None
+) -> FollowerParams:
     """The controller parameters of one follower (its outer gains k1-k3 scaled as
-    ``controller.outer_gain_per_sample_max`` asks; unscaled when it is unset)."""
+    ``controller.outer_gain_per_sample_max`` asks; unscaled when it is unset), for commands
+    held ``hold_s`` (default the control period; longer when the telemetry comes slower or
+    unevenly, ``usvlink.control.sampling.StampWindow.hold_s``): the authority limit's T, and
+    the period the outer-gain cap is judged at."""
     f = scenario.vessel(vessel_id).follower
     if f is None:
         raise ValueError(f"vessel {vessel_id} is not a follower")
     leader = scenario.vessel(f.leader_id)
     g = f.gains
     fs = f.funnels
-    s = outer_gain_scale(scenario, vessel_id)
+    period_s = 1.0 / scenario.controller.control_rate_hz if hold_s is None else hold_s
+    s = outer_gain_scale(scenario, vessel_id, period_s)
     return FollowerParams(
         desired_distance_m=f.desired_distance_m,
         desired_bearing_rad=f.desired_bearing_rad,
@@ -68,5 +74,5 @@ def follower_params(scenario: Scenario, vessel_id: int) -> FollowerParams:
         z_limit=scenario.controller.z_limit,
         surge_inertia_kg=f.surge_inertia_kg or 0.0,
         yaw_inertia_kgm2=f.yaw_inertia_kgm2 or 0.0,
-        sample_period_s=1.0 / scenario.controller.control_rate_hz,
+        sample_period_s=period_s,
     )

@@ -47,9 +47,10 @@ class _Loops(NamedTuple):
     scale: float
 
 
-def _loops(scenario: Scenario) -> list[_Loops]:
+def _loops(scenario: Scenario, hold_s: float | None = None) -> list[_Loops]:
+    """Every follower's loops, scaled for a hold of ``hold_s`` (default: the control period)."""
     cap = scenario.controller.outer_gain_per_sample_max
-    period_s = 1.0 / scenario.controller.control_rate_hz
+    period_s = 1.0 / scenario.controller.control_rate_hz if hold_s is None else hold_s
     out: list[_Loops] = []
     for k, vessel in enumerate(scenario.vessels):
         f = vessel.follower
@@ -64,12 +65,14 @@ def _loops(scenario: Scenario) -> list[_Loops]:
     return out
 
 
-def outer_gain_scale(scenario: Scenario, vessel_id: int) -> float:
+def outer_gain_scale(scenario: Scenario, vessel_id: int, hold_s: float | None = None) -> float:
     """The factor (at most 1) on a follower's k1, k2 and k3 that keeps its distance and heading
     loops at ``controller.outer_gain_per_sample_max`` per sample; 1 when that is unset or
     already met. One factor for all three keeps the proportion between the distance and
-    bearing corrections, which has an edge of its own (docs/controller.md)."""
-    for loops in _loops(scenario):
+    bearing corrections, which has an edge of its own (docs/controller.md). ``hold_s``: how
+    long a command is really held (``StampWindow.hold_s``), when the stream is slower than the
+    control rate; default the control period."""
+    for loops in _loops(scenario, hold_s):
         if loops.vessel_id == vessel_id:
             return loops.scale
     raise ValueError(f"vessel {vessel_id} is not a follower")
@@ -77,11 +80,11 @@ def outer_gain_scale(scenario: Scenario, vessel_id: int) -> float:
 
 def outer_gains_per_sample(scenario: Scenario, rate_hz: float | None = None) -> list[LoopGain]:
     """K T of every follower's distance and heading loops at the final funnel widths, with the
-    gains as the controller uses them, at ``rate_hz`` (default: the scenario's control rate;
-    the scaling is always the scenario's, as a companion sets its gains once)."""
+    gains as the controller uses them, at ``rate_hz`` (default: the scenario's control rate),
+    scaled as a companion whose commands are held 1 / ``rate_hz`` scales them."""
     period_s = 1.0 / (scenario.controller.control_rate_hz if rate_hz is None else rate_hz)
     gains: list[LoopGain] = []
-    for r in _loops(scenario):
+    for r in _loops(scenario, None if rate_hz is None else period_s):
         prefix = f"vessel[{r.position}].gains"
         for key, loop, per_s in (
             ("k_distance", "distance", r.distance_per_s),
@@ -144,7 +147,8 @@ def measured_rate_findings(
         return []
     found = [
         f"ODOMETRY arrives at {measured_rate_hz:.1f} Hz where {asked:g} Hz was asked: the "
-        "gains and the authority limit assume the asked rate (on ArduPilot, raise "
+        "funnels and inner gains assume the asked rate; the authority limit and any "
+        "outer-gain cap follow the stream's hold (on ArduPilot, raise "
         "SCHED_LOOP_RATE to a whole multiple of the rate, at least 1.25 x it, or lower "
         "controller.control_rate_hz)"
     ]
