@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         print("offline, networked path: " + " ".join(settings), file=sys.stderr)
         same = [] if args.params is None else parm_settings(Path(args.params))
         settings = [*same, *settings]
-        runs = [(offline, same), (replayed, [*same, "--timing-from", str(networked)])]
+        runs = [(offline, same)]
         # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
@@ -297,13 +297,21 @@ def main(argv: list[str] | None = None) -> int:
                 check=True,
                 stdout=subprocess.DEVNULL,
             )
+        # the run's own timing; a run that cannot be replayed (a restarted companion) says why
+        replay = subprocess.run(
+            [py, "-m", "sitl", "offline", args.config, "--out", str(replayed), "-q", *same,
+             "--timing-from", str(networked)],
+            stdout=subprocess.DEVNULL,
+        )  # fmt: skip
+        if replay.returncode != 0:
+            print("no replay of the networked run's own timing (above)", file=sys.stderr)
     result = compare(
         offline,
         paths,
         networked,
         Path(args.config),
         args.from_s,
-        replayed if replayed.exists() else None,
+        replayed if (replayed / "summary.json").exists() else None,
     )
     stepped = "lockstep" in json.loads((networked / "summary.json").read_text())
     pace = "in lockstep" if stepped else "paced by the wall clock"

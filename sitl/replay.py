@@ -13,8 +13,10 @@ A companion that took a sample late may have had a leader state from after it; t
 loop then takes that sample when it has simulated that state, on the follower's own state of
 its sample, as the companion did. What a replay approximates is counted, not hidden
 (``NetworkedTiming.notes``): a leader state stamped before the start is taken as the start's
-(exact while the leader lay at rest there). A companion that restarted cannot be replayed (its
-controller started again), nor a record whose times are off the physics steps.
+(exact while the leader lay at rest there), and a sample at which the companion had no fresh
+obstacle report is replayed with the scenario's obstacles, as every offline sample is. A
+companion that restarted cannot be replayed (its controller started again), nor a record
+whose times are off the physics steps.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
 from usvlink.errors import RunDirectoryError
 from usvlink.rundir import read_timeseries, sample_log_path, setpoint_log_path
 
-#: How far (in grid steps) a recorded time may lie from the offline grid.
+#: How far (in physics steps) a recorded time may lie from one.
 ON_GRID = 1e-3
 
 
@@ -66,7 +68,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     leader_index = np.full(shape, NOT_SAMPLED, dtype=np.int64)
     delays = np.full(shape, -1, dtype=np.int64)
     hold_s = np.full(shape, 1.0 / world.control_rate_hz)
-    notes = {"leader_state_from_before_the_start": 0}
+    notes = {"leader_state_from_before_the_start": 0, "no_fresh_obstacle_report": 0}
     max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
 
     def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
@@ -74,15 +76,16 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         k = np.rint(exact)
         if np.any(np.abs(exact - k) > ON_GRID):
             bad = float(t_s[np.argmax(np.abs(exact - k) > ON_GRID)])
-            raise RunDirectoryError(f"{path}: t = {bad:.6f} s is off the offline grid")
+            raise RunDirectoryError(f"{path}: t = {bad:.6f} s is off the physics steps")
         return k.astype(np.int64)
 
     for f, vessel in enumerate(followers):
         path = sample_log_path(run_dir, vessel.id)
-        t, leader_t, hold = _read_samples(path)
+        t, leader_t, hold, obstacles_used = _read_samples(path)
         k = steps(t, path)
         keep = (k >= 0) & (k <= k_last)
         k, leader_t, hold = k[keep], leader_t[keep], hold[keep]
+        notes["no_fresh_obstacle_report"] += int((obstacles_used[keep] < 0).sum())
         heard = np.isfinite(leader_t)
         idx = np.full(k.size, -1, dtype=np.int64)
         idx[heard] = steps(leader_t[heard], path)
@@ -158,8 +161,11 @@ def replay_world(world: World, run_dir: Path) -> World:
 
 def _read_samples(
     path: Path,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """A companion's sample log: its samples' times, their leader stamps (NaN: none), holds."""
+) -> tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64]
+]:
+    """A companion's sample log: its samples' times, their leader stamps (NaN: none), holds,
+    and the obstacle detections each used (-1: no fresh report)."""
     header = ",".join(SAMPLE_LOG_COLUMNS)
     try:
         text = path.read_text(encoding="utf-8")
@@ -173,7 +179,7 @@ def _read_samples(
             f"{path}: {lines.count(header)} companion processes wrote this log; a replay "
             "follows one (a restarted companion's controller started again)"
         )
-    t, leader, hold = [], [], []
+    t, leader, hold, used = [], [], [], []
     for n, line in enumerate(lines[1:], 2):
         parts = line.split(",")
         try:
@@ -182,6 +188,7 @@ def _read_samples(
             t.append(float(parts[0]))
             leader.append(float(parts[1]) if parts[1] else math.nan)
             hold.append(float(parts[2]))
+            used.append(int(parts[4]))
         except ValueError as exc:
             raise RunDirectoryError(f"{path}:{n}: not a sample row: {exc}") from exc
-    return np.array(t), np.array(leader), np.array(hold)
+    return np.array(t), np.array(leader), np.array(hold), np.array(used, dtype=np.int64)

@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--sample-log",
         metavar="FILE",
         help="append each control sample's timing to this CSV (a follower's: its ODOMETRY "
-        "time, its leader state's stamp, the hold it assumed)",
+        "time, its leader state's stamp, the hold it assumed, the obstacle report it used)",
     )
     ctl.set_defaults(func=_control)
     dash = sub.add_parser("dashboard", help="live terminal view of the fleet (q quits)")

@@ -61,7 +61,7 @@ def test_a_record_becomes_the_offline_schedule(tmp_path: Path, case2_path: Path)
     """Samples on the physics steps from the start, each with its leader state's step (one
     from before the start taken as the start's, and counted), its hold from there on, and its
     setpoint's delay; a sample without a setpoint never acts, a step without a sample is not
-    sampled."""
+    sampled; a sample without a fresh obstacle report is counted."""
     world = small_world(case2_path)
     samples: dict[int, list[tuple[float, float | None, float]]] = {
         1: [(1.003, 0.998, 0.005), (1.008, 1.003, 0.005), (1.013, None, 0.04)],
@@ -85,6 +85,12 @@ def test_a_record_becomes_the_offline_schedule(tmp_path: Path, case2_path: Path)
     assert timing.hold_s[0, 12] == 0.005 and timing.hold_s[0, 13] == 0.04
     assert timing.hold_s[0, 500] == 0.04
     assert list(np.flatnonzero(timing.sampled)) == [0, 3, 8, 13]
+    sample_log_path(tmp_path, 3).unlink()
+    with SampleLog(sample_log_path(tmp_path, 3)) as log:  # vessel 3's, without obstacles
+        log.add(1.02, 1.015, 0.005, None, -1)
+    later = read_networked_timing(world, tmp_path)
+    assert later.notes["no_fresh_obstacle_report"] == 1
+    assert later.leader_index[2, 20] == 15
 
 
 def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_path: Path) -> None:
@@ -147,7 +153,8 @@ def test_a_restarted_companion_cannot_be_replayed(tmp_path: Path, case2_path: Pa
 def test_a_stamp_off_the_physics_steps_is_named(tmp_path: Path, case2_path: Path) -> None:
     world = small_world(case2_path)
     write_run(tmp_path, world, {1: [(1.0035, 1.0, 0.005)], 2: [], 3: []}, {})
-    with pytest.raises(RunDirectoryError, match=r"samples-1\.csv: t = 1\.003500 s is off"):
+    off = r"samples-1\.csv: t = 1\.003500 s is off the physics steps"
+    with pytest.raises(RunDirectoryError, match=off):
         read_networked_timing(world, tmp_path)
 
 

@@ -524,7 +524,7 @@ class Companion(Closing):
                 None if leader is None else leader.stamp_s,
                 self.params.sample_period_s,
                 None if report is None else report.stamp_s,
-                len(report.detections) if report is not None and decision.use_obstacles else 0,
+                len(report.detections) if report is not None and decision.use_obstacles else -1,
             )
         self.link.manual_control(command[0], command[1], latency_tag(t))
 

@@ -2,7 +2,9 @@
 
 One CSV row per sample at which the follower's companion decided a setpoint, on the
 autopilot's clock: the sample's ODOMETRY time, the stamp of the leader state it had (empty when
-it had none), and the command hold its authority limit assumed (s). Samples it never decided
+it had none), the command hold its authority limit assumed (s), the stamp of the obstacle
+report it had (empty: none) and how many of its detections it used (-1: none, the report
+missing or too old). Samples it never decided
 on (a backlog it skipped, a stale or implausible sample, before arming) have no row. With the
 autopilot's record of when each setpoint acted, this is the timing ``sitl offline --timing-from``
 replays. Each process writes its own header row: a companion that restarted shows as a second
@@ -38,7 +40,7 @@ class SampleLog(Closing):
         leader_t_s: float | None,
         hold_s: float,
         obstacles_t_s: float | None = None,
-        obstacles_used: int = 0,
+        obstacles_used: int = -1,
     ) -> None:
         """A sample at ``t_s`` (whole microseconds on the autopilot's clock), with the leader
         state stamped ``leader_t_s`` (None: no leader state) and the hold assumed."""
