@@ -193,3 +193,19 @@ def test_telemetry_slower_than_asked_is_a_warning_colour() -> None:
     assert "40Hz" in row
     assert "yellow" in style_of(console, snap, "40Hz")
     assert "yellow" not in style_of(console, snap, "200Hz")
+
+
+def test_a_long_command_hold_is_a_warning_colour_and_the_first_to_go() -> None:
+    """A companion whose stream holds commands 40 ms where the control period is 5 ms shows
+    the hold in the warning colour; on a narrower terminal that column goes before any other."""
+    snap = replace_vessel(fleet(), 1, hold_ms=40.0, hold_long=True)
+    snap = replace_vessel(snap, 2, hold_ms=5.0)
+    text, console = render(snap, width=140)
+    heading = next(line for line in text.splitlines() if "USV" in line)
+    assert "hold" in heading
+    assert "40ms" in next(line for line in text.splitlines() if "1>0" in line)
+    assert "yellow" in style_of(console, snap, "40ms", width=140)
+    assert "yellow" not in style_of(console, snap, " 5ms", width=140)
+    narrow, _ = render(snap, width=100)
+    heading = next(line for line in narrow.splitlines() if "USV" in line)
+    assert "hold" not in heading and "p99" not in heading

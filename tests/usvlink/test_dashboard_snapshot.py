@@ -94,6 +94,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
                 "z": [0.2, -0.5, 0.1],
                 "outside": 1,
                 "telemetry_rate_findings": ["ODOMETRY arrives at 40.0 Hz"],
+                "command_hold_ms": 40.0,
             },
             2: {
                 "link": "bogus",
@@ -102,6 +103,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
                 "outside": True,
                 "saturated": 1,
                 "telemetry_rate_findings": "yes",
+                "command_hold_ms": "40",
             },
             3: {"tau_u_n": math.inf, "leader_age_s": None, "z": "no"},
         }
@@ -117,6 +119,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
     )
     assert (v3.tau_u_n, v3.leader_age_s, v3.funnel_margin) == (None, None, None)
     assert (v1.loop_rate_short, v2.loop_rate_short, v3.loop_rate_short) == (True, False, False)
+    assert (v1.hold_ms, v1.hold_long, v2.hold_ms, v2.hold_long) == (40.0, True, None, False)
 
 
 def test_run_state_from_fleet_time_history() -> None:

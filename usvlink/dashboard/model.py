@@ -58,6 +58,8 @@ class VesselView:
     saturated: bool = False
     loop_rate_hz: float | None = None
     loop_rate_short: bool = False  # the companion found its telemetry slower than it asked
+    hold_ms: float | None = None  # how long its authority limit assumes a command is held
+    hold_long: bool = False  # longer than the control period: an uneven or slow stream
     latency_ms_p99: float | None = None
     outside: int = 0  # funnel bits of the last diagnostics
     north_m: float | None = None  # where its last state put it (fleet frame)

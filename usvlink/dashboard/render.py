@@ -172,6 +172,14 @@ def loop_cell(v: VesselView) -> Text:
     return Text(_num(v.loop_rate_hz, ".0f", "Hz"), style=WARN if v.loop_rate_short else "")
 
 
+def hold_cell(v: VesselView) -> Text:
+    """How long the authority limit assumes a command is held; in the warning colour when
+    the stream holds longer than the control period (an uneven or slow ODOMETRY stream)."""
+    if v.hold_ms is None:
+        return Text("--", style=DIM)
+    return Text(_num(v.hold_ms, ".0f", "ms"), style=WARN if v.hold_long else "")
+
+
 def p99_cell(v: VesselView) -> Text:
     return Text(_num(v.latency_ms_p99, ".1f", "ms"))
 
@@ -212,6 +220,7 @@ COLUMNS = (
     Column("tau_u N", tau_u_cell, 6, "right"),
     Column("tau_r N m", tau_r_cell, 6, "right"),
     Column("loop", loop_cell, 9, "right"),
+    Column("hold", hold_cell, 11, "right"),
     Column("p99", p99_cell, 10, "right"),
 )
 

@@ -35,6 +35,9 @@ SPEED_MIN_WALL_S = 0.5
 MOVING_SPEED = 0.01
 #: Fleet time that has not moved for this long of wall time reads STOPPED.
 STOPPED_AFTER_S = 2.0
+#: A hold more than this factor of the control period is shown in the warning colour (the
+#: companion's own judgement adds 5 %, ``usvlink.control.sampling.HOLD_TOLERANCE``).
+HOLD_OVER = 1.0 + 1e-6
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,7 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
     distance, in_range = _leader_geometry(sc, f, heard) if f is not None else (None, None)
     fleet_t = heard.fleet_time_s
     outside = d.get("outside", 0)
+    hold_ms = _number(d.get("command_hold_ms"))
     return VesselView(
         vessel_id=v.id,
         role=v.role,
@@ -165,6 +169,8 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
         saturated=d.get("saturated") is True,
         loop_rate_hz=_number(d.get("telemetry_rate_hz")),
         loop_rate_short=_findings(d.get("telemetry_rate_findings")),
+        hold_ms=hold_ms,
+        hold_long=hold_ms is not None and hold_ms > 1e3 / sc.controller.control_rate_hz * HOLD_OVER,
         latency_ms_p99=_number(d.get("latency_ms_p99")),
         outside=outside if isinstance(outside, int) and not isinstance(outside, bool) else 0,
         north_m=state.north_m if state is not None else None,
