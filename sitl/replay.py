@@ -117,6 +117,9 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
             (cols["acted_ms"][inside] - cols["sample_ms"][inside]) / 1000.0 * physics_hz
         )
         delays[f, ks[inside]] = acted.astype(np.int64)
+    # the offline loop acts on a command of its first step at once (a companion engages
+    # later: its arming and mode change take a sample)
+    notes["sample_at_the_start_acted_at_once"] = int(np.sum(delays[:, 0] > 0))
     sampled = np.any(leader_index != NOT_SAMPLED, axis=0)
     sampled[0] = True
     leaders = [v.id for v in world.fleet.vessels if v.follower is None]
