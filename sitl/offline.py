@@ -32,7 +32,7 @@ import functools
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -467,7 +467,7 @@ def held_params(
     schedule = _hold_schedule(*_stream_key(world, k_last), _start_step(world))
     out: list[tuple[int, tuple[FollowerParams, ...]]] = [(0, params)]
     for k, hold in schedule:
-        entry = (k, tuple(follower_params(world.fleet, v.id, hold) for v in world.fleet.followers))
+        entry = (k, _params_held(world, [hold] * len(params)))
         if k == out[-1][0]:
             out[-1] = entry
         else:
@@ -660,22 +660,25 @@ def run_closed_loop(
     )
 
 
+def last_taken(taken: npt.NDArray[np.bool_]) -> npt.NDArray[np.int64]:
+    """At each step, the last step at or before it that is ``taken`` (0 before the first)."""
+    return np.maximum.accumulate(np.where(taken, np.arange(taken.size), 0))
+
+
+def _params_held(world: World, holds: Sequence[float]) -> tuple[FollowerParams, ...]:
+    """The followers' parameters for commands held ``holds`` (one per follower, in order)."""
+    followers = world.fleet.followers
+    return tuple(
+        follower_params(world.fleet, v.id, h) for v, h in zip(followers, holds, strict=True)
+    )
+
+
 def replayed_params(
     world: World, hold_s: npt.NDArray[np.float64]
 ) -> list[tuple[int, tuple[FollowerParams, ...]]]:
     """``held_params`` from the holds each companion assumed (``NetworkedTiming.hold_s``)."""
     changes = np.flatnonzero(np.any(np.diff(hold_s, axis=1) != 0.0, axis=0)) + 1
-    followers = world.fleet.followers
-    return [
-        (
-            int(k),
-            tuple(
-                follower_params(world.fleet, v.id, float(hold_s[f, k]))
-                for f, v in enumerate(followers)
-            ),
-        )
-        for k in [0, *changes.tolist()]
-    ]
+    return [(k, _params_held(world, hold_s[:, k].tolist())) for k in [0, *changes.tolist()]]
 
 
 def outside_masks(world: World, record: OfflineRecord) -> dict[int, npt.NDArray[np.int64]]:
@@ -703,9 +706,7 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
     for f in range(schedule.shape[0]):
         # at each row, the follower's last sample at or before it (a replay's companions
         # sample on their own phases)
-        taken = schedule[f] != NOT_SAMPLED
-        last = np.maximum.accumulate(np.where(taken, np.arange(schedule.shape[1]), 0))
-        ks = last[rows]
+        ks = last_taken(schedule[f] != NOT_SAMPLED)[rows]
         idx = schedule[f, ks]
         out[:, f, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan)
         if record.actuation_delays.shape[1]:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from sitl.offline import NOT_SAMPLED
+from sitl.offline import NOT_SAMPLED, last_taken
 from sitl.scenario import World
 from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
 from usvlink.errors import RunDirectoryError
@@ -44,13 +44,19 @@ class NetworkedTiming:
     """Per follower (scenario order) and offline sample: what the networked loop did."""
 
     grid_hz: float  # the samples' grid: the physics steps (each ODOMETRY stream has its phase)
-    sampled: npt.NDArray[np.bool_]  # (k_last + 1,): a follower's companion took a sample
     leader_index: npt.NDArray[np.int64]  # (n_followers, k_last + 1): ``_closed_loop``'s
     delays: npt.NDArray[np.int64]  # (n_followers, k_last + 1): physics steps; -1 never acted
     hold_s: npt.NDArray[np.float64]  # (n_followers, k_last + 1): the hold assumed from there
     path_start_s: float  # when the leader's scripted path started, from the start
     source: Path  # the networked run directory
     notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
+
+    @property
+    def sampled(self) -> npt.NDArray[np.bool_]:
+        """(k_last + 1,): a follower's companion took a sample there (and the start)."""
+        sampled = np.any(self.leader_index != NOT_SAMPLED, axis=0)
+        sampled[0] = True
+        return sampled
 
 
 def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
@@ -101,10 +107,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         leader_index[f, k] = idx
         # the hold assumed from each sample on, until the next
         hold_s[f, k] = hold
-        taken = np.zeros(k_last + 1, dtype=bool)
-        taken[k] = True
-        last = np.maximum.accumulate(np.where(taken, np.arange(k_last + 1), 0))
-        hold_s[f] = hold_s[f, last]
+        hold_s[f] = hold_s[f, last_taken(leader_index[f] != NOT_SAMPLED)]
 
         spath = setpoint_log_path(run_dir, vessel.id)
         if not spath.exists():
@@ -120,8 +123,6 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     # the offline loop acts on a command of its first step at once (a companion engages
     # later: its arming and mode change take a sample)
     notes["sample_at_the_start_acted_at_once"] = int(np.sum(delays[:, 0] > 0))
-    sampled = np.any(leader_index != NOT_SAMPLED, axis=0)
-    sampled[0] = True
     leaders = [v.id for v in world.fleet.vessels if v.follower is None]
     starts = [
         summary.get("autopilots", {}).get(str(vid), {}).get("path_start_s") for vid in leaders
@@ -131,7 +132,6 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     known = [round((float(t) - start_s) * grid_hz) / grid_hz for t in starts if t is not None]
     return NetworkedTiming(
         grid_hz,
-        sampled,
         leader_index,
         delays,
         hold_s,

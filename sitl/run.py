@@ -49,7 +49,6 @@ from usvlink.bus.access import SIM_USER, load_credentials
 from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
 from usvlink.rundir import (
-    SETPOINT_LOG_COLUMNS,
     create_run_directory,
     gcs_tlog_path,
     setpoint_log_path,
@@ -209,9 +208,10 @@ class FleetSim(Closing):
         for i, channel in enumerate(channels):
             vid = world.fleet.vessels[i].id
             tlog = tlog_path(out, vid) if out is not None else None
+            setpoints = setpoint_log_path(out, vid) if out is not None else None
             endpoint = AutopilotEndpoint(
                 world, i, channel, self.gcs_channel, tlog, keys.get(vid), self.gcs_tlog,
-                self.dashboard_channel,
+                self.dashboard_channel, setpoints,
             )  # fmt: skip
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
@@ -621,12 +621,6 @@ class FleetSim(Closing):
             extra.update(supervision)
         for ep in self.endpoints:
             ep.save_parameters(self.out_dir / f"vessel-{ep.vessel_id}.parm")
-            if ep.setpoint_sample_ms:
-                write_timeseries(
-                    setpoint_log_path(self.out_dir, ep.vessel_id),
-                    list(SETPOINT_LOG_COLUMNS),
-                    ep.setpoint_record(),
-                )
         summary = summarise(self.world, "sitl", t, truth, None, extra, applied)
         mark_uncontrolled(summary)
         write_summary(self.out_dir, summary)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import time
-from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,6 +58,7 @@ from usvlink.mavlink.codec import (
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
+from usvlink.rundir import SETPOINT_LOG_COLUMNS, SeriesWriter
 
 log = logging.getLogger(__name__)
 
@@ -105,9 +105,12 @@ class AutopilotEndpoint(Closing):
         signing_key: bytes | None = None,
         gcs_tlog: TlogWriter | None = None,
         monitor_channel: UdpChannel | None = None,
+        setpoint_log: Path | None = None,
     ) -> None:
-        """``tlog``: where the vessel's own link is logged; ``gcs_tlog``: the fleet GCS stream's
-        log, shared by every vessel on it (its owner logs what arrives and closes it);
+        """``tlog``: where the vessel's own link is logged; ``setpoint_log``: where each of its
+        companion's setpoints is recorded (``usvlink.rundir.setpoint_log_path``);
+        ``gcs_tlog``: the fleet GCS stream's log, shared by every vessel on it (its owner logs
+        what arrives and closes it);
         ``signing_key``: refuse unsigned or badly signed commands, sign all telemetry;
         ``monitor_channel``: a send-only copy of the GCS stream at its rates (the dashboard's),
         a link of its own with its own sequence numbers."""
@@ -184,10 +187,12 @@ class AutopilotEndpoint(Closing):
         self.latency_s: list[float] = []
         # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
         self.actuation_delay = AgeHistogram()
-        #: each of the companion's setpoints: the ms of the sample it answers, the ms it acted
-        #: from (what ``sitl offline --timing-from`` replays)
-        self.setpoint_sample_ms: array[int] = array("q")
-        self.setpoint_acted_ms: array[int] = array("q")
+        #: each of the companion's setpoints since the last flush: the ms of the sample it
+        #: answers, the ms it acted from (what ``sitl offline --timing-from`` replays), written
+        #: out with the tlogs to ``setpoint_log`` (opened at the first)
+        self._setpoints: list[tuple[int, int]] = []
+        self._setpoint_path = setpoint_log
+        self._setpoint_writer: SeriesWriter | None = None
         mv = world.fleet.mavlink
         self.companion = (mv.companion_sysid, mv.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
@@ -237,8 +242,8 @@ class AutopilotEndpoint(Closing):
             acted_ms = round(t_s * 1000.0)
             delay_ms = (acted_ms - tag) % LATENCY_TAG_MODULUS
             self.actuation_delay.add(delay_ms / 1000.0)
-            self.setpoint_sample_ms.append(acted_ms - delay_ms)
-            self.setpoint_acted_ms.append(acted_ms)
+            if self._setpoint_path is not None:
+                self._setpoints.append((acted_ms - delay_ms, acted_ms))
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
@@ -527,6 +532,16 @@ class AutopilotEndpoint(Closing):
         for link in self.links:
             if link.tlog is not None:
                 link.tlog.flush()
+        self._flush_setpoints()
+
+    def _flush_setpoints(self) -> None:
+        if self._setpoints and self._setpoint_path is not None:
+            if self._setpoint_writer is None:
+                self._setpoint_writer = SeriesWriter(
+                    self._setpoint_path, list(SETPOINT_LOG_COLUMNS)
+                )
+            self._setpoint_writer.append(np.array(self._setpoints, dtype=float))
+            self._setpoints = []
 
     # ---- reporting --------------------------------------------------------------------------
     def latency_stats(self) -> dict[str, float] | None:
@@ -539,12 +554,6 @@ class AutopilotEndpoint(Closing):
             "max_ms": float(ms.max()),
             "samples": len(ms),
         }
-
-    def setpoint_record(self) -> npt.NDArray[np.float64]:
-        """(n, 2): each companion setpoint's sample and the simulated time it acted from, ms."""
-        return np.column_stack(
-            [np.array(self.setpoint_sample_ms, float), np.array(self.setpoint_acted_ms, float)]
-        ).reshape(-1, 2)
 
     def actuation_delay_stats(self) -> dict[str, object] | None:
         """The simulated delay from sample to action: p50, p99, max (ms), and the count per ms."""
@@ -589,9 +598,13 @@ class AutopilotEndpoint(Closing):
         }
 
     def close(self) -> None:
-        """Close the own link's tlog and channel (the GCS stream's are shared)."""
+        """Close the own link's tlog, the setpoint record and the channel (the GCS stream's
+        are shared)."""
         try:
+            self._flush_setpoints()
             if self.own.tlog is not None:
                 self.own.tlog.close()
+            if self._setpoint_writer is not None:
+                self._setpoint_writer.close()
         finally:
             self.own.channel.close()

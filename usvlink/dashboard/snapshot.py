@@ -35,8 +35,8 @@ SPEED_MIN_WALL_S = 0.5
 MOVING_SPEED = 0.01
 #: Fleet time that has not moved for this long of wall time reads STOPPED.
 STOPPED_AFTER_S = 2.0
-#: A hold more than this factor of the control period is shown in the warning colour (the
-#: companion's own judgement adds 5 %, ``usvlink.control.sampling.HOLD_TOLERANCE``).
+#: A hold past the control period by this factor is shown in the warning colour (a companion
+#: reports the period itself unless its stream holds longer).
 HOLD_OVER = 1.0 + 1e-6
 
 
