@@ -141,11 +141,6 @@ def _closed_loop(
     waits: npt.NDArray[np.int64],
     waits_head: npt.NDArray[np.int64],
     waits_tail: npt.NDArray[np.int64],
-    bands: npt.NDArray[np.float64],
-    lv_value: npt.NDArray[np.float64],
-    lv_cmd: npt.NDArray[np.float64],
-    lv_count: npt.NDArray[np.int64],
-    mod: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
@@ -220,65 +215,12 @@ def _closed_loop(
                         age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
                     if predict and lag != 0:
                         lead = predict_pose(lead, age)
-                    modulate = channels.shape[0] > 0 and bands[f, 0] >= 0.0
-                    if modulate:
-                        held = (ks - mod[f, 4]) * dt_control_s if mod[f, 4] >= 0 else 0.0
-                        mod[f, 4] = ks
-                        for a in range(2):
-                            mod[f, a] += (lv_value[a, int(mod[f, 2 + a])] - mod[f, 5 + a]) * held
-                            if bands[f, 3] > 0.0:
-                                mod[f, a] *= math.exp(-held / bands[f, 3])
-                        # the deviations' integrals: along-track distance and heading, leaking
-                        mod[f, 7] += bands[f, 4] * mod[f, 0] / params[f].surge_inertia_kg * held
-                        mod[f, 8] += bands[f, 4] * mod[f, 1] / params[f].yaw_inertia_kgm2 * held
-                        if bands[f, 5] > 0.0:
-                            mod[f, 7] *= math.exp(-held / bands[f, 5])
-                            mod[f, 8] *= math.exp(-held / bands[f, 5])
-                        if bands[f, 2] > 0.0:
-                            own = VesselPose(
-                                own.north_m - math.cos(own.psi_rad) * mod[f, 7],
-                                own.east_m - math.sin(own.psi_rad) * mod[f, 7],
-                                own.psi_rad - mod[f, 8],
-                                own.u_mps - bands[f, 2] * mod[f, 0] / params[f].surge_inertia_kg,
-                                own.v_mps,
-                                own.r_radps - bands[f, 2] * mod[f, 1] / params[f].yaw_inertia_kgm2,
-                            )
                     new_state, out = follower_step(
                         params[f], states[f], own, lead, obstacles, t_seen
                     )
                     states[f] = new_state
                     pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
                     pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
-                    if modulate:
-                        for a in range(2):
-                            u_c = pending[i, a]
-                            mod[f, 5 + a] = u_c
-                            nl = lv_count[a]
-                            lo = 0
-                            hi = nl - 1
-                            if u_c <= lv_value[a, 0]:
-                                hi = 0
-                            elif u_c >= lv_value[a, nl - 1]:
-                                lo = nl - 1
-                            else:
-                                while hi - lo > 1:
-                                    mid = (lo + hi) // 2
-                                    if lv_value[a, mid] <= u_c:
-                                        lo = mid
-                                    else:
-                                        hi = mid
-                            prev = int(mod[f, 2 + a])
-                            band = bands[f, a]
-                            if prev == lo or prev == hi:
-                                cur = prev
-                                if mod[f, a] > band and prev == hi and lo != hi:
-                                    cur = lo
-                                elif mod[f, a] < -band and prev == lo and lo != hi:
-                                    cur = hi
-                            else:
-                                cur = lo if mod[f, a] > 0 else hi
-                            mod[f, 2 + a] = cur
-                            pending[i, a] = lv_cmd[a, cur]
                     if channels.shape[0] > 0:
                         pending[i, 0] = rover_applied(
                             pending[i, 0],
@@ -364,30 +306,6 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
             np.float64(np.float32(row[5])),
         )
     return VesselPose(row[0], row[1], row[2], row[3], row[4], row[5])
-
-
-def _levels(channels, limit):
-    """Experiment: every level Rover can apply per axis, with a command that gives it."""
-    from usvlink.mavlink.codec import axis_from_unit  # noqa
-    vals = np.zeros((2, 2001))
-    cmds = np.zeros((2, 2001))
-    counts = np.zeros(2, dtype=np.int64)
-    if channels.shape[0] == 0:
-        return vals, cmds, counts
-    for a, full in ((0, THROTTLE_HIGH), (1, STEERING_HIGH)):
-        seen = {}
-        for ax in range(-1000, 1001):
-            c = ax / 1000 * limit[a]
-            assert axis_from_unit(c / limit[a]) == ax
-            v = rover_applied(c, limit[a], *[int(q) for q in channels[a]], full)
-            seen.setdefault(v, []).append(c)
-        levels = sorted(seen)
-        counts[a] = len(levels)
-        for n, v in enumerate(levels):
-            vals[a, n] = v
-            cs = seen[v]
-            cmds[a, n] = cs[len(cs) // 2]
-    return vals, cmds, counts
 
 
 def rover_channels(world: World) -> npt.NDArray[np.int64]:
@@ -666,22 +584,6 @@ def run_closed_loop(
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
 
-    # EXPERIMENT (reverted by the next commit): a step modulator between the controller and
-    # Rover's channels. EXP_BANDS = "B_u,B_r,g_v,tau_v,g_s,tau_s": the bands on the surge and
-    # yaw momentum error (N s, N m s; negative: off), the gain of the velocity correction the
-    # controller sees (u - g_v acc_u / m11, r - g_v acc_r / m33), the momentum error's leak
-    # time (s, 0: none), the gain and leak time of its integrals (along-track distance,
-    # heading) that correct the pose the controller sees. The level keeps while it brackets
-    # the command and its momentum error is inside the band (docs/controller.md).
-    import os as _os
-    _b = [float(v) for v in _os.environ.get("EXP_BANDS", "-1,-1,0,0,0,0").split(",")]
-    bands = np.tile(np.array(_b), (len(followers), 1))
-    lv_value, lv_cmd, lv_count = _levels(channels, limits[follower_rows[0]] if len(followers) else limits[0])
-    mod = np.zeros((len(followers), 9))
-    mod[:, 4] = -1
-    for a in range(2):
-        if lv_count[a] > 0:
-            mod[:, 2 + a] = int(np.argmin(np.abs(lv_value[a, : lv_count[a]])))
     chunk = max(1, round(chunk_s * grid_hz))
     start = time.perf_counter()
     k = 0
@@ -735,11 +637,6 @@ def run_closed_loop(
             waits,
             waits_head,
             waits_tail,
-            bands,
-            lv_value,
-            lv_cmd,
-            lv_count,
-            mod,
         )
         k = k_end
         if progress is not None:
