@@ -4,6 +4,7 @@
     python bench/fidelity.py --config configs/paper_case2.toml --from 30
     python bench/fidelity.py --lockstep --out runs/fidelity-lockstep
     python bench/fidelity.py --lockstep --params loop300.parm   # SCHED_LOOP_RATE 300
+    python bench/fidelity.py --out runs/m --score runs/m0 runs/m1   # offline runs, scored
 
 With ``--lockstep`` the networked run is ``sitl fleet --lockstep``: the same processes, links
 and codecs, on the simulator's clock instead of the wall clock. The comparison then separates
@@ -144,6 +145,21 @@ def compare(
     return result
 
 
+def score(ideal_dir: Path, run_dir: Path, config: Path, from_s: float) -> tuple[int, int, str]:
+    """How many of a run's figures are within target of the ideal loop's, of how many, and
+    the misses (``vessel.quantity=value (ideal)``)."""
+    ok, total, misses = 0, 0, []
+    for f in load_scenario(config).followers:
+        ideal = metrics(ideal_dir, f.id, from_s)
+        for key, value in metrics(run_dir, f.id, from_s).items():
+            total += 1
+            if within(key, ideal[key], value):
+                ok += 1
+            else:
+                misses.append(f"{f.id}.{key}={value:.4g} ({ideal[key]:.4g})")
+    return ok, total, " ".join(misses)
+
+
 def table(result: dict[str, Any]) -> str:
     replayed = all("offline_replayed" in r for rows in result.values() for r in rows.values())
     head = (
@@ -264,8 +280,17 @@ def main(argv: list[str] | None = None) -> int:
         help="a .parm file for every autopilot (sitl fleet --params), e.g. SCHED_LOOP_RATE 300; "
         "the offline runs get the same as --set keys",
     )
+    p.add_argument(
+        "--score",
+        nargs="+",
+        metavar="RUN_DIR",
+        help="only score these offline runs against the ideal loop (--out/offline, run first "
+        "if missing), e.g. a controller change measured offline",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
+    if args.score:
+        return score_runs(out / "offline", [Path(d) for d in args.score], args)
     offline, networked = out / "offline", out / "networked"
     replayed = out / "offline-replayed"
     paths = [out / f"offline-networked-path-{k}" for k in range(1, args.path_seeds + 1)]
@@ -321,6 +346,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(table(result))
     (out / "fidelity.json").write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def score_runs(ideal: Path, runs: list[Path], args: argparse.Namespace) -> int:
+    if not (ideal / "summary.json").exists():
+        ideal.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(
+            [sys.executable, "-m", "sitl", "offline", args.config, "--out", str(ideal), "-q"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+    for run in runs:
+        ok, total, misses = score(ideal, run, Path(args.config), args.from_s)
+        print(f"{run}: {ok} of {total} within target of the ideal loop; misses: {misses or '-'}")
     return 0
 
 
