@@ -214,10 +214,9 @@ def networked_path(networked_dir: Path, config: Path, params: str | None = None)
         for ms, count in per_vessel["count_by_ms"].items():
             step = round(float(ms) * physics_hz / 1000.0)
             weights[step] = weights.get(step, 0) + int(count)
-    substeps = round(physics_hz / world.control_rate_hz)
-    dense = [0] * substeps  # delays reaching the next sample act on the sample's last step
+    dense = [0] * (max(weights, default=0) + 1)  # the whole tail: a delay may pass a sample
     for step, count in weights.items():
-        dense[min(step, substeps - 1)] += count
+        dense[step] += count
     ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
     # the offline engine's sample grid: the control period, or the physics step when the
     # autopilots' loop ticks fall between control samples

@@ -318,31 +318,25 @@ def rover_channels(world: World) -> npt.NDArray[np.int64]:
     )
 
 
-def actuation_delays(
-    world: World, k_last: int, sampled: npt.NDArray[np.bool_] | None = None
-) -> npt.NDArray[np.int64]:
+def actuation_delays(world: World, k_last: int) -> npt.NDArray[np.int64]:
     """(n_followers, k_last + 1) physics steps from each sample (of the grid,
     ``World.offline_grid_hz``) to its command's action, or (n_followers, 0) when every command acts
     at its sample (the ideal loop). Drawn from ``[sim.offline] actuation_delay_weights``
-    (seeded by the radio's seed) on top of ``actuation_delay_s``, each acting before the
-    next grid step, or with ``sampled`` (``telemetry_samples``) before the next sample."""
+    (seeded by the radio's seed) on top of ``actuation_delay_s``. A drawn delay may reach past
+    the next sample: the kernel acts on each follower's commands in their samples' order, so a
+    command drawn to act before its predecessor waits for it, as a companion's setpoints
+    leave in order."""
     timing = world.sim.offline
     n = len(world.fleet.followers)
     base = round(timing.actuation_delay_s * world.sim.physics_rate_hz)
     if base == 0 and not timing.actuation_delay_weights:
         return np.zeros((n, 0), dtype=np.int64)
-    substeps = round(world.sim.physics_rate_hz / world.offline_grid_hz)
     delays = np.full((n, k_last + 1), base, dtype=np.int64)
     weights = np.array(timing.actuation_delay_weights, dtype=float)
     if weights.size:
         rng = np.random.default_rng([world.sim.radio.seed, ACTUATION_STREAM])
         delays += rng.choice(weights.size, size=delays.shape, p=weights / weights.sum())
-    room = np.full(k_last + 1, substeps - 1, dtype=np.int64)
-    if sampled is not None and not sampled.all():
-        ks = np.flatnonzero(sampled)
-        gaps = np.diff(np.append(ks, k_last + 1))  # grid steps to the next sample
-        room[ks] = np.maximum(gaps * substeps - 1, substeps - 1)
-    return np.minimum(delays, room)
+    return delays
 
 
 #: the actuation delays' random stream, apart from the radio's
@@ -554,7 +548,7 @@ def run_closed_loop(
 
     timing = world.sim.offline
     sampled = telemetry_samples(world, k_last) if replay is None else replay.sampled
-    delays = actuation_delays(world, k_last, sampled) if replay is None else replay.delays
+    delays = actuation_delays(world, k_last) if replay is None else replay.delays
     cc = scenario.companion
     max_age_samples = math.floor(cc.leader_max_age_s * grid_hz + 1e-9)
     hold_samples = math.floor(cc.hold_last_s * grid_hz + 1e-9)

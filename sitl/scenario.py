@@ -266,7 +266,7 @@ class OfflineTiming(Model):
     actuation_delay_s: NonNegative = 0.0  # a whole number of physics steps, below one sample
     # Drawn delays on top, per follower and sample: the weight of 0, 1, 2, ... more physics
     # steps (a networked summary's actuation_delay_ms count_by_ms, at 1 kHz physics); a delay
-    # reaching the next sample acts on that sample's last step
+    # may reach past the next sample, and the commands still act in their samples' order
     actuation_delay_weights: Weights = ()
     # as the companion sends them (MANUAL_CONTROL axes) and Rover reads them (RC channels:
     # whole-percent throttle, centidegree steering, RCn_DZ)

@@ -325,7 +325,7 @@ def test_realistic_case2_at_20_hz_holds_with_our_outer_gains_and_breaks_with_the
 def test_drawn_actuation_delays_follow_their_weights(case2_path: Path) -> None:
     """``actuation_delay_weights``: per follower and sample, the share of each delay matches its
     weight within sampling error, the draw is the same for the same seed and another for
-    another, and a delay reaching the next sample acts on the sample's last step."""
+    another, and a delay reaching past the next sample is kept."""
     from sitl.offline import actuation_delays
 
     world = load_world(case2_path)
@@ -344,7 +344,36 @@ def test_drawn_actuation_delays_follow_their_weights(case2_path: Path) -> None:
     late = world.variant(
         {"sim.offline.actuation_delay_s": 0.003, "sim.offline.actuation_delay_weights": [0, 0, 1]}
     )
-    assert (actuation_delays(late, 10) == 4).all()  # 3 + 2 steps, at most the 5th of 5
+    assert (actuation_delays(late, 10) == 5).all()  # 3 + 2 steps: the next sample's first
+
+
+def test_a_delay_past_the_next_sample_acts_in_order(case2_path: Path) -> None:
+    """Commands drawn to act 0 or 7 physics steps (1.4 samples at 200 Hz) after their sample
+    act in their samples' order: one drawn to act before its predecessor waits for it. So the
+    force applied at each log row (taken before that sample's steps) is the one computed at
+    the newest sample whose command and all before it have reached their step."""
+    from usvlink.control.formation import DIAGNOSTIC_COLUMNS
+
+    world = load_world(case2_path).variant(
+        {"scenario.duration_s": 5.0, "sim.offline.actuation_delay_weights": [1] + [0] * 6 + [1]}
+    )
+    rec = run_closed_loop(world)
+    substeps = round(world.sim.physics_rate_hz / world.offline_grid_hz)
+    col = DIAGNOSTIC_COLUMNS.index("tau_u_cmd_n")
+    assert rec.actuation_delays.max() == 7
+    k = np.arange(rec.actuation_delays.shape[1])
+    for f, row in enumerate(rec.follower_rows):
+        due = k * substeps + rec.actuation_delays[f]
+        due[0] = 0  # the first sample's command acts at once
+        acted = np.maximum.accumulate(due)  # behind every earlier one
+        newest = np.searchsorted(acted, k[1:] * substeps - 1, side="right") - 1
+        applied = rec.applied[1:, row, 0]
+        computed = rec.diagnostics[newest, f, col]
+        unsaturated = np.abs(computed) < world.fleet.vessels[row].max_surge_force_n
+        assert unsaturated.sum() > 100
+        assert np.array_equal(applied[unsaturated], computed[unsaturated])
+        overtaken = (due[1:] < acted[:-1]).sum()  # samples whose command waited
+        assert overtaken > 100
 
 
 def test_one_drawn_step_is_the_fixed_delay_of_one_step(case2_path: Path) -> None:
