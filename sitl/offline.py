@@ -688,15 +688,36 @@ def outside_masks(world: World, record: OfflineRecord) -> dict[int, npt.NDArray[
 LINK_COLUMNS = ("leader_age_s", "actuation_delay_s")
 
 
+def acted_delays(record: OfflineRecord) -> npt.NDArray[np.int64]:
+    """``record.actuation_delays`` as the kernel acted on them: each follower's commands act in
+    their samples' order, so one drawn to act before its predecessor acted with it (-1:
+    never). A replay's recorded delays are already so."""
+    delays = record.actuation_delays
+    if delays.shape[1] == 0:  # every command acts at its sample
+        return delays
+    substeps = round(record.physics_rate_hz / record.grid_hz)
+    k = np.arange(delays.shape[1], dtype=np.int64)
+    out = delays.copy()
+    for f in range(delays.shape[0]):
+        queued = record.sampled & (record.leader_index[f] != NOT_SAMPLED) & (delays[f] >= 0)
+        queued[0] = False  # the first sample's command acts at once, outside the queue
+        due = np.where(queued, k * substeps + delays[f], -1)
+        acted = np.maximum.accumulate(due)
+        out[f] = np.where(queued, acted - k * substeps, delays[f])
+    out[:, 0] = np.where(delays[:, 0] >= 0, 0, delays[:, 0])
+    return out
+
+
 def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
     """(m, n_followers, 2) at each log sample: the age of the newest leader state the follower
     had heard (``leader_schedule``; NaN before any) and the delay from its sample to its
-    command's action (``actuation_delays``), in seconds."""
+    command's action (``acted_delays``), in seconds."""
     rate = record.grid_hz
     log_every = round(rate / world.log_rate_hz)
     rows = np.arange(len(record.t_s)) * log_every
     out = np.zeros((len(rows), len(world.fleet.followers), len(LINK_COLUMNS)))
     schedule = record.leader_index
+    acted = acted_delays(record)
     for f in range(schedule.shape[0]):
         # at each row, the follower's last sample at or before it (a replay's companions
         # sample on their own phases)
@@ -704,7 +725,8 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
         idx = schedule[f, ks]
         out[:, f, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan)
         if record.actuation_delays.shape[1]:
-            steps = record.actuation_delays[f, ks]
+            # the delay of the last sample's command
+            steps = acted[f, last_taken(record.sampled & (schedule[f] != NOT_SAMPLED))[rows]]
             out[:, f, 1] = np.where(steps >= 0, steps / record.physics_rate_hz, np.nan)
     return out
 

@@ -352,6 +352,7 @@ def test_a_delay_past_the_next_sample_acts_in_order(case2_path: Path) -> None:
     act in their samples' order: one drawn to act before its predecessor waits for it. So the
     force applied at each log row (taken before that sample's steps) is the one computed at
     the newest sample whose command and all before it have reached their step."""
+    from sitl.offline import acted_delays
     from usvlink.control.formation import DIAGNOSTIC_COLUMNS
 
     world = load_world(case2_path).variant(
@@ -374,6 +375,8 @@ def test_a_delay_past_the_next_sample_acts_in_order(case2_path: Path) -> None:
         assert np.array_equal(applied[unsaturated], computed[unsaturated])
         overtaken = (due[1:] < acted[:-1]).sum()  # samples whose command waited
         assert overtaken > 100
+        # what the run directory's actuation_delay_s says: the delay the command acted after
+        assert np.array_equal(acted_delays(rec)[f, 1:], acted[1:] - k[1:] * substeps)
 
 
 def test_one_drawn_step_is_the_fixed_delay_of_one_step(case2_path: Path) -> None:
