@@ -146,18 +146,17 @@ def compare(
 
 
 def score(ideal_dir: Path, run_dir: Path, config: Path, from_s: float) -> tuple[int, int, str]:
-    """How many of a run's figures are within target of the ideal loop's, of how many, and
-    the misses (``vessel.quantity=value (ideal)``)."""
-    ok, total, misses = 0, 0, []
-    for f in load_scenario(config).followers:
-        ideal = metrics(ideal_dir, f.id, from_s)
-        for key, value in metrics(run_dir, f.id, from_s).items():
-            total += 1
-            if within(key, ideal[key], value):
-                ok += 1
-            else:
-                misses.append(f"{f.id}.{key}={value:.4g} ({ideal[key]:.4g})")
-    return ok, total, " ".join(misses)
+    """How many of a run's figures are within target of the ideal loop's (``compare``'s
+    ``within``), of how many, and the misses (``vessel.quantity=value (ideal)``)."""
+    rows = [
+        (vid, key, r)
+        for vid, per in compare(ideal_dir, [run_dir], run_dir, config, from_s).items()
+        for key, r in per.items()
+    ]
+    misses = [
+        f"{v}.{k}={r['networked']:.4g} ({r['offline']:.4g})" for v, k, r in rows if not r["within"]
+    ]
+    return len(rows) - len(misses), len(rows), " ".join(misses)
 
 
 def table(result: dict[str, Any]) -> str:
@@ -209,14 +208,14 @@ def networked_path(networked_dir: Path, config: Path, params: str | None = None)
     summary = json.loads((networked_dir / "summary.json").read_text())
     world = with_params(load_world(config), params)
     physics_hz = world.sim.physics_rate_hz
-    weights: dict[int, int] = {}
+    steps, counts = [], []
     for per_vessel in summary["actuation_delay_ms"].values():
         for ms, count in per_vessel["count_by_ms"].items():
-            step = round(float(ms) * physics_hz / 1000.0)
-            weights[step] = weights.get(step, 0) + int(count)
-    dense = [0] * (max(weights, default=0) + 1)  # the whole tail: a delay may pass a sample
-    for step, count in weights.items():
-        dense[step] += count
+            steps.append(round(float(ms) * physics_hz / 1000.0))
+            counts.append(int(count))
+    # the whole tail, weight per physics step: a delay may pass a sample
+    dense = np.bincount(np.array(steps, dtype=np.int64), weights=counts, minlength=1)
+    dense = dense.astype(int).tolist()
     ages = [d["p50"] for d in summary["leader_age_used_ms"].values() if d]
     # the offline engine's sample grid: the control period, or the physics step when the
     # autopilots' loop ticks fall between control samples
@@ -316,18 +315,9 @@ def main(argv: list[str] | None = None) -> int:
         # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
-            subprocess.run(
-                [py, "-m", "sitl", "offline", args.config, "--out", str(d), "-q", *extra],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
+            offline_run(args.config, d, extra)
         # the run's own timing; a run that cannot be replayed (a restarted companion) says why
-        replay = subprocess.run(
-            [py, "-m", "sitl", "offline", args.config, "--out", str(replayed), "-q", *same,
-             "--timing-from", str(networked)],
-            stdout=subprocess.DEVNULL,
-        )  # fmt: skip
-        if replay.returncode != 0:
+        if not offline_run(args.config, replayed, [*same, "--timing-from", str(networked)], False):
             print("no replay of the networked run's own timing (above)", file=sys.stderr)
     result = compare(
         offline,
@@ -348,14 +338,21 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def offline_run(config: str, out: Path, extra: list[str], check: bool = True) -> bool:
+    """``sitl offline config`` into ``out`` with ``extra`` arguments; whether it succeeded
+    (``check``: raise when it did not)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "sitl", "offline", config, "--out", str(out), "-q", *extra],
+        check=check,
+        stdout=subprocess.DEVNULL,
+    )
+    return proc.returncode == 0
+
+
 def score_runs(ideal: Path, runs: list[Path], args: argparse.Namespace) -> int:
     if not (ideal / "summary.json").exists():
         ideal.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run(
-            [sys.executable, "-m", "sitl", "offline", args.config, "--out", str(ideal), "-q"],
-            check=True,
-            stdout=subprocess.DEVNULL,
-        )
+        offline_run(args.config, ideal, [])
     for run in runs:
         ok, total, misses = score(ideal, run, Path(args.config), args.from_s)
         print(f"{run}: {ok} of {total} within target of the ideal loop; misses: {misses or '-'}")

@@ -688,6 +688,12 @@ def outside_masks(world: World, record: OfflineRecord) -> dict[int, npt.NDArray[
 LINK_COLUMNS = ("leader_age_s", "actuation_delay_s")
 
 
+def taken_samples(record: OfflineRecord) -> npt.NDArray[np.bool_]:
+    """(n_followers, samples): the samples each follower's controller took, and queued a
+    command for (the kernel's condition)."""
+    return record.sampled & (record.leader_index != NOT_SAMPLED)
+
+
 def acted_delays(record: OfflineRecord) -> npt.NDArray[np.int64]:
     """``record.actuation_delays`` as the kernel acted on them: each follower's commands act in
     their samples' order, so one drawn to act before its predecessor acted with it (-1:
@@ -697,13 +703,10 @@ def acted_delays(record: OfflineRecord) -> npt.NDArray[np.int64]:
         return delays
     substeps = round(record.physics_rate_hz / record.grid_hz)
     k = np.arange(delays.shape[1], dtype=np.int64)
-    out = delays.copy()
-    for f in range(delays.shape[0]):
-        queued = record.sampled & (record.leader_index[f] != NOT_SAMPLED) & (delays[f] >= 0)
-        queued[0] = False  # the first sample's command acts at once, outside the queue
-        due = np.where(queued, k * substeps + delays[f], -1)
-        acted = np.maximum.accumulate(due)
-        out[f] = np.where(queued, acted - k * substeps, delays[f])
+    queued = taken_samples(record) & (delays >= 0)
+    queued[:, 0] = False  # the first sample's command acts at once, outside the queue
+    acted = np.maximum.accumulate(np.where(queued, k * substeps + delays, -1), axis=1)
+    out = np.where(queued, acted - k * substeps, delays)
     out[:, 0] = np.where(delays[:, 0] >= 0, 0, delays[:, 0])
     return out
 
@@ -718,6 +721,7 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
     out = np.zeros((len(rows), len(world.fleet.followers), len(LINK_COLUMNS)))
     schedule = record.leader_index
     acted = acted_delays(record)
+    taken = taken_samples(record)
     for f in range(schedule.shape[0]):
         # at each row, the follower's last sample at or before it (a replay's companions
         # sample on their own phases)
@@ -726,7 +730,7 @@ def link_series(world: World, record: OfflineRecord) -> npt.NDArray[np.float64]:
         out[:, f, 0] = np.where(idx >= 0, (ks - idx) / rate, np.nan)
         if record.actuation_delays.shape[1]:
             # the delay of the last sample's command
-            steps = acted[f, last_taken(record.sampled & (schedule[f] != NOT_SAMPLED))[rows]]
+            steps = acted[f, last_taken(taken[f])[rows]]
             out[:, f, 1] = np.where(steps >= 0, steps / record.physics_rate_hz, np.nan)
     return out
 

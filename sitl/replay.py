@@ -25,6 +25,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -61,11 +62,8 @@ class NetworkedTiming:
 
 def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     """The timing of the networked run in ``run_dir`` of ``world``'s scenario."""
-    try:
-        summary = json.loads((run_dir / "summary.json").read_text())
-        start_s = float(summary.get("summary_from_s") or 0.0)
-    except (OSError, ValueError) as exc:
-        raise RunDirectoryError(f"{run_dir}: no networked summary to replay: {exc}") from exc
+    summary = _networked_summary(run_dir)
+    start_s = float(summary.get("summary_from_s") or 0.0)
     # the physics steps: each autopilot's ODOMETRY stream started when its companion asked
     physics_hz = grid_hz = world.sim.physics_rate_hz
     k_last = round(world.fleet.duration_s * grid_hz)
@@ -145,13 +143,11 @@ def replay_world(world: World, run_dir: Path) -> World:
     """``world`` as the networked run in ``run_dir`` sailed it: its duration, the command path
     through MAVLink and Rover's RC reading, float32 ODOMETRY, and no engage delay of its own
     (the companions' samples say when they controlled)."""
+    summary = _networked_summary(run_dir)
     try:
-        summary = json.loads((run_dir / "summary.json").read_text())
         duration_s = float(summary["duration_s"])
-    except (OSError, ValueError, KeyError) as exc:
-        raise RunDirectoryError(f"{run_dir}: no networked summary to replay: {exc}") from exc
-    if summary.get("mode") == "offline":
-        raise RunDirectoryError(f"{run_dir}: an offline run; replay a networked one")
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RunDirectoryError(f"{run_dir}: summary.json has no duration_s: {exc}") from exc
     return world.variant(
         {
             "scenario.duration_s": duration_s,
@@ -160,6 +156,19 @@ def replay_world(world: World, run_dir: Path) -> World:
             "sim.offline.engage_s": 0.0,
         }
     )
+
+
+def _networked_summary(run_dir: Path) -> dict[str, Any]:
+    """``run_dir``'s summary, refused when there is none or it is an offline run's."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise RunDirectoryError(f"{run_dir}: no networked summary to replay: {exc}") from exc
+    if not isinstance(summary, dict):
+        raise RunDirectoryError(f"{run_dir}: summary.json is not an object")
+    if summary.get("mode") == "offline":
+        raise RunDirectoryError(f"{run_dir}: an offline run; replay a networked one")
+    return summary
 
 
 def _read_samples(
