@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
             offline_run(args.config, d, extra)
-        # the run's own timing; a run that cannot be replayed (a restarted companion) says why
+        # the run's own timing; a run that cannot be replayed (an autopilot that navigated) says why
         if not offline_run(args.config, replayed, [*same, "--timing-from", str(networked)], False):
             print("no replay of the networked run's own timing (above)", file=sys.stderr)
     result = compare(

@@ -141,12 +141,19 @@ def _closed_loop(
     waits: npt.NDArray[np.int64],
     waits_head: npt.NDArray[np.int64],
     waits_tail: npt.NDArray[np.int64],
+    restarts: npt.NDArray[np.bool_],
+    releases: npt.NDArray[np.bool_],
+    fresh: ControllerState,
+    max_age_s: float,
+    hold_s: float,
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
     none; ``NOT_SAMPLED``: f's companion took no sample there); older than
     ``max_age_samples`` it is LINK_LOST: the last command is held ``hold_samples``, then zero,
-    as the companion's policy does. ``last_good[f]`` is the last sample f controlled on.
+    as the companion's policy does (with ``float32``, as it decides: by the stamps' ages on
+    the autopilot's clock against ``max_age_s`` and ``hold_s``). ``last_good[f]`` is the last
+    sample f controlled on.
     ``pending`` (n, 2) holds the commands computed at the sample; follower f's acts
     ``delays[f, k]`` physics steps later (``delays`` of width 0: at once; -1: never), through
     f's queue (``queue`` (n_followers, depth, 2) of commands, ``queue_at`` their physics steps
@@ -161,7 +168,10 @@ def _closed_loop(
     depth): a follower's samples whose leader state is from a later step than their own (a
     replayed companion that took its sample late, ``sitl.replay``), from ``waits_head`` to
     ``waits_tail``: each is taken at that later step, on its own state of its sample, and the
-    samples after it wait behind it."""
+    samples after it wait behind it. ``restarts`` (n_followers, samples or 0): a companion
+    process's first sample, where its controller starts as ``fresh``; ``releases`` (same): the
+    step from which its autopilot stopped acting on its setpoints, and acted on none until the
+    next (a replay of a companion that was killed and restarted)."""
     delayed = delays.shape[1] > 0
     depth_q = queue_at.shape[1]
     depth_w = waits.shape[1]
@@ -196,12 +206,26 @@ def _closed_loop(
                     ready = -1
                 idx = leader_index[f, ks]
                 lag = ks - idx
+                if restarts.shape[1] > 0 and restarts[f, ks]:
+                    states[f] = fresh
+                    last_good[f] = -1
+                stale = idx < 0 or lag > max_age_samples
+                expired = last_good[f] < 0 or ks - last_good[f] > hold_samples
+                if float32:
+                    # as the companion decides: the stamps' ages on the autopilot's clock
+                    t_us = micros(clock0_s + ks * dt_control_s)
+                    if not stale:
+                        age_s = t_us * 1e-6 - micros(clock0_s + idx * dt_control_s) * 1e-6
+                        stale = age_s > max_age_s
+                    if not expired:
+                        held_s = t_us * 1e-6 - micros(clock0_s + last_good[f] * dt_control_s) * 1e-6
+                        expired = held_s > hold_s
                 if ks < engage_k:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
-                elif idx < 0 or lag > max_age_samples:
+                elif stale:
                     # no leader state young enough: hold, then zero; the controller waits
-                    if last_good[f] < 0 or ks - last_good[f] > hold_samples:
+                    if expired:
                         pending[i, 0] = 0.0
                         pending[i, 1] = 0.0
                 else:
@@ -248,6 +272,13 @@ def _closed_loop(
                     queue[f, q, 0] = pending[i, 0]
                     queue[f, q, 1] = pending[i, 1]
                     tails[f] += 1
+            if releases.shape[1] > 0 and releases[f, k]:
+                # the autopilot's output is zero from this step (HOLD, an expired override)
+                q = tails[f] % depth_q
+                queue_at[f, q] = k * substeps
+                queue[f, q, 0] = 0.0
+                queue[f, q, 1] = 0.0
+                tails[f] += 1
         if not delayed or k == 0:  # the commands act at their sample
             for f in range(follower_rows.shape[0]):
                 i = follower_rows[f]
@@ -555,7 +586,7 @@ def run_closed_loop(
     history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
     # each follower's commands in flight: as many as can be between a sample and its action
-    depth_q = int(delays.max(initial=0)) // substeps + 2
+    depth_q = int(delays.max(initial=0)) // substeps + 3  # and a release
     queue = np.zeros((len(followers), depth_q, 2))
     queue_at = np.zeros((len(followers), depth_q), dtype=np.int64)
     heads = np.zeros(len(followers), dtype=np.int64)
@@ -577,6 +608,9 @@ def run_closed_loop(
     last_good = np.full(len(followers), -1, dtype=np.int64)
     predict = cc.predict_leader
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
+    no_events = np.zeros((len(followers), 0), dtype=np.bool_)
+    restarts = no_events if replay is None else replay.restarts
+    releases = no_events if replay is None else replay.releases
 
     chunk = max(1, round(chunk_s * grid_hz))
     start = time.perf_counter()
@@ -631,6 +665,11 @@ def run_closed_loop(
             waits,
             waits_head,
             waits_tail,
+            restarts,
+            releases,
+            initial_state(),
+            cc.leader_max_age_s,
+            cc.hold_last_s,
         )
         k = k_end
         if progress is not None:

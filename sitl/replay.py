@@ -14,15 +14,23 @@ loop then takes that sample when it has simulated that state, on the follower's 
 its sample, as the companion did. What a replay approximates is counted, not hidden
 (``NetworkedTiming.notes``): a leader state stamped before the start is taken as the start's
 (exact while the leader lay at rest there), and a sample at which the companion had no fresh
-obstacle report is replayed with the scenario's obstacles, as every offline sample is. A
-companion that restarted cannot be replayed (its controller started again), nor a record
-whose times are off the physics steps.
+obstacle report is replayed with the scenario's obstacles, as every offline sample is.
+
+A companion that was killed and restarted is replayed too. Its sample log has a header row for
+each process, and the offline controller starts afresh at the first sample of each. Meanwhile
+the autopilot acted on the last setpoint until its override expired (``RC_OVERRIDE_TIME``) or a
+failsafe put it in HOLD: each simulated autopilot records who set its actuators from when
+(``outputs-<id>.csv``), and the offline loop zeroes the commands where the companion's
+setpoints stopped acting. A run in which a follower's autopilot set its actuators itself
+(RTL, GUIDED, another sender's overrides) is not replayed, nor a record whose times are off
+the physics steps.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,11 +38,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from sitl.autopilot.vehicle import OutputSource
 from sitl.offline import NOT_SAMPLED, last_taken
 from sitl.scenario import World
 from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
 from usvlink.errors import RunDirectoryError
-from usvlink.rundir import read_timeseries, sample_log_path, setpoint_log_path
+from usvlink.rundir import output_log_path, read_timeseries, sample_log_path, setpoint_log_path
 
 #: How far (in physics steps) a recorded time may lie from one.
 ON_GRID = 1e-3
@@ -48,6 +57,11 @@ class NetworkedTiming:
     leader_index: npt.NDArray[np.int64]  # (n_followers, k_last + 1): ``_closed_loop``'s
     delays: npt.NDArray[np.int64]  # (n_followers, k_last + 1): physics steps; -1 never acted
     hold_s: npt.NDArray[np.float64]  # (n_followers, k_last + 1): the hold assumed from there
+    #: (n_followers, k_last + 1): a companion process's first sample (its controller starts)
+    restarts: npt.NDArray[np.bool_]
+    #: (n_followers, k_last + 1): from this step the companion's setpoints stopped acting
+    #: (the autopilot's output is zero until the next one acts)
+    releases: npt.NDArray[np.bool_]
     path_start_s: float  # when the leader's scripted path started, from the start
     source: Path  # the networked run directory
     notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
@@ -72,7 +86,14 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     leader_index = np.full(shape, NOT_SAMPLED, dtype=np.int64)
     delays = np.full(shape, -1, dtype=np.int64)
     hold_s = np.full(shape, 1.0 / world.control_rate_hz)
-    notes = {"leader_state_from_before_the_start": 0, "no_fresh_obstacle_report": 0}
+    restarts = np.zeros(shape, dtype=np.bool_)
+    releases = np.zeros(shape, dtype=np.bool_)
+    notes = {
+        "leader_state_from_before_the_start": 0,
+        "no_fresh_obstacle_report": 0,
+        "companion_restarts": 0,
+        "torn_sample_rows": 0,
+    }
     max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
 
     def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
@@ -85,10 +106,12 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
 
     for f, vessel in enumerate(followers):
         path = sample_log_path(run_dir, vessel.id)
-        t, leader_t, hold, obstacles_used = _read_samples(path)
+        t, leader_t, hold, obstacles_used, first, torn = _read_samples(path)
+        notes["torn_sample_rows"] += torn
+        notes["companion_restarts"] += max(0, int(first.sum()) - 1)
         k = steps(t, path)
         keep = (k >= 0) & (k <= k_last)
-        k, leader_t, hold = k[keep], leader_t[keep], hold[keep]
+        k, leader_t, hold, first = k[keep], leader_t[keep], hold[keep], first[keep]
         notes["no_fresh_obstacle_report"] += int((obstacles_used[keep] < 0).sum())
         heard = np.isfinite(leader_t)
         idx = np.full(k.size, -1, dtype=np.int64)
@@ -103,6 +126,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
                 "leader_max_age_s later"
             )
         leader_index[f, k] = idx
+        restarts[f, k] = first
         # the hold assumed from each sample on, until the next
         hold_s[f, k] = hold
         hold_s[f] = hold_s[f, last_taken(leader_index[f] != NOT_SAMPLED)]
@@ -118,6 +142,9 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
             (cols["acted_ms"][inside] - cols["sample_ms"][inside]) / 1000.0 * physics_hz
         )
         delays[f, ks[inside]] = acted.astype(np.int64)
+        releases[f] = _releases(
+            world, run_dir, vessel.id, ks[inside] + delays[f, ks[inside]], steps, k_last
+        )
     # the offline loop acts on a command of its first step at once (a companion engages
     # later: its arming and mode change take a sample)
     notes["sample_at_the_start_acted_at_once"] = int(np.sum(delays[:, 0] > 0))
@@ -133,6 +160,8 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         leader_index,
         delays,
         hold_s,
+        restarts,
+        releases,
         max(0.0, min(known)) if known else 0.0,
         run_dir,
         {k: v for k, v in notes.items() if v},
@@ -171,28 +200,87 @@ def _networked_summary(run_dir: Path) -> dict[str, Any]:
     return summary
 
 
+def _releases(
+    world: World,
+    run_dir: Path,
+    vessel_id: int,
+    acted: npt.NDArray[np.int64],
+    steps: Callable[[npt.NDArray[np.float64], Path], npt.NDArray[np.int64]],
+    k_last: int,
+) -> npt.NDArray[np.bool_]:
+    """(k_last + 1,): the steps from which the follower's autopilot stopped acting on its
+    companion's setpoints (``acted``: the steps they acted from), as its output record says.
+    A record of no change (a run directory from before the record existed) releases nothing."""
+    path = output_log_path(run_dir, vessel_id)
+    released = np.zeros(k_last + 1, dtype=np.bool_)
+    if not path.exists():
+        return released
+    cols = read_timeseries(path)
+    at = np.clip(steps(cols["t_ms"] / 1000.0, path), 0, k_last + 1)
+    source = np.full(k_last + 2, int(OutputSource.NONE), dtype=np.int64)
+    for k, code in zip(at, cols["source"].astype(np.int64), strict=True):
+        source[k:] = code  # in the record's order: the last at a step is the one in force
+    source = source[: k_last + 1]
+    other = np.flatnonzero(source == int(OutputSource.OTHER))
+    if other.size:
+        t = other[0] / world.sim.physics_rate_hz
+        raise RunDirectoryError(
+            f"{path}: from {t:.3f} s after the start vessel {vessel_id}'s autopilot set its "
+            "actuators itself (navigation, or another sender's overrides); a replay follows "
+            "its companion's setpoints"
+        )
+    driven = source == int(OutputSource.COMPANION)
+    acted = acted[acted <= k_last]
+    if np.any(~driven[acted]):
+        t = acted[np.argmax(~driven[acted])] / world.sim.physics_rate_hz
+        raise RunDirectoryError(
+            f"{path}: a setpoint of vessel {vessel_id}'s companion at {t:.3f} s after the "
+            "start did not act"
+        )
+    resumed = np.flatnonzero(driven[1:] & ~driven[:-1]) + 1
+    unasked = np.setdiff1d(resumed, acted)
+    if unasked.size:
+        t = unasked[0] / world.sim.physics_rate_hz
+        raise RunDirectoryError(
+            f"{path}: at {t:.3f} s after the start vessel {vessel_id}'s autopilot acted on a "
+            "setpoint it had held, not on a new one"
+        )
+    released[1:] = driven[:-1] & ~driven[1:]
+    return released
+
+
 def _read_samples(
     path: Path,
 ) -> tuple[
-    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.int64]
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.int64],
+    npt.NDArray[np.bool_],
+    int,
 ]:
     """A companion's sample log: its samples' times, their leader stamps (NaN: none), holds,
-    and the obstacle detections each used (-1: no fresh report)."""
+    the obstacle detections each used (-1: no fresh report), which is a process's first, and
+    how many rows a killed process left torn."""
     header = ",".join(SAMPLE_LOG_COLUMNS)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise RunDirectoryError(f"{path}: no sample log to replay: {exc}") from exc
     lines = text.splitlines()
+    torn = 0
     if lines and not text.endswith("\n"):
         lines.pop()  # the row a killed companion was writing
-    if lines.count(header) != 1 or lines[0] != header:
-        raise RunDirectoryError(
-            f"{path}: {lines.count(header)} companion processes wrote this log; a replay "
-            "follows one (a restarted companion's controller started again)"
-        )
-    t, leader, hold, used = [], [], [], []
+        torn += 1
+    if not lines or lines[0] != header:
+        raise RunDirectoryError(f"{path}: not a companion's sample log (no header row)")
+    t, leader, hold, used, first = [], [], [], [], []
+    starts = True
     for n, line in enumerate(lines[1:], 2):
+        if line.endswith(header):  # the next process's (after a row its killed one tore)
+            torn += line != header
+            starts = True
+            continue
         parts = line.split(",")
         try:
             if len(parts) != len(SAMPLE_LOG_COLUMNS):
@@ -203,4 +291,15 @@ def _read_samples(
             used.append(int(parts[4]))
         except ValueError as exc:
             raise RunDirectoryError(f"{path}:{n}: not a sample row: {exc}") from exc
-    return np.array(t), np.array(leader), np.array(hold), np.array(used, dtype=np.int64)
+        first.append(starts)
+        starts = False
+    if np.any(np.diff(t) <= 0.0):
+        raise RunDirectoryError(f"{path}: the samples' times do not increase")
+    return (
+        np.array(t),
+        np.array(leader),
+        np.array(hold),
+        np.array(used, dtype=np.int64),
+        np.array(first, dtype=np.bool_),
+        torn,
+    )

@@ -51,6 +51,7 @@ from usvlink.resources import Closing
 from usvlink.rundir import (
     create_run_directory,
     gcs_tlog_path,
+    output_log_path,
     setpoint_log_path,
     tlog_path,
     write_obstacles,
@@ -209,9 +210,10 @@ class FleetSim(Closing):
             vid = world.fleet.vessels[i].id
             tlog = tlog_path(out, vid) if out is not None else None
             setpoints = setpoint_log_path(out, vid) if out is not None else None
+            outputs = output_log_path(out, vid) if out is not None else None
             endpoint = AutopilotEndpoint(
                 world, i, channel, self.gcs_channel, tlog, keys.get(vid), self.gcs_tlog,
-                self.dashboard_channel, setpoints,
+                self.dashboard_channel, setpoints, outputs,
             )  # fmt: skip
             self.endpoints.append(endpoint)
             self.by_sysid[endpoint.sysid] = endpoint
@@ -445,6 +447,7 @@ class FleetSim(Closing):
         for ep in self.endpoints:
             ap = ep.autopilot
             i = ep.index
+            ep.note_output(self.t_s)
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()
             if ap.navigates:
                 # GUIDED, RTL, LOITER, AUTO on a route: kinematic on the navigation's speed

@@ -68,6 +68,16 @@ def setpoint_log_path(run_dir: Path, vessel_id: int) -> Path:
     return run_dir / f"setpoints-{vessel_id}.csv"
 
 
+#: the output record's columns: from which ms on, who set the vessel's force and moment
+#: (``sitl.autopilot.vehicle.OutputSource``), one row at each change
+OUTPUT_LOG_COLUMNS = ("t_ms", "source")
+
+
+def output_log_path(run_dir: Path, vessel_id: int) -> Path:
+    """The simulated autopilot's record of who set its actuators, and from when."""
+    return run_dir / f"outputs-{vessel_id}.csv"
+
+
 def gcs_tlog_path(run_dir: Path) -> Path:
     """The tlog of the fleet GCS stream: one link, every vessel on it."""
     return run_dir / "gcs.tlog"

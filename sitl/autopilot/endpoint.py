@@ -36,6 +36,7 @@ from sitl.autopilot.vehicle import (
     AutopilotConfig,
     FtpNak,
     MissionSend,
+    OutputSource,
     ParamValue,
     SendOnce,
     SendVersion,
@@ -58,7 +59,7 @@ from usvlink.mavlink.codec import (
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
-from usvlink.rundir import SETPOINT_LOG_COLUMNS, SeriesWriter
+from usvlink.rundir import OUTPUT_LOG_COLUMNS, SETPOINT_LOG_COLUMNS, SeriesWriter
 
 log = logging.getLogger(__name__)
 
@@ -106,9 +107,12 @@ class AutopilotEndpoint(Closing):
         gcs_tlog: TlogWriter | None = None,
         monitor_channel: UdpChannel | None = None,
         setpoint_log: Path | None = None,
+        output_log: Path | None = None,
     ) -> None:
         """``tlog``: where the vessel's own link is logged; ``setpoint_log``: where each of its
         companion's setpoints is recorded (``usvlink.rundir.setpoint_log_path``);
+        ``output_log``: where each change of who sets its actuators is
+        (``usvlink.rundir.output_log_path``);
         ``gcs_tlog``: the fleet GCS stream's log, shared by every vessel on it (its owner logs
         what arrives and closes it);
         ``signing_key``: refuse unsigned or badly signed commands, sign all telemetry;
@@ -193,6 +197,11 @@ class AutopilotEndpoint(Closing):
         self._setpoints: list[tuple[int, int]] = []
         self._setpoint_path = setpoint_log
         self._setpoint_writer: SeriesWriter | None = None
+        #: who set the actuators from which ms (``note_output``), since the last flush
+        self._outputs: list[tuple[int, int]] = []
+        self._output_source = OutputSource.NONE
+        self._output_path = output_log
+        self._output_writer: SeriesWriter | None = None
         mv = world.fleet.mavlink
         self.companion = (mv.companion_sysid, mv.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
@@ -247,6 +256,15 @@ class AutopilotEndpoint(Closing):
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
+
+    def note_output(self, t_s: float) -> None:
+        """The actuators act from ``t_s`` on: who sets them is recorded when that changes
+        (what ``sitl offline --timing-from`` needs where the companion did not)."""
+        source = self.autopilot.output_source(self.companion[0])
+        if source != self._output_source:
+            self._output_source = source
+            if self._output_path is not None:
+                self._outputs.append((round(t_s * 1000.0), int(source)))
 
     def handle_datagram(
         self, data: bytes, link: VehicleLink, t_s: float, truth: npt.NDArray[np.float64], load: int
@@ -532,9 +550,10 @@ class AutopilotEndpoint(Closing):
         for link in self.links:
             if link.tlog is not None:
                 link.tlog.flush()
-        self._flush_setpoints()
+        self._flush_records()
 
-    def _flush_setpoints(self) -> None:
+    def _flush_records(self) -> None:
+        """The setpoint and output records since the last flush, each opened at its first."""
         if self._setpoints and self._setpoint_path is not None:
             if self._setpoint_writer is None:
                 self._setpoint_writer = SeriesWriter(
@@ -542,6 +561,11 @@ class AutopilotEndpoint(Closing):
                 )
             self._setpoint_writer.append(np.array(self._setpoints, dtype=float))
             self._setpoints = []
+        if self._outputs and self._output_path is not None:
+            if self._output_writer is None:
+                self._output_writer = SeriesWriter(self._output_path, list(OUTPUT_LOG_COLUMNS))
+            self._output_writer.append(np.array(self._outputs, dtype=float))
+            self._outputs = []
 
     # ---- reporting --------------------------------------------------------------------------
     def latency_stats(self) -> dict[str, float] | None:
@@ -598,13 +622,14 @@ class AutopilotEndpoint(Closing):
         }
 
     def close(self) -> None:
-        """Close the own link's tlog, the setpoint record and the channel (the GCS stream's
-        are shared)."""
+        """Close the own link's tlog, the setpoint and output records and the channel (the
+        GCS stream's are shared)."""
         try:
-            self._flush_setpoints()
+            self._flush_records()
             if self.own.tlog is not None:
                 self.own.tlog.close()
-            if self._setpoint_writer is not None:
-                self._setpoint_writer.close()
+            for writer in (self._setpoint_writer, self._output_writer):
+                if writer is not None:
+                    writer.close()
         finally:
             self.own.channel.close()

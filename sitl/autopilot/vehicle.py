@@ -34,6 +34,7 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -93,6 +94,17 @@ HOME_UNKNOWN = MissionItem(int(MAV.MAV_CMD_NAV_WAYPOINT), int(MAV.MAV_FRAME_GLOB
 #: Rover's RC channels: steering on RC1, throttle on RC3 (``RCMAP_ROLL`` / ``RCMAP_THROTTLE``).
 STEERING_CHANNEL = 1
 THROTTLE_CHANNEL = 3
+
+
+class OutputSource(enum.IntEnum):
+    """What sets the vessel's force and moment (``Autopilot.output_source``): the codes of
+    ``outputs-<id>.csv`` (``usvlink.rundir.output_log_path``)."""
+
+    NONE = 0  # nothing: zero (disarmed, HOLD, or MANUAL without an override)
+    COMPANION = 1  # the companion's setpoints: both channels' overrides, armed in MANUAL
+    OTHER = 2  # the autopilot's own navigation or path, or another sender's overrides
+
+
 #: Failsafe event bits (``Rover.h`` FAILSAFE_EVENT_*), and the words Rover's texts use.
 FAILSAFE_THROTTLE = 1
 FAILSAFE_GCS = 2
@@ -245,6 +257,7 @@ class Autopilot:
     #: channel -> (PWM us, simulated time set): the RC overrides in force
     overrides: dict[int, tuple[int, float]] = field(default_factory=dict)
     last_rc_input_s: float | None = None  # the last new override (no receiver is fitted)
+    override_sysid: int | None = None  # who wrote the last override
     gcs_last_seen_s: float | None = None
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
@@ -361,6 +374,19 @@ class Autopilot:
                 self.steering * self.config.max_yaw_moment_nm,
             )
         return 0.0, 0.0
+
+    def output_source(self, companion_sysid: int) -> OutputSource:
+        """Who sets ``actuator_commands`` (or the navigation's) now."""
+        if self.navigates or self.follows_path:
+            return OutputSource.OTHER
+        if not (self.armed and self.mode == RoverMode.MANUAL):
+            return OutputSource.NONE
+        held = [channel in self.overrides for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
+        if not any(held):
+            return OutputSource.NONE
+        if all(held) and self.override_sysid == companion_sysid:
+            return OutputSource.COMPANION
+        return OutputSource.OTHER
 
     @property
     def follows_route(self) -> bool:
@@ -508,7 +534,8 @@ class Autopilot:
                 return self._drop("not_addressed")
             if not self.sysid_is_gcs(src_sys):
                 return self._drop("not_gcs_setpoint")
-            return self._rc_override([getattr(msg, f"chan{k}_raw") for k in range(1, 9)], t_s)
+            channels = [getattr(msg, f"chan{k}_raw") for k in range(1, 9)]
+            return self._rc_override(src_sys, channels, t_s)
         if kind not in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE"):
             return self._drop("unhandled")
         if not self._addressed(msg.target_system, getattr(msg, "target_component", None)):
@@ -550,11 +577,12 @@ class Autopilot:
             low = int(self.params[f"RC{channel}_MIN"])
             high = int(self.params[f"RC{channel}_MAX"])
             self._set_override(channel, axis_to_pwm(axis, low, high), t_s)
+        self.override_sysid = src_sys
         self.gcs_last_seen_s = t_s
         self._count_setpoint()
         return []
 
-    def _rc_override(self, channels: list[int], t_s: float) -> list[Action]:
+    def _rc_override(self, src_sys: int, channels: list[int], t_s: float) -> list[Action]:
         """``GCS_MAVLINK::handle_rc_channels_override``, channels 1-8: UINT16_MAX leaves a
         channel alone, 0 releases it, anything else overrides it."""
         if self.params["RC_OVERRIDE_TIME"] == 0.0:
@@ -562,6 +590,7 @@ class Autopilot:
         for channel, pwm in enumerate(channels, 1):
             if pwm != UINT16_MAX:
                 self._set_override(channel, int(pwm), t_s)
+        self.override_sysid = src_sys
         self.gcs_last_seen_s = t_s
         self._count_setpoint()
         return []

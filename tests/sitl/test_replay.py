@@ -1,29 +1,39 @@
 """``sitl offline --timing-from``: a paced networked run replayed offline on its own timing.
 
 The records it reads (``samples-<id>.csv`` of each follower's companion, ``setpoints-<id>.csv``
-of each simulated autopilot) are judged like any input: a restarted companion, a row off the
-grid or a torn last row are named. The end-to-end test is the claim itself: a fleet paced by
+and ``outputs-<id>.csv`` of each simulated autopilot) are judged like any input: a row off the
+grid, a torn row and an output the offline loop cannot follow are named, and a restarted
+companion starts its controller afresh. The end-to-end test is the claim itself: a fleet paced by
 the wall clock of this machine, whatever its delays were, is the offline loop on them."""
 
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from mavhelpers import ROOT, free_port_block
+from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
 from offlinehelpers import assert_rows_are_offline
 
+from sitl.autopilot.vehicle import OutputSource
 from sitl.offline import NOT_SAMPLED, run_closed_loop
 from sitl.replay import read_networked_timing, replay_world
 from sitl.scenario import World, load_world
 from sitl.synthetic import with_ports
+from usvlink.companion.policy import Action, LinkPolicy, PolicyState, decide
 from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS, SampleLog
 from usvlink.errors import RunDirectoryError
-from usvlink.rundir import SETPOINT_LOG_COLUMNS, sample_log_path, setpoint_log_path
+from usvlink.rundir import (
+    OUTPUT_LOG_COLUMNS,
+    SETPOINT_LOG_COLUMNS,
+    output_log_path,
+    sample_log_path,
+    setpoint_log_path,
+)
 
 SECONDS = 10.0
 
@@ -141,13 +151,100 @@ def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_pa
     assert tuple(r.applied[3, i]) == want  # 1.015 s: since 1.012 s
 
 
-def test_a_restarted_companion_cannot_be_replayed(tmp_path: Path, case2_path: Path) -> None:
+def write_outputs(run: Path, vessel_id: int, rows: list[tuple[int, OutputSource]]) -> None:
+    """An autopilot's record of who set its actuators from which ms."""
+    lines = [",".join(OUTPUT_LOG_COLUMNS)] + [f"{ms},{int(source)}" for ms, source in rows]
+    output_log_path(run, vessel_id).write_text("\n".join(lines) + "\n")
+
+
+def test_a_restarted_companion_starts_its_controller_afresh(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """Each process's header row starts a controller: its first sample is marked, the torn
+    row a killed one left before the next header is dropped and counted."""
     world = small_world(case2_path)
-    write_run(tmp_path, world, {1: [(1.005, 1.0, 0.005)], 2: [], 3: []}, {})
-    with SampleLog(sample_log_path(tmp_path, 1)) as log:  # the second process
+    write_run(tmp_path, world, {1: [(1.005, 1.0, 0.005), (1.01, 1.005, 0.005)], 2: [], 3: []}, {})
+    path = sample_log_path(tmp_path, 1)
+    path.write_text(path.read_text() + "1.015,1.0")  # killed while writing its row
+    with SampleLog(path) as log:  # the second process
         log.add(1.5, 1.495, 0.005)
-    with pytest.raises(RunDirectoryError, match="2 companion processes"):
+        log.add(1.505, 1.5, 0.005)
+    timing = read_networked_timing(world, tmp_path)
+    assert np.flatnonzero(timing.leader_index[0] != NOT_SAMPLED).tolist() == [5, 10, 500, 505]
+    assert np.flatnonzero(timing.restarts[0]).tolist() == [5, 500]
+    assert timing.notes["companion_restarts"] == 1 and timing.notes["torn_sample_rows"] == 1
+    assert not timing.restarts[1:].any()
+    with SampleLog(path) as log:  # a third process whose clock went back: not one timeline
+        log.add(1.2, 1.195, 0.005)
+    with pytest.raises(RunDirectoryError, match="the samples' times do not increase"):
         read_networked_timing(world, tmp_path)
+
+
+def test_the_autopilot_letting_go_of_the_setpoints_is_a_release(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """Vessel 1's autopilot took its companion's setpoints from 1.005 s, then (its override
+    expired, or a failsafe put it in HOLD) set nothing from 1.3 s until the next setpoint
+    acted at 1.6 s: one release, at 1.3 s."""
+    world = small_world(case2_path)
+    samples = {1: [(1.005, 1.0, 0.005), (1.6, 1.595, 0.005)], 2: [], 3: []}
+    write_run(tmp_path, world, samples, {1: [(1005, 1005), (1600, 1600)]})
+    none, companion = OutputSource.NONE, OutputSource.COMPANION
+    write_outputs(tmp_path, 1, [(0, none), (1005, companion), (1300, none), (1600, companion)])
+    timing = read_networked_timing(world, tmp_path)
+    assert np.flatnonzero(timing.releases[0]).tolist() == [300]
+    assert not timing.releases[1:].any()
+
+
+@pytest.mark.parametrize(
+    ("outputs", "refused"),
+    [
+        # RTL, GUIDED or another sender's overrides: the autopilot set the actuators itself
+        ([(1005, OutputSource.COMPANION), (1300, OutputSource.OTHER)], "set its actuators"),
+        # a setpoint that arrived while the autopilot was not taking them
+        ([(1005, OutputSource.COMPANION), (1300, OutputSource.NONE)], "did not act"),
+        # the autopilot went back to a setpoint it had held (a mode change back to MANUAL)
+        ([(1005, OutputSource.COMPANION), (1200, OutputSource.NONE),
+          (1250, OutputSource.COMPANION)], "had held"),
+    ],
+)  # fmt: skip
+def test_outputs_the_offline_loop_cannot_follow_are_named(
+    tmp_path: Path, case2_path: Path, outputs: list[tuple[int, OutputSource]], refused: str
+) -> None:
+    world = small_world(case2_path)
+    samples = {1: [(1.005, 1.0, 0.005), (1.4, 1.395, 0.005)], 2: [], 3: []}
+    write_run(tmp_path, world, samples, {1: [(1005, 1005), (1400, 1400)]})
+    write_outputs(tmp_path, 1, outputs)
+    with pytest.raises(RunDirectoryError, match=rf"outputs-1\.csv: .*{refused}"):
+        read_networked_timing(world, tmp_path)
+
+
+def test_a_leader_state_at_its_age_limit_is_judged_as_the_companion_judges_it(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """A leader state exactly ``leader_max_age_s`` old by the steps is fresh or not by its
+    stamps on the autopilot's clock, in whole microseconds, as the companion's policy says:
+    at 1.002 s the controller runs, at 1.003 s the float difference is past the limit and the
+    command is zero (no command to hold yet)."""
+    from sitl.autopilot.telemetry import micros
+
+    world = load_world(case2_path).variant({"scenario.duration_s": 1.1})
+    cc = world.fleet.companion
+    policy = LinkPolicy(cc.leader_max_age_s, cc.hold_last_s, cc.obstacle_max_age_s)
+    row = world.fleet.index_of(1)
+    verdicts = []
+    for ms in (1002, 1003):
+        run = tmp_path / str(ms)
+        t = micros(cc.start_s + ms / 1000) * 1e-6
+        stamp = micros(cc.start_s + ms / 1000 - cc.leader_max_age_s) * 1e-6
+        at_ms = round(t * 1000)  # the setpoint acts at once
+        write_run(run, world, {1: [(t, stamp, 0.005)], 2: [], 3: []}, {1: [(at_ms, at_ms)]})
+        fresh = decide(policy, PolicyState(), t, stamp, None).action == Action.CONTROL
+        r = run_closed_loop(replay_world(world, run), replay=read_networked_timing(world, run))
+        acted = r.applied[np.searchsorted(r.t_s, 1.005), row]
+        assert bool(np.any(acted != 0.0)) == fresh, ms
+        verdicts.append(fresh)
+    assert verdicts == [True, False]
 
 
 def test_a_stamp_off_the_physics_steps_is_named(tmp_path: Path, case2_path: Path) -> None:
@@ -201,4 +298,37 @@ def test_a_paced_fleet_is_the_offline_loop_on_its_own_timing(
     world = replay_world(load_world(config), out)
     timing = read_networked_timing(world, out)
     assert "leader_state_from_after_the_sample" not in timing.notes
+    assert_rows_are_offline(world, run_closed_loop(world, replay=timing), out, applied_lag=0)
+
+
+@pytest.mark.realtime  # the wall clock's pacing, and a real kill -9, are what is replayed
+def test_a_fleet_whose_companion_was_killed_and_restarted_is_the_offline_loop_on_its_timing(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """The paper's Case 2 paced by the wall clock; vessel 2's companion is killed 3 s into the
+    formation and the launcher starts another. Meanwhile Rover's radio failsafe puts vessel 2
+    in HOLD, and vessel 3 loses its leader's state. The offline loop on the run's own timing,
+    with vessel 2's controller started afresh at the new process's first sample and its
+    commands zero from the step its autopilot stopped acting on them, is the networked run at
+    every row, to the 9 digits the CSV keeps."""
+    base = free_port_block(7)
+    config = tmp_path / "case2.toml"
+    text = with_ports(case2_path.read_text(), base)
+    config.write_text(text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1))
+    out = tmp_path / "run"
+    fleet = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "16",
+         "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    err = kill_companion_in_formation(fleet, config, base + 5, 2)
+    assert fleet.returncode == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert [e["returncode"] for e in s["companions"]["2"]["exits"]] == [-signal.SIGKILL]
+    assert s["companions"]["2"]["starts"] == 2
+    world = replay_world(load_world(config), out)
+    timing = read_networked_timing(world, out)
+    assert timing.notes["companion_restarts"] == 1
+    assert timing.restarts[1].sum() == 2  # vessel 2's two processes
+    assert timing.releases[1].sum() == 1  # its autopilot let go of the first one's setpoints
     assert_rows_are_offline(world, run_closed_loop(world, replay=timing), out, applied_lag=0)

@@ -18,6 +18,7 @@ from sitl.autopilot.vehicle import (
     Autopilot,
     AutopilotConfig,
     FtpNak,
+    OutputSource,
     ParamValue,
     SendOnce,
     SendVersion,
@@ -192,6 +193,29 @@ def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
     forever.handle(rc(65535, 65535, 1900), 0.0)
     forever.update(1000.0)
     assert forever.actuator_commands()[0] == pytest.approx(500.0)
+
+
+def test_who_sets_the_actuators() -> None:
+    """What ``outputs-<id>.csv`` records: nothing until armed in MANUAL with both channels
+    overridden; the companion when it wrote them; another GCS id, or one channel only, is
+    someone else; an expired override is nothing again, and navigation is the autopilot's."""
+    companion = 255
+    ap = Autopilot(with_params(RC_OVERRIDE_TIME=1.0))
+    assert ap.output_source(companion) == OutputSource.NONE
+    ap.handle(manual(800, 0), 0.0)  # kept, but disarmed in HOLD
+    assert ap.output_source(companion) == OutputSource.NONE
+    arm_manual(ap, 0.1)
+    assert ap.output_source(companion) == OutputSource.COMPANION
+    ap.handle(manual(800, 0, sysid=250), 0.2)  # another ground station took over
+    assert ap.output_source(companion) == OutputSource.OTHER
+    ap.handle(manual(800, 0), 0.3)
+    assert ap.output_source(companion) == OutputSource.COMPANION
+    ap.handle(rc(0), 0.4)  # steering released: the throttle alone is the companion's
+    assert ap.output_source(companion) == OutputSource.OTHER
+    ap.update(1.5)  # the throttle's override expired too
+    assert ap.output_source(companion) == OutputSource.NONE
+    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15), 1.6)
+    assert ap.mode == RoverMode.GUIDED and ap.output_source(companion) == OutputSource.OTHER
 
 
 def test_setpoints_outside_manual_are_kept_and_act_in_manual() -> None:
