@@ -268,3 +268,27 @@ def kill_companion_in_formation(
         if fleet.poll() is None:
             fleet.kill()
     return err
+
+
+def fleet_with_a_killed_companion(
+    tmp_path: Path, source: Path, vessel_id: int, seconds: float, *flags: str
+) -> tuple[Path, Path, str]:
+    """``sitl fleet --headless`` of ``source`` for ``seconds`` (and ``flags``), its companions
+    restarted when they exit; vessel ``vessel_id``'s is killed with SIGKILL 3 s into the
+    formation. The fleet must end by itself with 0: (the config run, its run directory, the
+    fleet's stderr)."""
+    from sitl.synthetic import with_ports
+
+    base = free_port_block(7)
+    config = tmp_path / source.name
+    text = with_ports(source.read_text(), base)
+    config.write_text(text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1))
+    out = tmp_path / "run"
+    fleet = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration",
+         str(seconds), *flags, "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    err = kill_companion_in_formation(fleet, config, base + 5, vessel_id)
+    assert fleet.returncode == 0, err
+    return config, out, err

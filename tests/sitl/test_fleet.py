@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from dashhelpers import unlabelled_axes
-from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
+from mavhelpers import ROOT, fleet_with_a_killed_companion, free_port_block
 from pymavlink import mavutil
 
 from sitl.synthetic import with_ports
@@ -105,18 +105,7 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
     """kill -9 of a follower's companion in lockstep: the launcher notices, restarts it (the
     scenario says so), simulated time moves on without it meanwhile, the new companion answers
     again, and the summary says the vessel went uncontrolled, and for how long."""
-    base = free_port_block(7)
-    config = tmp_path / "case2.toml"
-    text = with_ports(case2_path.read_text(), base)
-    config.write_text(text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1))
-    out = tmp_path / "run"
-    fleet = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "14",
-         "--lockstep", "--out", str(out)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    err = kill_companion_in_formation(fleet, config, base + 5, 3)
-    assert fleet.returncode == 0, err
+    _, out, err = fleet_with_a_killed_companion(tmp_path, case2_path, 3, 14, "--lockstep")
     s = json.loads((out / "summary.json").read_text())
     exits = s["companions"]["3"]["exits"]
     assert [e["returncode"] for e in exits] == [-signal.SIGKILL]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mavhelpers import ROOT, free_port_block, kill_companion_in_formation
+from mavhelpers import ROOT, fleet_with_a_killed_companion, free_port_block
 from offlinehelpers import assert_rows_are_offline
 
 from sitl.autopilot.vehicle import OutputSource
@@ -306,23 +306,13 @@ def test_a_fleet_whose_companion_was_killed_and_restarted_is_the_offline_loop_on
     tmp_path: Path, case2_path: Path
 ) -> None:
     """The paper's Case 2 paced by the wall clock; vessel 2's companion is killed 3 s into the
-    formation and the launcher starts another. Meanwhile Rover's radio failsafe puts vessel 2
-    in HOLD, and vessel 3 loses its leader's state. The offline loop on the run's own timing,
+    formation and the launcher starts another. Meanwhile vessel 2's autopilot acts on the last
+    setpoint until its override expires (``RC_OVERRIDE_TIME``), then on none, and vessel 3
+    loses its leader's state. The offline loop on the run's own timing,
     with vessel 2's controller started afresh at the new process's first sample and its
     commands zero from the step its autopilot stopped acting on them, is the networked run at
     every row, to the 9 digits the CSV keeps."""
-    base = free_port_block(7)
-    config = tmp_path / "case2.toml"
-    text = with_ports(case2_path.read_text(), base)
-    config.write_text(text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1))
-    out = tmp_path / "run"
-    fleet = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--duration", "16",
-         "--out", str(out)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    err = kill_companion_in_formation(fleet, config, base + 5, 2)
-    assert fleet.returncode == 0, err
+    config, out, _ = fleet_with_a_killed_companion(tmp_path, case2_path, 2, 16)
     s = json.loads((out / "summary.json").read_text())
     assert [e["returncode"] for e in s["companions"]["2"]["exits"]] == [-signal.SIGKILL]
     assert s["companions"]["2"]["starts"] == 2
