@@ -43,7 +43,14 @@ from sitl.offline import NOT_SAMPLED, last_taken
 from sitl.scenario import World
 from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
 from usvlink.errors import RunDirectoryError
-from usvlink.rundir import output_log_path, read_timeseries, sample_log_path, setpoint_log_path
+from usvlink.rundir import (
+    OUTPUT_LOG_COLUMNS,
+    SETPOINT_LOG_COLUMNS,
+    output_log_path,
+    read_timeseries,
+    sample_log_path,
+    setpoint_log_path,
+)
 
 #: How far (in physics steps) a recorded time may lie from one.
 ON_GRID = 1e-3
@@ -134,7 +141,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         spath = setpoint_log_path(run_dir, vessel.id)
         if not spath.exists():
             continue  # no setpoint acted (a run that ended before its companion engaged)
-        cols = read_timeseries(spath)
+        cols = _read_record(spath, SETPOINT_LOG_COLUMNS)
         sample_s = cols["sample_ms"] / 1000.0
         ks = steps(sample_s, spath)
         inside = (ks >= 0) & (ks <= k_last)
@@ -215,10 +222,15 @@ def _releases(
     released = np.zeros(k_last + 1, dtype=np.bool_)
     if not path.exists():
         return released
-    cols = read_timeseries(path)
+    cols = _read_record(path, OUTPUT_LOG_COLUMNS)
+    codes = cols["source"].astype(np.int64)
+    if not np.isin(cols["source"], [int(s) for s in OutputSource]).all():
+        raise RunDirectoryError(
+            f"{path}: a source that is none of {[int(s) for s in OutputSource]}"
+        )
     at = np.clip(steps(cols["t_ms"] / 1000.0, path), 0, k_last + 1)
     source = np.full(k_last + 2, int(OutputSource.NONE), dtype=np.int64)
-    for k, code in zip(at, cols["source"].astype(np.int64), strict=True):
+    for k, code in zip(at, codes, strict=True):
         source[k:] = code  # in the record's order: the last at a step is the one in force
     source = source[: k_last + 1]
     other = np.flatnonzero(source == int(OutputSource.OTHER))
@@ -247,6 +259,18 @@ def _releases(
         )
     released[1:] = driven[:-1] & ~driven[1:]
     return released
+
+
+def _read_record(path: Path, columns: tuple[str, ...]) -> dict[str, npt.NDArray[np.float64]]:
+    """An autopilot's record: its ``columns``, every value finite."""
+    cols = read_timeseries(path)
+    missing = [c for c in columns if c not in cols]
+    if missing:
+        raise RunDirectoryError(f"{path}: no column {', '.join(missing)}")
+    for name in columns:
+        if not np.isfinite(cols[name]).all():
+            raise RunDirectoryError(f"{path}: a {name} that is not a number")
+    return cols
 
 
 def _read_samples(

@@ -260,7 +260,7 @@ class AutopilotEndpoint(Closing):
     def note_output(self, t_s: float) -> None:
         """The actuators act from ``t_s`` on: who sets them is recorded when that changes
         (what ``sitl offline --timing-from`` needs where the companion did not)."""
-        source = self.autopilot.output_source(self.companion[0])
+        source = self.autopilot.output_source(self.companion)
         if source != self._output_source:
             self._output_source = source
             if self._output_path is not None:

@@ -257,7 +257,7 @@ class Autopilot:
     #: channel -> (PWM us, simulated time set): the RC overrides in force
     overrides: dict[int, tuple[int, float]] = field(default_factory=dict)
     last_rc_input_s: float | None = None  # the last new override (no receiver is fitted)
-    override_sysid: int | None = None  # who wrote the last override
+    override_by: tuple[int, int] | None = None  # who wrote the last override (sysid, compid)
     gcs_last_seen_s: float | None = None
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
@@ -375,8 +375,9 @@ class Autopilot:
             )
         return 0.0, 0.0
 
-    def output_source(self, companion_sysid: int) -> OutputSource:
-        """Who sets ``actuator_commands`` (or the navigation's) now."""
+    def output_source(self, companion: tuple[int, int]) -> OutputSource:
+        """Who sets ``actuator_commands`` (or the navigation's) now; ``companion``: its
+        (sysid, compid)."""
         if self.navigates or self.follows_path:
             return OutputSource.OTHER
         if not (self.armed and self.mode == RoverMode.MANUAL):
@@ -384,7 +385,7 @@ class Autopilot:
         held = [channel in self.overrides for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
         if not any(held):
             return OutputSource.NONE
-        if all(held) and self.override_sysid == companion_sysid:
+        if all(held) and self.override_by == companion:
             return OutputSource.COMPANION
         return OutputSource.OTHER
 
@@ -528,14 +529,15 @@ class Autopilot:
         if kind in TARGET_MESSAGES:
             return self._guided_target(msg, kind, t_s)
         if kind == "MANUAL_CONTROL":
-            return self._manual_control(src_sys, msg.target, int(msg.y), int(msg.z), t_s)
+            source = (src_sys, src_comp)
+            return self._manual_control(source, msg.target, int(msg.y), int(msg.z), t_s)
         if kind == "RC_CHANNELS_OVERRIDE":
             if not self._addressed(msg.target_system, msg.target_component):
                 return self._drop("not_addressed")
             if not self.sysid_is_gcs(src_sys):
                 return self._drop("not_gcs_setpoint")
             channels = [getattr(msg, f"chan{k}_raw") for k in range(1, 9)]
-            return self._rc_override(src_sys, channels, t_s)
+            return self._rc_override((src_sys, src_comp), channels, t_s)
         if kind not in ("COMMAND_LONG", "COMMAND_INT", "SET_MODE"):
             return self._drop("unhandled")
         if not self._addressed(msg.target_system, getattr(msg, "target_component", None)):
@@ -558,14 +560,15 @@ class Autopilot:
         """The fast path for MANUAL_CONTROL (the same checks as ``handle``)."""
         if not self._accepted_source(mc.src_system):
             return self._drop("not_gcs")
-        return self._manual_control(mc.src_system, mc.target, mc.y, mc.z, t_s)
+        source = (mc.src_system, mc.src_component)
+        return self._manual_control(source, mc.target, mc.y, mc.z, t_s)
 
     def _manual_control(
-        self, src_sys: int, target: int, y: int, z: int, t_s: float
+        self, source: tuple[int, int], target: int, y: int, z: int, t_s: float
     ) -> list[Action]:
         """``GCS_MAVLINK_Rover::handle_manual_control``: only from a GCS id and aimed at us;
         y and z override the steering and throttle channels; the GCS counts as seen."""
-        if not self.sysid_is_gcs(src_sys):
+        if not self.sysid_is_gcs(source[0]):
             return self._drop("not_gcs_setpoint")
         if target != self.config.sysid:
             return self._drop("not_addressed")
@@ -577,12 +580,14 @@ class Autopilot:
             low = int(self.params[f"RC{channel}_MIN"])
             high = int(self.params[f"RC{channel}_MAX"])
             self._set_override(channel, axis_to_pwm(axis, low, high), t_s)
-        self.override_sysid = src_sys
+        self.override_by = source
         self.gcs_last_seen_s = t_s
         self._count_setpoint()
         return []
 
-    def _rc_override(self, src_sys: int, channels: list[int], t_s: float) -> list[Action]:
+    def _rc_override(
+        self, source: tuple[int, int], channels: list[int], t_s: float
+    ) -> list[Action]:
         """``GCS_MAVLINK::handle_rc_channels_override``, channels 1-8: UINT16_MAX leaves a
         channel alone, 0 releases it, anything else overrides it."""
         if self.params["RC_OVERRIDE_TIME"] == 0.0:
@@ -590,7 +595,7 @@ class Autopilot:
         for channel, pwm in enumerate(channels, 1):
             if pwm != UINT16_MAX:
                 self._set_override(channel, int(pwm), t_s)
-        self.override_sysid = src_sys
+        self.override_by = source
         self.gcs_last_seen_s = t_s
         self._count_setpoint()
         return []

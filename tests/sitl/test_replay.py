@@ -219,6 +219,26 @@ def test_outputs_the_offline_loop_cannot_follow_are_named(
         read_networked_timing(world, tmp_path)
 
 
+@pytest.mark.parametrize(
+    ("name", "text", "refused"),
+    [
+        ("outputs", "t_ms,source\n1005,7\n", "a source that is none of"),
+        ("outputs", "t_ms,source\nnan,1\n", "a t_ms that is not a number"),
+        ("outputs", "t_ms,who\n1005,1\n", "no column source"),
+        ("setpoints", "sample_ms\n1005\n", "no column acted_ms"),
+        ("setpoints", "sample_ms,acted_ms\n1005,x\n", "cannot read time series"),
+    ],
+)
+def test_a_malformed_autopilot_record_is_named(
+    tmp_path: Path, case2_path: Path, name: str, text: str, refused: str
+) -> None:
+    world = small_world(case2_path)
+    write_run(tmp_path, world, {1: [(1.005, 1.0, 0.005)], 2: [], 3: []}, {1: [(1005, 1005)]})
+    (tmp_path / f"{name}-1.csv").write_text(text)
+    with pytest.raises(RunDirectoryError, match=rf"{name}-1\.csv: {refused}"):
+        read_networked_timing(world, tmp_path)
+
+
 def test_a_leader_state_at_its_age_limit_is_judged_as_the_companion_judges_it(
     tmp_path: Path, case2_path: Path
 ) -> None:
@@ -307,12 +327,15 @@ def test_a_fleet_whose_companion_was_killed_and_restarted_is_the_offline_loop_on
 ) -> None:
     """The paper's Case 2 paced by the wall clock; vessel 2's companion is killed 3 s into the
     formation and the launcher starts another. Meanwhile vessel 2's autopilot acts on the last
-    setpoint until its override expires (``RC_OVERRIDE_TIME``), then on none, and vessel 3
-    loses its leader's state. The offline loop on the run's own timing,
+    setpoint until its override expires (``RC_OVERRIDE_TIME``, 0.2 s here), then on none, and
+    vessel 3 loses its leader's state. The offline loop on the run's own timing,
     with vessel 2's controller started afresh at the new process's first sample and its
     commands zero from the step its autopilot stopped acting on them, is the networked run at
     every row, to the 9 digits the CSV keeps."""
-    config, out, _ = fleet_with_a_killed_companion(tmp_path, case2_path, 2, 16)
+    # an override that lives 0.2 s (the fleet's file: 1 s) has expired before any new
+    # companion can start, so the autopilot lets go of the old one's setpoints in every run
+    more = "\n[sim.autopilot]\nparams = { RC_OVERRIDE_TIME = 0.2 }\n"
+    config, out, _ = fleet_with_a_killed_companion(tmp_path, case2_path, 2, 16, more=more)
     s = json.loads((out / "summary.json").read_text())
     assert [e["returncode"] for e in s["companions"]["2"]["exits"]] == [-signal.SIGKILL]
     assert s["companions"]["2"]["starts"] == 2

@@ -199,7 +199,7 @@ def test_who_sets_the_actuators() -> None:
     """What ``outputs-<id>.csv`` records: nothing until armed in MANUAL with both channels
     overridden; the companion when it wrote them; another GCS id, or one channel only, is
     someone else; an expired override is nothing again, and navigation is the autopilot's."""
-    companion = 255
+    companion = (255, 190)  # the frames' sender
     ap = Autopilot(with_params(RC_OVERRIDE_TIME=1.0))
     assert ap.output_source(companion) == OutputSource.NONE
     ap.handle(manual(800, 0), 0.0)  # kept, but disarmed in HOLD
@@ -207,6 +207,8 @@ def test_who_sets_the_actuators() -> None:
     arm_manual(ap, 0.1)
     assert ap.output_source(companion) == OutputSource.COMPANION
     ap.handle(manual(800, 0, sysid=250), 0.2)  # another ground station took over
+    assert ap.output_source(companion) == OutputSource.OTHER
+    ap.handle(manual(800, 0, compid=230), 0.25)  # the same id, another component (MAVProxy)
     assert ap.output_source(companion) == OutputSource.OTHER
     ap.handle(manual(800, 0), 0.3)
     assert ap.output_source(companion) == OutputSource.COMPANION
