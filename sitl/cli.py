@@ -96,6 +96,8 @@ def _offline(args: argparse.Namespace) -> int:
         replay = read_networked_timing(world, Path(args.timing_from))
         for what, count in replay.notes.items():
             print(f"note: replay approximated at {count} samples: {what}", file=sys.stderr)
+        for what, count in replay.followed.items():
+            print(f"note: replay followed {count}: {what}", file=sys.stderr)
     warn_sampling(world)
     out = Path(args.out)
     show = sys.stderr.isatty() and not args.quiet

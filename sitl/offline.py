@@ -829,7 +829,11 @@ def run_offline(
     }
     extra["leader_age_used_ms"] = leader_ages_used_ms(world, record)
     if replay is not None:
-        extra["replayed_timing"] = {"from": str(replay.source), "approximated": replay.notes}
+        extra["replayed_timing"] = {
+            "from": str(replay.source),
+            "approximated": replay.notes,
+            "followed": replay.followed,
+        }
     log.info("closed loop of %.1f s simulated in %.2f s", world.duration_s, record.wall_time_s)
     return write_run_directory(world, record, out_dir, extra)
 

@@ -72,6 +72,8 @@ class NetworkedTiming:
     path_start_s: float  # when the leader's scripted path started, from the start
     source: Path  # the networked run directory
     notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
+    #: what it followed exactly that an unbroken run does not have (restarts, releases)
+    followed: dict[str, int] = field(default_factory=dict)
 
     @property
     def sampled(self) -> npt.NDArray[np.bool_]:
@@ -95,12 +97,8 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     hold_s = np.full(shape, 1.0 / world.control_rate_hz)
     restarts = np.zeros(shape, dtype=np.bool_)
     releases = np.zeros(shape, dtype=np.bool_)
-    notes = {
-        "leader_state_from_before_the_start": 0,
-        "no_fresh_obstacle_report": 0,
-        "companion_restarts": 0,
-        "torn_sample_rows": 0,
-    }
+    notes = {"leader_state_from_before_the_start": 0, "no_fresh_obstacle_report": 0}
+    followed = {"companion_restarts": 0, "torn_sample_rows": 0}
     max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
 
     def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
@@ -114,8 +112,8 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     for f, vessel in enumerate(followers):
         path = sample_log_path(run_dir, vessel.id)
         t, leader_t, hold, obstacles_used, first, torn = _read_samples(path)
-        notes["torn_sample_rows"] += torn
-        notes["companion_restarts"] += max(0, int(first.sum()) - 1)
+        followed["torn_sample_rows"] += torn
+        followed["companion_restarts"] += max(0, int(first.sum()) - 1)
         k = steps(t, path)
         keep = (k >= 0) & (k <= k_last)
         k, leader_t, hold, first = k[keep], leader_t[keep], hold[keep], first[keep]
@@ -172,6 +170,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         max(0.0, min(known)) if known else 0.0,
         run_dir,
         {k: v for k, v in notes.items() if v},
+        {k: v for k, v in {**followed, "releases": int(releases.sum())}.items() if v},
     )
 
 

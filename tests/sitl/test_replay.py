@@ -172,7 +172,7 @@ def test_a_restarted_companion_starts_its_controller_afresh(
     timing = read_networked_timing(world, tmp_path)
     assert np.flatnonzero(timing.leader_index[0] != NOT_SAMPLED).tolist() == [5, 10, 500, 505]
     assert np.flatnonzero(timing.restarts[0]).tolist() == [5, 500]
-    assert timing.notes["companion_restarts"] == 1 and timing.notes["torn_sample_rows"] == 1
+    assert timing.followed == {"companion_restarts": 1, "torn_sample_rows": 1}
     assert not timing.restarts[1:].any()
     with SampleLog(path) as log:  # a third process whose clock went back: not one timeline
         log.add(1.2, 1.195, 0.005)
@@ -193,6 +193,7 @@ def test_the_autopilot_letting_go_of_the_setpoints_is_a_release(
     write_outputs(tmp_path, 1, [(0, none), (1005, companion), (1300, none), (1600, companion)])
     timing = read_networked_timing(world, tmp_path)
     assert np.flatnonzero(timing.releases[0]).tolist() == [300]
+    assert timing.followed == {"releases": 1}
     assert not timing.releases[1:].any()
 
 
@@ -341,7 +342,7 @@ def test_a_fleet_whose_companion_was_killed_and_restarted_is_the_offline_loop_on
     assert s["companions"]["2"]["starts"] == 2
     world = replay_world(load_world(config), out)
     timing = read_networked_timing(world, out)
-    assert timing.notes["companion_restarts"] == 1
+    assert timing.followed["companion_restarts"] == 1 and timing.followed["releases"] == 1
     assert timing.restarts[1].sum() == 2  # vessel 2's two processes
     assert timing.releases[1].sum() == 1  # its autopilot let go of the first one's setpoints
     assert_rows_are_offline(world, run_closed_loop(world, replay=timing), out, applied_lag=0)
