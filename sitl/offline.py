@@ -211,15 +211,18 @@ def _closed_loop(
                     last_good[f] = -1
                 stale = idx < 0 or lag > max_age_samples
                 expired = last_good[f] < 0 or ks - last_good[f] > hold_samples
+                t_seen = ks * dt_control_s
+                age = lag * dt_control_s
                 if float32:
-                    # as the companion decides: the stamps' ages on the autopilot's clock
-                    t_us = micros(clock0_s + ks * dt_control_s)
+                    # the autopilot's clock in whole microseconds, as ODOMETRY stamps it; the
+                    # companion judges the ages on it
+                    t_seen = micros(clock0_s + ks * dt_control_s) * 1e-6
                     if not stale:
-                        age_s = t_us * 1e-6 - micros(clock0_s + idx * dt_control_s) * 1e-6
-                        stale = age_s > max_age_s
+                        age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
+                        stale = age > max_age_s
                     if not expired:
-                        held_s = t_us * 1e-6 - micros(clock0_s + last_good[f] * dt_control_s) * 1e-6
-                        expired = held_s > hold_s
+                        held = t_seen - micros(clock0_s + last_good[f] * dt_control_s) * 1e-6
+                        expired = held > hold_s
                 if ks < engage_k:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
@@ -231,12 +234,6 @@ def _closed_loop(
                 else:
                     own = _seen(history[ks % depth, i], float32)
                     lead = _seen(history[idx % depth, j], float32)
-                    t_seen = ks * dt_control_s
-                    age = lag * dt_control_s
-                    if float32:
-                        # the autopilot's clock in whole microseconds, as ODOMETRY stamps it
-                        t_seen = micros(clock0_s + ks * dt_control_s) * 1e-6
-                        age = t_seen - micros(clock0_s + idx * dt_control_s) * 1e-6
                     if predict and lag != 0:
                         lead = predict_pose(lead, age)
                     new_state, out = follower_step(

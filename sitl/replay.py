@@ -111,13 +111,13 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
 
     for f, vessel in enumerate(followers):
         path = sample_log_path(run_dir, vessel.id)
-        t, leader_t, hold, obstacles_used, first, torn = _read_samples(path)
-        followed["torn_sample_rows"] += torn
-        followed["companion_restarts"] += max(0, int(first.sum()) - 1)
-        k = steps(t, path)
+        log = read_sample_log(path)
+        followed["torn_sample_rows"] += log.torn_rows
+        followed["companion_restarts"] += max(0, int(log.first.sum()) - 1)
+        k = steps(log.t_s, path)
         keep = (k >= 0) & (k <= k_last)
-        k, leader_t, hold, first = k[keep], leader_t[keep], hold[keep], first[keep]
-        notes["no_fresh_obstacle_report"] += int((obstacles_used[keep] < 0).sum())
+        k, leader_t, hold, first = k[keep], log.leader_t_s[keep], log.hold_s[keep], log.first[keep]
+        notes["no_fresh_obstacle_report"] += int((log.obstacles_used[keep] < 0).sum())
         heard = np.isfinite(leader_t)
         idx = np.full(k.size, -1, dtype=np.int64)
         idx[heard] = steps(leader_t[heard], path)
@@ -125,7 +125,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         notes["leader_state_from_before_the_start"] += int(before.sum())
         idx[before] = 0
         if np.any(idx - k > max_ahead):
-            bad = float(t[keep][np.argmax(idx - k > max_ahead)])
+            bad = float(log.t_s[keep][np.argmax(idx - k > max_ahead)])
             raise RunDirectoryError(
                 f"{path}: the sample at t = {bad:.6f} s has a leader state from more than "
                 "leader_max_age_s later"
@@ -148,7 +148,12 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         )
         delays[f, ks[inside]] = acted.astype(np.int64)
         releases[f] = _releases(
-            world, run_dir, vessel.id, ks[inside] + delays[f, ks[inside]], steps, k_last
+            output_log_path(run_dir, vessel.id),
+            vessel.id,
+            ks[inside] + delays[f, ks[inside]],
+            steps,
+            k_last,
+            physics_hz,
         )
     # the offline loop acts on a command of its first step at once (a companion engages
     # later: its arming and mode change take a sample)
@@ -207,17 +212,16 @@ def _networked_summary(run_dir: Path) -> dict[str, Any]:
 
 
 def _releases(
-    world: World,
-    run_dir: Path,
+    path: Path,
     vessel_id: int,
     acted: npt.NDArray[np.int64],
     steps: Callable[[npt.NDArray[np.float64], Path], npt.NDArray[np.int64]],
     k_last: int,
+    physics_hz: float,
 ) -> npt.NDArray[np.bool_]:
     """(k_last + 1,): the steps from which the follower's autopilot stopped acting on its
-    companion's setpoints (``acted``: the steps they acted from), as its output record says.
-    A record of no change (a run directory from before the record existed) releases nothing."""
-    path = output_log_path(run_dir, vessel_id)
+    companion's setpoints (``acted``: the steps they acted from), as its output record at
+    ``path`` says. No record (a run directory from before it existed) releases nothing."""
     released = np.zeros(k_last + 1, dtype=np.bool_)
     if not path.exists():
         return released
@@ -228,13 +232,14 @@ def _releases(
             f"{path}: a source that is none of {[int(s) for s in OutputSource]}"
         )
     at = np.clip(steps(cols["t_ms"] / 1000.0, path), 0, k_last + 1)
-    source = np.full(k_last + 2, int(OutputSource.NONE), dtype=np.int64)
-    for k, code in zip(at, codes, strict=True):
-        source[k:] = code  # in the record's order: the last at a step is the one in force
-    source = source[: k_last + 1]
+    # the source in force at each step: the record's last row at or before it
+    row_at = np.full(k_last + 2, -1, dtype=np.int64)
+    np.maximum.at(row_at, at, np.arange(at.size))
+    row = np.maximum.accumulate(row_at)[: k_last + 1]
+    source = np.where(row >= 0, codes[np.maximum(row, 0)], int(OutputSource.NONE))
     other = np.flatnonzero(source == int(OutputSource.OTHER))
     if other.size:
-        t = other[0] / world.sim.physics_rate_hz
+        t = other[0] / physics_hz
         raise RunDirectoryError(
             f"{path}: from {t:.3f} s after the start vessel {vessel_id}'s autopilot set its "
             "actuators itself (navigation, or another sender's overrides); a replay follows "
@@ -243,7 +248,7 @@ def _releases(
     driven = source == int(OutputSource.COMPANION)
     acted = acted[acted <= k_last]
     if np.any(~driven[acted]):
-        t = acted[np.argmax(~driven[acted])] / world.sim.physics_rate_hz
+        t = acted[np.argmax(~driven[acted])] / physics_hz
         raise RunDirectoryError(
             f"{path}: a setpoint of vessel {vessel_id}'s companion at {t:.3f} s after the "
             "start did not act"
@@ -251,7 +256,7 @@ def _releases(
     resumed = np.flatnonzero(driven[1:] & ~driven[:-1]) + 1
     unasked = np.setdiff1d(resumed, acted)
     if unasked.size:
-        t = unasked[0] / world.sim.physics_rate_hz
+        t = unasked[0] / physics_hz
         raise RunDirectoryError(
             f"{path}: at {t:.3f} s after the start vessel {vessel_id}'s autopilot acted on a "
             "setpoint it had held, not on a new one"
@@ -272,19 +277,20 @@ def _read_record(path: Path, columns: tuple[str, ...]) -> dict[str, npt.NDArray[
     return cols
 
 
-def _read_samples(
-    path: Path,
-) -> tuple[
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.int64],
-    npt.NDArray[np.bool_],
-    int,
-]:
-    """A companion's sample log: its samples' times, their leader stamps (NaN: none), holds,
-    the obstacle detections each used (-1: no fresh report), which is a process's first, and
-    how many rows a killed process left torn."""
+@dataclass(frozen=True)
+class SampleLogRecord:
+    """A companion's sample log (``usvlink.companion.samplelog``), one entry per row."""
+
+    t_s: npt.NDArray[np.float64]  # the samples' times
+    leader_t_s: npt.NDArray[np.float64]  # their leader states' stamps (NaN: none)
+    hold_s: npt.NDArray[np.float64]  # the holds assumed
+    obstacles_used: npt.NDArray[np.int64]  # detections used (-1: no fresh report)
+    first: npt.NDArray[np.bool_]  # a process's first sample
+    torn_rows: int  # rows a killed process left torn (dropped)
+
+
+def read_sample_log(path: Path) -> SampleLogRecord:
+    """A companion's sample log, every process's rows in order."""
     header = ",".join(SAMPLE_LOG_COLUMNS)
     try:
         text = path.read_text(encoding="utf-8")
@@ -318,7 +324,7 @@ def _read_samples(
         starts = False
     if np.any(np.diff(t) <= 0.0):
         raise RunDirectoryError(f"{path}: the samples' times do not increase")
-    return (
+    return SampleLogRecord(
         np.array(t),
         np.array(leader),
         np.array(hold),

@@ -106,6 +106,36 @@ class SeriesWriter(Closing):
         self._fh.close()
 
 
+class RowLog(Closing):
+    """Rows of a CSV time series kept until ``flush``: the file is made at the first flush
+    with rows (none, no file), and with no ``path`` nothing is kept."""
+
+    def __init__(self, path: Path | None, columns: tuple[str, ...]) -> None:
+        self.path = path
+        self.columns = columns
+        self._rows: list[tuple[float, ...]] = []
+        self._writer: SeriesWriter | None = None
+
+    def add(self, *row: float) -> None:
+        if self.path is not None:
+            self._rows.append(row)
+
+    def flush(self) -> None:
+        if not self._rows or self.path is None:
+            return
+        if self._writer is None:
+            self._writer = SeriesWriter(self.path, list(self.columns))
+        self._writer.append(np.array(self._rows, dtype=float))
+        self._rows = []
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            if self._writer is not None:
+                self._writer.close()
+
+
 def write_timeseries(path: Path, columns: list[str], data: npt.NDArray[np.float64]) -> None:
     """A whole time series at once."""
     with SeriesWriter(path, columns) as writer:

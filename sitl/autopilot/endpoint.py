@@ -59,7 +59,7 @@ from usvlink.mavlink.codec import (
 from usvlink.mavlink.signing import advance_signing_clock, sign_outgoing
 from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
-from usvlink.rundir import OUTPUT_LOG_COLUMNS, SETPOINT_LOG_COLUMNS, SeriesWriter
+from usvlink.rundir import OUTPUT_LOG_COLUMNS, SETPOINT_LOG_COLUMNS, RowLog
 
 log = logging.getLogger(__name__)
 
@@ -194,14 +194,10 @@ class AutopilotEndpoint(Closing):
         #: each of the companion's setpoints since the last flush: the ms of the sample it
         #: answers, the ms it acted from (what ``sitl offline --timing-from`` replays), written
         #: out with the tlogs to ``setpoint_log`` (opened at the first)
-        self._setpoints: list[tuple[int, int]] = []
-        self._setpoint_path = setpoint_log
-        self._setpoint_writer: SeriesWriter | None = None
-        #: who set the actuators from which ms (``note_output``), since the last flush
-        self._outputs: list[tuple[int, int]] = []
+        self._setpoints = RowLog(setpoint_log, SETPOINT_LOG_COLUMNS)
+        #: who set the actuators from which ms (``note_output``), written out the same way
+        self._outputs = RowLog(output_log, OUTPUT_LOG_COLUMNS)
         self._output_source = OutputSource.NONE
-        self._output_path = output_log
-        self._output_writer: SeriesWriter | None = None
         mv = world.fleet.mavlink
         self.companion = (mv.companion_sysid, mv.companion_compid)
         #: MANUAL_CONTROL taken from the vessel's own companion (what a setpoint loss is
@@ -251,8 +247,7 @@ class AutopilotEndpoint(Closing):
             acted_ms = round(t_s * 1000.0)
             delay_ms = (acted_ms - tag) % LATENCY_TAG_MODULUS
             self.actuation_delay.add(delay_ms / 1000.0)
-            if self._setpoint_path is not None:
-                self._setpoints.append((acted_ms - delay_ms, acted_ms))
+            self._setpoints.add(acted_ms - delay_ms, acted_ms)
         sent = self._odom_sent.get(tag)
         if sent is not None and len(self.latency_s) < MAX_LATENCY_SAMPLES:
             self.latency_s.append(time.monotonic() - sent)
@@ -263,8 +258,7 @@ class AutopilotEndpoint(Closing):
         source = self.autopilot.output_source(self.companion)
         if source != self._output_source:
             self._output_source = source
-            if self._output_path is not None:
-                self._outputs.append((round(t_s * 1000.0), int(source)))
+            self._outputs.add(round(t_s * 1000.0), int(source))
 
     def handle_datagram(
         self, data: bytes, link: VehicleLink, t_s: float, truth: npt.NDArray[np.float64], load: int
@@ -550,22 +544,8 @@ class AutopilotEndpoint(Closing):
         for link in self.links:
             if link.tlog is not None:
                 link.tlog.flush()
-        self._flush_records()
-
-    def _flush_records(self) -> None:
-        """The setpoint and output records since the last flush, each opened at its first."""
-        if self._setpoints and self._setpoint_path is not None:
-            if self._setpoint_writer is None:
-                self._setpoint_writer = SeriesWriter(
-                    self._setpoint_path, list(SETPOINT_LOG_COLUMNS)
-                )
-            self._setpoint_writer.append(np.array(self._setpoints, dtype=float))
-            self._setpoints = []
-        if self._outputs and self._output_path is not None:
-            if self._output_writer is None:
-                self._output_writer = SeriesWriter(self._output_path, list(OUTPUT_LOG_COLUMNS))
-            self._output_writer.append(np.array(self._outputs, dtype=float))
-            self._outputs = []
+        self._setpoints.flush()
+        self._outputs.flush()
 
     # ---- reporting --------------------------------------------------------------------------
     def latency_stats(self) -> dict[str, float] | None:
@@ -625,11 +605,9 @@ class AutopilotEndpoint(Closing):
         """Close the own link's tlog, the setpoint and output records and the channel (the
         GCS stream's are shared)."""
         try:
-            self._flush_records()
             if self.own.tlog is not None:
                 self.own.tlog.close()
-            for writer in (self._setpoint_writer, self._output_writer):
-                if writer is not None:
-                    writer.close()
+            self._setpoints.close()
+            self._outputs.close()
         finally:
             self.own.channel.close()
