@@ -140,13 +140,14 @@ def _command_messages(mav: Any, sysid: int) -> list[Any]:
     ]
 
 
-def _packers(companion: tuple[int, int], key: bytes | None) -> list[Any]:
-    """A GCS and a spoofed companion ((sysid, compid)), signing with ``key`` when given."""
+def _packers(companion: tuple[int, int], key: bytes | None, rng: random.Random) -> list[Any]:
+    """A GCS and a spoofed companion ((sysid, compid)), signing with ``key`` when given, on
+    link ids drawn from ``rng`` (the campaign's seed, so its pools are the same every run)."""
     out = []
     for src, comp in ((255, 190), companion):
         mav = MAV.MAVLink(None, srcSystem=src, srcComponent=comp)
         if key is not None:
-            sign_outgoing(mav, key, random.randrange(256))
+            sign_outgoing(mav, key, rng.randrange(256))
         out.append(mav)
     return out
 
@@ -190,8 +191,8 @@ def mavlink_pools(
     """Datagrams of every kind (``MAVLINK_KINDS``) for vessel ``sysid``, a pool each;
     ``companion``: the (sysid, compid) its companion sends as."""
     rng = random.Random(seed)
-    unsigned = _frames(_packers(companion, None), sysid)
-    wrong = _frames(_packers(companion, rng.randbytes(32)), sysid)
+    unsigned = _frames(_packers(companion, None, rng), sysid)
+    wrong = _frames(_packers(companion, rng.randbytes(32), rng), sysid)
     valid = unsigned + wrong
 
     def flipped() -> bytes:
