@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
+from sitl.autopilot.channels import rover_applied
 from sitl.autopilot.params import ParameterTable
 from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
@@ -159,8 +159,9 @@ def _closed_loop(
     f's queue (``queue`` (n_followers, depth, 2) of commands, ``queue_at`` their physics steps
     from the start, ``heads``/``tails`` the next to act and the next free, counting on), in
     the order of their samples.
-    ``channels`` (2, 4), when not empty: the throttle and steering channels' (min, max, trim,
-    dead zone) through which Rover reads each command (``sitl.autopilot.channels``);
+    ``channels`` (3, 4), when not empty: the throttle and steering channels' (min, max, trim,
+    dead zone) through which Rover reads each command, and its steer type
+    (``rover_channels``, ``sitl.autopilot.channels``);
     ``float32`` rounds the states the controllers see. ``sampled[k]``: the autopilots sent
     ODOMETRY at sample k (``telemetry_samples``); at the others the commands are held.
     ``last_diag`` (n_followers, columns): each follower's last controller output, which every
@@ -243,23 +244,14 @@ def _closed_loop(
                     pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
                     pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
                     if channels.shape[0] > 0:
-                        pending[i, 0] = rover_applied(
+                        pending[i, 0], pending[i, 1] = rover_applied(
                             pending[i, 0],
-                            limits[i, 0],
-                            channels[0, 0],
-                            channels[0, 1],
-                            channels[0, 2],
-                            channels[0, 3],
-                            THROTTLE_HIGH,
-                        )
-                        pending[i, 1] = rover_applied(
                             pending[i, 1],
+                            limits[i, 0],
                             limits[i, 1],
-                            channels[1, 0],
-                            channels[1, 1],
-                            channels[1, 2],
-                            channels[1, 3],
-                            STEERING_HIGH,
+                            (channels[0, 0], channels[0, 1], channels[0, 2], channels[0, 3]),
+                            (channels[1, 0], channels[1, 1], channels[1, 2], channels[1, 3]),
+                            channels[2, 0],
                         )
                     write_output_row(out, last_diag[f])
                     last_good[f] = ks
@@ -337,13 +329,21 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
 
 
 def rover_channels(world: World) -> npt.NDArray[np.int64]:
-    """The throttle (RC3) and steering (RC1) channels' (min, max, trim, dead zone) from the
-    vessels' parameter file: how the networked autopilot reads every setpoint."""
+    """How the networked autopilot reads and mixes every setpoint, from the vessels' parameter
+    file: the throttle (RC3) and steering (RC1) channels' (min, max, trim, dead zone), then
+    (``PILOT_STEER_TYPE``, 0, 0, 0). The offline loop has no main loop to slew the throttle on,
+    so a file with ``MOT_SLEWRATE`` on is refused."""
     p = ParameterTable({}, world.autopilot.params)
-    return np.array(
-        [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)],
-        dtype=np.int64,
-    )
+    if p["MOT_SLEWRATE"] > 0:
+        raise ScenarioError(
+            "sim.autopilot.params.MOT_SLEWRATE",
+            f"{p['MOT_SLEWRATE']:g} %/s; the offline loop applies Rover's setpoint path "
+            "without the throttle slew: set it to 0 (as configs/rover-boat.parm does) or "
+            "leave sim.offline.quantise_commands off",
+        )
+    rows = [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)]
+    rows.append([int(p["PILOT_STEER_TYPE"]), 0, 0, 0])
+    return np.array(rows, dtype=np.int64)
 
 
 def actuation_delays(world: World, k_last: int) -> npt.NDArray[np.int64]:

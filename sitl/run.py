@@ -447,6 +447,7 @@ class FleetSim(Closing):
         for ep in self.endpoints:
             ap = ep.autopilot
             i = ep.index
+            ap.step_motors(self.t_s)
             ep.note_output(self.t_s)
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()
             if ap.navigates:

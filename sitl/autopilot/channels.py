@@ -5,7 +5,21 @@ offline kernel, so the offline loop can apply exactly what the networked autopil
   (``GCS_MAVLINK::manual_override``, offset 1000, scaler 2000; INT16_MAX releases the channel).
 - ``rc_control_in``: the channel's input (``RC_Channel::pwm_to_angle_dz_trim``): constrained to
   its range, zero in the dead zone around trim, scaled with C's integer division.
-- ``rover_applied``: a companion's command (N or N m) as the hull receives it after both.
+- ``rc_norm_input_dz``: the channel's input in [-1, 1] (``RC_Channel::norm_input_dz``), which
+  the two-paddle steer type reads instead.
+- ``manual_pilot``: MANUAL's throttle and steering from the two readings
+  (``Mode::get_pilot_input``, ``Mode::get_pilot_desired_steering_and_throttle``): the steer
+  type's mixing and its reversal of the steering when the throttle is negative, then the skid
+  steering boat's proportional reduction where |steering| + |throttle| exceeds full scale.
+- ``slew_limited``: ``AP_MotorsUGV::get_slew_limited_throttle`` (``MOT_SLEWRATE``), and whether
+  the limit reversed the throttle's sign (MANUAL then reverses the steering too).
+- ``rover_applied``: a companion's force and moment commands (N, N m) as the hull receives them
+  after the channels and MANUAL's mixing (the slew, a state of the loop, apart).
+
+Read in ArduPilot's ``Rover/mode.cpp`` and ``libraries/AR_Motors/AP_MotorsUGV.cpp`` (master,
+2026). The simulated vessels are skid-steering boats: a thruster each side
+(``SERVOn_FUNCTION`` 73 and 74), so the hull gets a surge force and a yaw moment whose sign does
+not depend on the direction of travel.
 """
 
 from __future__ import annotations
@@ -18,6 +32,13 @@ from usvlink.mavlink.codec import INT16_MAX, axis_from_unit
 #: What ``get_control_in`` returns at full deflection: centidegrees (SERVO_MAX), percent.
 STEERING_HIGH = 4500
 THROTTLE_HIGH = 100
+
+#: ``PILOT_STEER_TYPE`` (``Rover::PilotSteerType``)
+STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
+STEER_TWO_PADDLES = 1  # left paddle on the steering channel, right on the throttle channel
+STEER_DIR_REVERSED_WHEN_REVERSING = 2  # as the default
+STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read: what a force-and-moment law needs
+SKID_STEERING = True  # the simulated boats (``AP_MotorsUGV::have_skid_steering``)
 
 
 @jitable
@@ -39,6 +60,60 @@ def rc_control_in(pwm: int, low: int, high: int, trim: int, dead_zone: int, full
 
 
 @jitable
+def rc_norm_input_dz(pwm: int, low: int, high: int, trim: int, dead_zone: int) -> float:
+    """``RC_Channel::norm_input_dz``: the PWM as [-1, 1] either side of the dead zone."""
+    top = trim + dead_zone
+    bottom = trim - dead_zone
+    if pwm < bottom and bottom > low:
+        ret = (pwm - bottom) / (bottom - low)
+    elif pwm > top and high > top:
+        ret = (pwm - top) / (high - top)
+    else:
+        ret = 0.0
+    return max(-1.0, min(1.0, ret))
+
+
+@jitable
+def paddles(left: float, right: float) -> tuple[float, float]:
+    """Two paddles' inputs in [-1, 1] as (throttle %, steering cd): the mean and the half
+    difference."""
+    return 0.5 * (left + right) * 100.0, (left - right) * 0.5 * 4500.0
+
+
+@jitable
+def reverses_steering(steer_type: int) -> bool:
+    """The steer types whose steering is reversed with the throttle's sign."""
+    return steer_type in (STEER_DEFAULT, STEER_DIR_REVERSED_WHEN_REVERSING)
+
+
+@jitable
+def manual_pilot(
+    throttle_pct: float, steering_cd: float, steer_type: int, skid: bool
+) -> tuple[float, float]:
+    """MANUAL's (throttle %, steering cd) from the readings, before the slew: the default steer
+    types reverse the steering when the throttle is negative (``Mode::get_pilot_input``), and a
+    skid-steering boat scales both down by |steering| + |throttle| where that passes full scale
+    (``Mode::get_pilot_desired_steering_and_throttle``)."""
+    if reverses_steering(steer_type) and throttle_pct < 0.0:
+        steering_cd = -steering_cd
+    if skid:
+        s = abs(max(-1.0, min(1.0, steering_cd / STEERING_HIGH))) + abs(
+            max(-1.0, min(1.0, throttle_pct * 0.01))
+        )
+        if s > 1.0:
+            steering_cd /= s
+            throttle_pct /= s
+    return throttle_pct, steering_cd
+
+
+@jitable
+def slew_limited(throttle_pct: float, previous_pct: float, change_max_pct: float) -> float:
+    """``AP_MotorsUGV::get_slew_limited_throttle``: within ``change_max_pct`` of the previous
+    loop's throttle (``MOT_SLEWRATE`` x the loop's time step)."""
+    return max(previous_pct - change_max_pct, min(previous_pct + change_max_pct, throttle_pct))
+
+
+@jitable
 def axis_to_pwm(value: int, low: int, high: int) -> int:
     """A MANUAL_CONTROL axis onto a channel's range; INT16_MAX releases the channel (0)."""
     if value == INT16_MAX:
@@ -48,13 +123,31 @@ def axis_to_pwm(value: int, low: int, high: int) -> int:
 
 @jitable
 def rover_applied(
-    command: float, limit: float, low: int, high: int, trim: int, dead_zone: int, full: int
-) -> float:
-    """A companion's force or moment command (clipped to +-``limit``), sent as a MANUAL_CONTROL
-    axis and read by Rover's channel: what the hull then gets."""
-    axis = axis_from_unit(command / limit)
-    reading = rc_control_in(axis_to_pwm(axis, low, high), low, high, trim, dead_zone, full)
-    # in the autopilot's order (``Autopilot.steering`` is the reading over its full scale, then
-    # times the limit): reading * limit / full differs in the last bit for 2112 of the 9001
-    # steering readings, and the offline loop then drifts from the networked one
-    return (reading / full) * limit
+    surge_n: float,
+    yaw_nm: float,
+    surge_limit_n: float,
+    yaw_limit_nm: float,
+    throttle_channel: tuple[int, int, int, int],
+    steering_channel: tuple[int, int, int, int],
+    steer_type: int,
+) -> tuple[float, float]:
+    """A companion's surge force and yaw moment commands (clipped to their limits), sent as
+    MANUAL_CONTROL axes, read by Rover's throttle (RC3) and steering (RC1) channels, each
+    (min, max, trim, dead zone), and mixed as MANUAL mixes them: what the hull then gets."""
+    t_low, t_high, t_trim, t_dz = throttle_channel
+    s_low, s_high, s_trim, s_dz = steering_channel
+    t_pwm = axis_to_pwm(axis_from_unit(surge_n / surge_limit_n), t_low, t_high)
+    s_pwm = axis_to_pwm(axis_from_unit(yaw_nm / yaw_limit_nm), s_low, s_high)
+    if steer_type == STEER_TWO_PADDLES:
+        throttle, steering = paddles(
+            rc_norm_input_dz(s_pwm, s_low, s_high, s_trim, s_dz),
+            rc_norm_input_dz(t_pwm, t_low, t_high, t_trim, t_dz),
+        )
+    else:
+        throttle = float(rc_control_in(t_pwm, t_low, t_high, t_trim, t_dz, THROTTLE_HIGH))
+        steering = float(rc_control_in(s_pwm, s_low, s_high, s_trim, s_dz, STEERING_HIGH))
+    throttle, steering = manual_pilot(throttle, steering, steer_type, SKID_STEERING)
+    # in the autopilot's order (``Autopilot.actuator_commands``: the reading over its full
+    # scale, then times the limit): reading * limit / full differs in the last bit for 2112 of
+    # the 9001 steering readings, and the offline loop then drifts from the networked one
+    return (throttle / THROTTLE_HIGH) * surge_limit_n, (steering / STEERING_HIGH) * yaw_limit_nm

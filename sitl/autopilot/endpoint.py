@@ -458,7 +458,7 @@ class AutopilotEndpoint(Closing):
 
     # ---- outbound ---------------------------------------------------------------------------
     def next_due_s(self) -> float:
-        return min(link.rates.next_due_s() for link in self.links)
+        return min(self.autopilot.motors_due_s(), *(link.rates.next_due_s() for link in self.links))
 
     def emit(
         self,

@@ -106,6 +106,22 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("MOT_THR_MAX", 100, 5, 100, True, doc="the most throttle applied (%)"),
     ParamSpec(
+        "MOT_SLEWRATE",
+        100,
+        0,
+        1000,
+        True,
+        doc="the throttle moves at most this fast (%/s); 0: at once (AP_MotorsUGV)",
+    ),
+    ParamSpec(
+        "PILOT_STEER_TYPE",
+        0,
+        0,
+        3,
+        True,
+        doc="0, 2: steering reversed when reversing; 1: two paddles; 3: steering unchanged",
+    ),
+    ParamSpec(
         "SCHED_LOOP_RATE",
         50,
         50,

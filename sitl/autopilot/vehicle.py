@@ -16,6 +16,12 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   MANUAL. The channel reads as ArduPilot reads it (``RC_Channel::pwm_to_angle_dz_trim``):
   constrained to its range, a dead zone ``RCn_DZ`` around ``RCn_TRIM``, throttle in whole
   percent, steering in centidegrees of 45 degrees.
+- **MANUAL's mixing** (``Mode::get_pilot_input``, ``Mode::get_pilot_desired_steering_and_throttle``,
+  ``AP_MotorsUGV::slew_limit_throttle``; ``sitl.autopilot.channels``): ``PILOT_STEER_TYPE``
+  0 and 2 reverse the steering while the throttle is negative, 1 reads two paddles; the
+  skid-steering boat scales throttle and steering down where their sum passes full scale; the
+  throttle moves at most ``MOT_SLEWRATE`` % a second, one main-loop tick
+  (``SCHED_LOOP_RATE``) at a time, and the outputs change only on those ticks while it does.
 - **Failsafes** (``Rover::radio_failsafe_check``, ``Rover::gcs_failsafe_check``,
   ``Rover::failsafe_trigger``): the radio failsafe (``FS_THR_ENABLE``) when no RC input or new
   override came for ``RC_FS_TIMEOUT``; the GCS failsafe (``FS_GCS_ENABLE``) when a GCS id once
@@ -42,10 +48,17 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.channels import (
+    SKID_STEERING,
+    STEER_TWO_PADDLES,
     STEERING_HIGH,
     THROTTLE_HIGH,
     axis_to_pwm,
+    manual_pilot,
+    paddles,
     rc_control_in,
+    rc_norm_input_dz,
+    reverses_steering,
+    slew_limited,
 )
 from sitl.autopilot.guided import (
     STOP,
@@ -66,7 +79,7 @@ from sitl.autopilot.params import (
     ParameterTable,
     stream_parameter,
 )
-from sitl.autopilot.streams import TELEMETRY_MESSAGES
+from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.codec import (
     INT16_MAX,
@@ -291,6 +304,11 @@ class Autopilot:
         )
         #: channel -> (the table, its version, its RC range), as _rc_range read them
         self._rc_ranges: dict[int, tuple[ParameterTable, int, tuple[int, int, int, int]]] = {}
+        #: MOT_SLEWRATE's state: the last main-loop tick taken, and the (throttle %, steering
+        #: cd) it set (``AP_MotorsUGV::_throttle_prev`` and the outputs until the next tick)
+        self._motor_tick = -1
+        self._motor_out = (0.0, 0.0)
+        self._loop = LoopClock(int(self.params["SCHED_LOOP_RATE"]))  # read at boot
 
     @property
     def failsafe(self) -> bool:
@@ -347,13 +365,70 @@ class Autopilot:
 
     @property
     def throttle(self) -> float:
-        """Throttle in [-1, 1] as the channel reads now (whole percent)."""
-        return self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH) / THROTTLE_HIGH
+        """Throttle in [-1, 1] as MANUAL applies it now (``actuator_commands``)."""
+        return self._manual_output()[0] / THROTTLE_HIGH
 
     @property
     def steering(self) -> float:
-        """Steering in [-1, 1] as the channel reads now (centidegrees of 45 degrees)."""
-        return self.channel_in(STEERING_CHANNEL, STEERING_HIGH) / STEERING_HIGH
+        """Steering in [-1, 1] as MANUAL applies it now."""
+        return self._manual_output()[1] / STEERING_HIGH
+
+    def pilot_input(self) -> tuple[float, float]:
+        """MANUAL's (throttle %, steering cd) from the channels now, before the slew
+        (``sitl.autopilot.channels.manual_pilot``)."""
+        steer_type = int(self.params["PILOT_STEER_TYPE"])
+        if steer_type == STEER_TWO_PADDLES:
+            throttle, steering = paddles(
+                self._norm_in(STEERING_CHANNEL), self._norm_in(THROTTLE_CHANNEL)
+            )
+        else:
+            throttle = float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH))
+            steering = float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH))
+        return manual_pilot(throttle, steering, steer_type, SKID_STEERING)
+
+    def _norm_in(self, channel: int) -> float:
+        held = self.overrides.get(channel)
+        if held is None or held[0] == 0:
+            return 0.0
+        return rc_norm_input_dz(held[0], *self._rc_range(channel))
+
+    def _manual_output(self) -> tuple[float, float]:
+        if self.params["MOT_SLEWRATE"] > 0.0:
+            return self._motor_out
+        return self.pilot_input()
+
+    # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
+    def step_motors(self, t_s: float) -> None:
+        """The main loop's ticks up to ``t_s`` (``SCHED_LOOP_RATE``, from boot), each moving the
+        throttle at most ``MOT_SLEWRATE`` x its period towards MANUAL's; nothing when the slew
+        is off. Ticks that pass without a call (the inputs unchanged) are taken at once."""
+        rate = self.params["MOT_SLEWRATE"]
+        if rate <= 0.0:
+            return
+        loop = self._loop
+        k = math.floor((t_s - loop.anchor_s + SAME_INSTANT_S) / loop.period_s)
+        ticks = k - self._motor_tick
+        if ticks <= 0:
+            return
+        self._motor_tick = k
+        if not (self.armed and self.mode == RoverMode.MANUAL):
+            # disarmed or in another mode the simulated thrust is zero at once (Rover's stop
+            # controller is not simulated)
+            self._motor_out = (0.0, 0.0)
+            return
+        throttle, steering = self.pilot_input()
+        limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
+        steer_type = int(self.params["PILOT_STEER_TYPE"])
+        if reverses_steering(steer_type) and (throttle < 0.0) != (limited < 0.0):
+            steering = -steering  # Mode::get_pilot_desired_steering_and_throttle
+        self._motor_out = (limited, steering)
+
+    def motors_due_s(self) -> float:
+        """The next main-loop tick while the slew is on (the outputs change only on ticks),
+        else never."""
+        if self.params["MOT_SLEWRATE"] <= 0.0:
+            return math.inf
+        return self._loop.anchor_s + (self._motor_tick + 1) * self._loop.period_s
 
     def _set_override(self, channel: int, pwm: int, t_s: float) -> None:
         """``RC_Channel::set_override``: 0 releases; any write is new RC input."""
@@ -368,10 +443,11 @@ class Autopilot:
         """(surge force N, yaw moment N m) applied now: the channels, armed in MANUAL."""
         if self.armed and self.mode == RoverMode.MANUAL:
             limit = self.params["MOT_THR_MAX"] / 100.0  # AP_MotorsUGV: |throttle| <= THR_MAX
-            throttle = max(-limit, min(limit, self.throttle))
+            throttle_pct, steering_cd = self._manual_output()
+            throttle = max(-limit, min(limit, throttle_pct / THROTTLE_HIGH))
             return (
                 throttle * self.config.max_surge_force_n,
-                self.steering * self.config.max_yaw_moment_nm,
+                (steering_cd / STEERING_HIGH) * self.config.max_yaw_moment_nm,
             )
         return 0.0, 0.0
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from dashhelpers import unlabelled_axes
 
-from sitl.offline import run_closed_loop, run_offline
+from sitl.offline import rover_channels, run_closed_loop, run_offline
 from sitl.scenario import load_world
 from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries, timeseries_path
@@ -217,16 +217,41 @@ def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
     assert np.abs(q).max() > 10  # not all zero
     raw = steps(world)
     assert np.abs(raw - np.round(raw)).max() > 0.1
-    # the offline reading is the simulated autopilot's, value for value
+    # the offline reading and mixing are the simulated autopilot's, bit for bit, over both
+    # channels together (the skid-steering boat scales a pair beyond full scale back)
     ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, tuple(world.autopilot.params.items())))
     ap.handle_manual_control(ManualControl(255, 191, 2, 0, 0, 0, 0), 0.0)  # a GCS seen
     ap.armed, ap.mode = True, RoverMode.MANUAL
-    for command in np.linspace(-520.0, 520.0, 2081):
-        axis = axis_from_unit(max(-1.0, min(1.0, command / 500.0)))
-        ap.handle_manual_control(ManualControl(255, 191, 2, 0, axis, axis, 0), 0.0)
-        clipped = max(-500.0, min(500.0, command))
-        expected = rover_applied(clipped, 500.0, 1100, 1900, 1500, 0, 100)
-        assert ap.actuator_commands()[0] == pytest.approx(expected)
+    ch = rover_channels(world)
+    scaled = 0
+    for surge in np.linspace(-520.0, 520.0, 521):
+        for yaw in (-510.0, -260.0, -3.0, 0.0, 41.0, 499.0):
+            x = axis_from_unit(max(-1.0, min(1.0, surge / 500.0)))
+            y = axis_from_unit(max(-1.0, min(1.0, yaw / 500.0)))
+            ap.handle_manual_control(ManualControl(255, 191, 2, 0, y, x, 0), 0.0)
+            u, r = max(-500.0, min(500.0, surge)), max(-500.0, min(500.0, yaw))
+            expected = rover_applied(u, r, 500.0, 500.0, tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]))
+            assert ap.actuator_commands() == expected
+            scaled += abs(expected[0]) + abs(expected[1]) < abs(u) + abs(r) - 10.0
+    assert scaled > 100  # the mixing was exercised
+
+
+def test_offline_rover_path_refuses_a_throttle_slew(case2_path: Path) -> None:
+    """The offline loop has no main loop to slew the throttle on: with Rover's setpoint path
+    and ``MOT_SLEWRATE`` on, it names the key instead of running another loop."""
+    from usvlink.errors import ScenarioError
+
+    world = load_world(case2_path).variant(
+        {
+            "scenario.duration_s": 1.0,
+            "sim.offline.quantise_commands": True,
+            "sim.autopilot.params.MOT_SLEWRATE": 100,
+        }
+    )
+    with pytest.raises(ScenarioError, match="MOT_SLEWRATE") as refused:
+        run_closed_loop(world)
+    assert refused.value.key == "sim.autopilot.params.MOT_SLEWRATE"
+    run_closed_loop(world.variant({"sim.offline.quantise_commands": False}))  # the ideal loop
 
 
 def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:

@@ -108,7 +108,7 @@ def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_pa
     1.010 s, and its setpoint acted at 1.012 s: the offline loop computes that command when it
     has simulated 1.010 s, on vessel 1's own state of 1.005 s and the leader's of 1.010 s
     brought back 5 ms, and it acts from 1.012 s, not before."""
-    from sitl.autopilot.channels import STEERING_HIGH, THROTTLE_HIGH, rover_applied
+    from sitl.autopilot.channels import rover_applied
     from sitl.autopilot.telemetry import micros
     from sitl.offline import _seen, rover_channels
     from usvlink.control.build import follower_params
@@ -136,15 +136,11 @@ def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_pa
     )
     vessel = fleet.vessel(1)
     ch = rover_channels(world)
-    want = (
-        rover_applied(
-            clip_symmetric(out.surge_force_n, vessel.max_surge_force_n),
-            vessel.max_surge_force_n, *ch[0], THROTTLE_HIGH,
-        ),
-        rover_applied(
-            clip_symmetric(out.yaw_moment_nm, vessel.max_yaw_moment_nm),
-            vessel.max_yaw_moment_nm, *ch[1], STEERING_HIGH,
-        ),
+    want = rover_applied(
+        clip_symmetric(out.surge_force_n, vessel.max_surge_force_n),
+        clip_symmetric(out.yaw_moment_nm, vessel.max_yaw_moment_nm),
+        vessel.max_surge_force_n, vessel.max_yaw_moment_nm,
+        tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]),
     )  # fmt: skip
     assert want != (0.0, 0.0)
     assert tuple(r.applied[2, i]) == (0.0, 0.0)  # 1.010 s: not yet

@@ -118,11 +118,78 @@ def test_channels_read_as_ardupilot_reads_them() -> None:
 def test_manual_control_scales_to_the_actuator_limits() -> None:
     ap = Autopilot(CONFIG)
     arm_manual(ap)
-    assert ap.handle(manual(z=500, y=-1000), 0.1) == []
-    # z 500 -> 1700 us -> 50 % throttle; y -1000 -> 1100 us -> full port
-    assert ap.actuator_commands() == pytest.approx((250.0, -100.0))
-    ap.handle(rc(1750, 65535, 2000), 0.2)  # ch3 beyond RC3_MAX reads full
-    assert ap.actuator_commands() == pytest.approx((500.0, 100.0 * 2812 / 4500))
+    assert ap.handle(manual(z=500, y=-500), 0.1) == []
+    # z 500 -> 1700 us -> 50 % throttle; y -500 -> 1300 us -> half port
+    assert ap.actuator_commands() == pytest.approx((250.0, -50.0))
+    ap.handle(rc(1500, 65535, 2000), 0.2)  # ch3 beyond RC3_MAX reads full
+    assert ap.actuator_commands() == pytest.approx((500.0, 0.0))
+
+
+def test_a_skid_steering_boat_scales_a_pair_beyond_full_scale_back() -> None:
+    """``Mode::get_pilot_desired_steering_and_throttle``: with a thruster each side, throttle
+    and steering share full scale; where |throttle| + |steering| passes it, both are divided by
+    that sum."""
+    ap = Autopilot(CONFIG)
+    arm_manual(ap)
+    ap.handle(manual(z=500, y=-1000), 0.1)  # 50 % and full port: 1.5 of full scale
+    assert ap.actuator_commands() == pytest.approx((250.0 / 1.5, -100.0 / 1.5))
+    ap.handle(rc(1750, 65535, 2000), 0.2)  # full throttle, steering 2812 cd
+    total = 1.0 + 2812 / 4500
+    assert ap.actuator_commands() == pytest.approx((500.0 / total, 100.0 * 2812 / 4500 / total))
+
+
+@pytest.mark.parametrize(("steer_type", "reversed_"), [(0, True), (2, True), (3, False)])
+def test_the_steer_type_decides_the_steering_when_reversing(
+    steer_type: int, reversed_: bool
+) -> None:
+    """``Mode::get_pilot_input``: types 0 and 2 reverse the steering while the throttle is
+    negative (a skid-steering boat then turns the other way); 3 keeps it as read."""
+    ap = Autopilot(with_params(PILOT_STEER_TYPE=steer_type))
+    arm_manual(ap)
+    ap.handle(manual(z=200, y=300), 0.1)
+    assert ap.actuator_commands() == pytest.approx((100.0, 30.0))  # ahead: as read
+    ap.handle(manual(z=-200, y=300), 0.2)
+    assert ap.actuator_commands() == pytest.approx((-100.0, -30.0 if reversed_ else 30.0))
+
+
+def test_two_paddles_read_the_channels_as_left_and_right() -> None:
+    """``PILOT_STEER_TYPE`` 1: the steering channel is the left paddle, the throttle channel the
+    right; throttle is their mean and steering half their difference, to the microsecond."""
+    ap = Autopilot(with_params(PILOT_STEER_TYPE=1))
+    arm_manual(ap)
+    ap.handle(rc(1701, 65535, 1501), 0.1)  # left 201/400, right 1/400
+    thr, steer = ap.actuator_commands()
+    assert thr == pytest.approx(500.0 * 0.5 * (201 + 1) / 400)
+    assert steer == pytest.approx(100.0 * 0.5 * (201 - 1) / 400)
+
+
+def test_the_throttle_slews_one_loop_tick_at_a_time() -> None:
+    """``AP_MotorsUGV::get_slew_limited_throttle``: ``MOT_SLEWRATE`` 100 (the firmware's) lets
+    the throttle move 100 % a second, 0.25 % a tick of the 400 Hz loop; the outputs change
+    only on ticks. The default steer type reverses the steering of a throttle astern, except
+    while the slew still has the throttle ahead."""
+    ap = Autopilot(with_params(MOT_SLEWRATE=100, PILOT_STEER_TYPE=0))
+    arm_manual(ap)
+    ap.step_motors(0.0)
+    ap.handle(manual(z=1000, y=0), 0.0)
+    assert ap.actuator_commands() == (0.0, 0.0)  # not until the next tick
+    assert ap.motors_due_s() == pytest.approx(0.0025)
+    ap.step_motors(0.0025)
+    assert ap.actuator_commands()[0] == pytest.approx(500.0 * 0.0025)
+    ap.step_motors(0.5)  # ticks that passed without a call, taken at once
+    assert ap.actuator_commands()[0] == pytest.approx(250.0)
+    ap.step_motors(1.2)
+    assert ap.actuator_commands()[0] == pytest.approx(500.0)
+    ap.handle(manual(z=-400, y=200), 1.2)  # astern, turning to starboard
+    ap.step_motors(1.5)
+    thr, steer = ap.actuator_commands()  # the slew still ahead: the steering as read
+    assert thr == pytest.approx(500.0 * (1.0 - 0.3)) and steer == pytest.approx(20.0)
+    ap.step_motors(3.1)  # astern now: reversed
+    assert ap.actuator_commands() == pytest.approx((-200.0, -20.0))
+    off = Autopilot(with_params(MOT_SLEWRATE=0))
+    arm_manual(off)
+    off.handle(manual(z=1000, y=0), 0.0)
+    assert off.actuator_commands()[0] == 500.0 and off.motors_due_s() == float("inf")
 
 
 def test_the_firmware_dead_zone_swallows_small_setpoints() -> None:
@@ -158,7 +225,7 @@ def test_what_it_should_not_take_changes_nothing_and_is_counted(
 
 
 def test_firmware_defaults_hear_anyone_but_take_setpoints_from_sysid_255_only() -> None:
-    ap = Autopilot(with_params(firmware=1, FS_THR_ENABLE=0))
+    ap = Autopilot(with_params(firmware=1, FS_THR_ENABLE=0, MOT_SLEWRATE=0))
     out = ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1, sysid=77), 0.0)
     assert isinstance(out[0], Ack) and out[0].result == MAV.MAV_RESULT_ACCEPTED  # MAV_OPTIONS 0
     arm_manual(ap)
@@ -179,13 +246,13 @@ def test_gcs_sysid_range() -> None:
 def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
     ap = Autopilot(with_params(RC_OVERRIDE_TIME=3.0))
     arm_manual(ap)
-    ap.handle(rc(1700, 65535, 1700), 0.0)
-    ap.handle(rc(65535, 65535, 1900), 1.0)  # throttle only; steering left alone
-    assert ap.actuator_commands() == pytest.approx((500.0, 50.0))
+    ap.handle(rc(1600, 65535, 1700), 0.0)
+    ap.handle(rc(65535, 65535, 1800), 1.0)  # throttle only; steering left alone
+    assert ap.actuator_commands() == pytest.approx((375.0, 25.0))
     ap.handle(rc(0), 1.5)  # 0 releases steering
-    assert ap.actuator_commands() == pytest.approx((500.0, 0.0))
+    assert ap.actuator_commands() == pytest.approx((375.0, 0.0))
     ap.update(3.9)
-    assert ap.actuator_commands()[0] == pytest.approx(500.0)
+    assert ap.actuator_commands()[0] == pytest.approx(375.0)
     ap.update(4.01)  # throttle set at 1.0 lives RC_OVERRIDE_TIME
     assert ap.actuator_commands() == (0.0, 0.0) and ap.counters["overrides_expired"] == 1
     forever = Autopilot(with_params(RC_OVERRIDE_TIME=-1))
