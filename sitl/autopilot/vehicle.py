@@ -49,6 +49,7 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.channels import (
     SKID_STEERING,
+    STEER_DIR_UNCHANGED_WHEN_REVERSING,
     STEER_TWO_PADDLES,
     STEERING_HIGH,
     THROTTLE_HIGH,
@@ -386,6 +387,17 @@ class Autopilot:
             steering = float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH))
         return manual_pilot(throttle, steering, steer_type, SKID_STEERING)
 
+    def _beyond_full_scale(self) -> bool:
+        """The channels' throttle and steering together pass full scale: the skid-steering
+        boat scales them back (``manual_pilot``)."""
+        raw = manual_pilot(
+            float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH)),
+            float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH)),
+            STEER_DIR_UNCHANGED_WHEN_REVERSING,
+            False,
+        )
+        return abs(raw[0]) / THROTTLE_HIGH + abs(raw[1]) / STEERING_HIGH > 1.0
+
     def _norm_in(self, channel: int) -> float:
         held = self.overrides.get(channel)
         if held is None or held[0] == 0:
@@ -679,6 +691,9 @@ class Autopilot:
     def _count_setpoint(self) -> None:
         if self.armed and self.mode == RoverMode.MANUAL:
             self.counters["setpoints"] += 1
+            paddles_ = int(self.params["PILOT_STEER_TYPE"]) == STEER_TWO_PADDLES
+            if SKID_STEERING and not paddles_ and self._beyond_full_scale():
+                self.counters["setpoints_scaled_back"] += 1
         else:
             self.counters["setpoints_not_manual"] += 1  # kept, acts once in MANUAL
 

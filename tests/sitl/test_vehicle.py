@@ -136,6 +136,9 @@ def test_a_skid_steering_boat_scales_a_pair_beyond_full_scale_back() -> None:
     ap.handle(rc(1750, 65535, 2000), 0.2)  # full throttle, steering 2812 cd
     total = 1.0 + 2812 / 4500
     assert ap.actuator_commands() == pytest.approx((500.0 / total, 100.0 * 2812 / 4500 / total))
+    ap.handle(manual(z=500, y=-500), 0.3)  # 1.0 of full scale: as read
+    assert ap.actuator_commands() == pytest.approx((250.0, -50.0))
+    assert ap.counters["setpoints_scaled_back"] == 2  # what summary.json counts per autopilot
 
 
 @pytest.mark.parametrize(("steer_type", "reversed_"), [(0, True), (2, True), (3, False)])

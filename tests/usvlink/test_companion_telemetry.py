@@ -122,3 +122,24 @@ def test_an_age_from_microsecond_stamps_is_binned_on_its_millisecond() -> None:
     s = h.summary_ms()
     assert s is not None and s["p50"] == 5.0 and s["p99"] == 5.0
     assert h.count_by_ms() == {"4": 1, "5": 8000}
+
+
+def test_parameter_values_are_judged_and_a_fix_clears_the_finding(companion: Companion) -> None:
+    """PARAM_VALUE, answered or broadcast after a ground station set it: one of ours is kept and
+    judged, a value that is not a number is counted and dropped, anybody else's is ignored."""
+
+    def value(name: str, x: float) -> Any:
+        return _MAV.param_value_encode(name.encode(), x, mavlink2.MAV_PARAM_TYPE_INT16, 9, 0)
+
+    def parse(msg: Any) -> Any:
+        parser = mavlink2.MAVLink(None)
+        return parser.parse_char(msg.pack(_MAV))
+
+    companion._on_parameter(parse(value("MOT_SLEWRATE", 100.0)))
+    assert [f.split()[0] for f in companion.param_findings] == ["MOT_SLEWRATE"]
+    companion._on_parameter(parse(value("PILOT_STEER_TYPE", math.nan)))
+    companion._on_parameter(parse(value("SERVO1_FUNCTION", 73.0)))  # not ours
+    assert companion.telemetry_rejected["parameter"] == 1
+    assert sorted(companion.autopilot_params) == ["MOT_SLEWRATE"]
+    companion._on_parameter(parse(value("MOT_SLEWRATE", 0.0)))  # set right from the GCS
+    assert companion.param_findings == [] and companion.autopilot_params["MOT_SLEWRATE"] == 0.0

@@ -195,6 +195,17 @@ def test_telemetry_slower_than_asked_is_a_warning_colour() -> None:
     assert "yellow" not in style_of(console, snap, "200Hz")
 
 
+def test_autopilot_parameters_that_change_the_setpoints_are_a_warning() -> None:
+    """A companion that found its autopilot's MOT_SLEWRATE and PILOT_STEER_TYPE changing its
+    setpoints puts a warning with their names in the alarm panel, not an alarm."""
+    snap = replace_vessel(fleet(), 2, param_findings=("MOT_SLEWRATE", "PILOT_STEER_TYPE"))
+    (alarm,) = [a for a in active_alarms(snap) if a.kind == "params"]
+    assert alarm.vessel_id == 2 and alarm.severity == Severity.WARNING
+    assert (alarms(snap), alarms(snap, Severity.WARNING)) == (0, 1)
+    (raised,) = AlarmLog().update(snap, 10.0)
+    assert raised.endswith("change its setpoints: MOT_SLEWRATE, PILOT_STEER_TYPE"), raised
+
+
 def test_a_long_command_hold_is_a_warning_colour_and_the_first_to_go() -> None:
     """A companion whose stream holds commands 40 ms where the control period is 5 ms shows
     the hold in the warning colour; on a narrower terminal that column goes before any other."""

@@ -95,6 +95,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
                 "outside": 1,
                 "telemetry_rate_findings": ["ODOMETRY arrives at 40.0 Hz"],
                 "command_hold_ms": 40.0,
+                "autopilot_param_findings": ["MOT_SLEWRATE 100 %/s: ...", 7, ""],
             },
             2: {
                 "link": "bogus",
@@ -104,6 +105,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
                 "saturated": 1,
                 "telemetry_rate_findings": "yes",
                 "command_hold_ms": "40",
+                "autopilot_param_findings": "MOT_SLEWRATE",
             },
             3: {"tau_u_n": math.inf, "leader_age_s": None, "z": "no"},
         }
@@ -120,6 +122,7 @@ def test_diagnostics_of_the_wrong_type_are_shown_as_unknown(case2: Scenario) -> 
     assert (v3.tau_u_n, v3.leader_age_s, v3.funnel_margin) == (None, None, None)
     assert (v1.loop_rate_short, v2.loop_rate_short, v3.loop_rate_short) == (True, False, False)
     assert (v1.hold_ms, v1.hold_long, v2.hold_ms, v2.hold_long) == (40.0, True, None, False)
+    assert (v1.param_findings, v2.param_findings) == (("MOT_SLEWRATE",), ())
 
 
 def test_run_state_from_fleet_time_history() -> None:

@@ -47,6 +47,7 @@ from usvlink.bus.codec import (
     encode_tick,
 )
 from usvlink.bus.lockstep import LockstepClock
+from usvlink.companion.autopilot_params import AUDITED, parameter_findings
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
@@ -89,6 +90,9 @@ log = logging.getLogger(__name__)
 
 #: Set-up requests (origin, telemetry rate, arm and mode) repeat at this period until met.
 SETUP_PERIOD_S = 0.2
+#: PARAM_REQUEST_READ sent at most this often per parameter (one per set-up period) before
+#: it is left unread
+PARAM_ASKS_MAX = 25
 #: The companion's own HEARTBEAT period.
 HEARTBEAT_PERIOD_S = 1.0
 #: A change of the assumed hold is logged at INFO when it moves this fraction from the last
@@ -175,6 +179,11 @@ class Companion(Closing):
         #: often it started to mean something
         self.rate_findings: list[str] = []
         self.rate_warnings = 0
+        #: the autopilot's parameters a follower's setpoints depend on, as read, what they do
+        #: to them (usvlink.companion.autopilot_params), and how often each was asked for
+        self.autopilot_params: dict[str, float] = {}
+        self.param_findings: list[str] = []
+        self._param_asks: Counter[str] = Counter()
         self._next_rate_judged_s = 0.0
         self._last_telemetry_wall: float | None = None  # any ODOMETRY arrived
         self._taken_wall: float | None = None  # the one last_sample_s was taken from
@@ -315,6 +324,11 @@ class Companion(Closing):
             # off, and ODOMETRY alone at the control rate
             self.link.stop_streams()
             self.link.request_rate(MAV.MAVLINK_MSG_ID_ODOMETRY, want)
+        if not self.is_leader:
+            for name in AUDITED:
+                if name not in self.autopilot_params and self._param_asks[name] < PARAM_ASKS_MAX:
+                    self._param_asks[name] += 1
+                    self.link.request_parameter(name)
         if self.started and not self._engaged():
             # both at once: the autopilot takes them in order
             if not self.link.armed:
@@ -377,6 +391,26 @@ class Companion(Closing):
                 self.params.k_distance / follower.gains.k_distance,
                 hold * 1e3,
             )
+
+    def _on_parameter(self, msg: Any) -> None:
+        """A PARAM_VALUE from the autopilot (an answer, or the broadcast of a parameter a
+        ground station set): one of ours is kept when a finite number, and the findings judged
+        again; a finding new to this companion is logged once. Others are not ours to judge."""
+        name = msg.param_id if isinstance(msg.param_id, str) else ""
+        if name not in AUDITED:
+            return
+        value = msg.param_value
+        if not isinstance(value, float) or not math.isfinite(value):
+            self.telemetry_rejected["parameter"] += 1
+            return
+        if self.autopilot_params.get(name) == value:
+            return
+        self.autopilot_params[name] = value
+        found = parameter_findings(self.autopilot_params, self.scenario.mavlink.companion_sysid)
+        for finding in found:
+            if finding not in self.param_findings:
+                log.warning("vessel %d: autopilot parameter %s", self.vessel.id, finding)
+        self.param_findings = found
 
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum
@@ -569,6 +603,8 @@ class Companion(Closing):
             "telemetry_rate_hz": self._sample_rate_hz(),
             "telemetry_rate_findings": list(self.rate_findings),
             "telemetry_rate_warnings": self.rate_warnings,
+            "autopilot_params": dict(self.autopilot_params),
+            "autopilot_param_findings": list(self.param_findings),
             # the hold the authority limit assumes (ms; None for a leader)
             "command_hold_ms": None if self.params is None else self.params.sample_period_s * 1e3,
             "leader_age_s": None if leader is None else t - leader.stamp_s,
@@ -635,6 +671,8 @@ class Companion(Closing):
                         newest = msg
                     elif kind == "GPS_GLOBAL_ORIGIN":
                         self._on_origin(msg)
+                    elif kind == "PARAM_VALUE":
+                        self._on_parameter(msg)
                 if newest is not None:
                     # a backlog is not replayed: control acts on the freshest sample
                     if self.lockstep:

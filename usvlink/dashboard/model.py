@@ -58,6 +58,8 @@ class VesselView:
     saturated: bool = False
     loop_rate_hz: float | None = None
     loop_rate_short: bool = False  # the companion found its telemetry slower than it asked
+    #: the autopilot's parameters its companion found changing the setpoints (their names)
+    param_findings: tuple[str, ...] = ()
     hold_ms: float | None = None  # how long its authority limit assumes a command is held
     hold_long: bool = False  # longer than the control period: an uneven or slow stream
     latency_ms_p99: float | None = None
@@ -146,7 +148,7 @@ class Alarm:
     raised and when it clears."""
 
     vessel_id: int
-    kind: str  # distance, obstacle, funnel, link, heartbeat, failsafe, companion
+    kind: str  # distance, obstacle, funnel, link, heartbeat, failsafe, companion, params
     severity: Severity
     raised: str
     cleared: str
@@ -155,7 +157,8 @@ class Alarm:
 def active_alarms(snap: FleetSnapshot) -> tuple[Alarm, ...]:
     """Every alarm the snapshot shows: a bound crossed (distance, obstacle), a formation funnel
     left, the link to the leader lost, an autopilot silent or in failsafe, a companion gone
-    while the fleet runs; and, at warning severity, a follower near a bound."""
+    while the fleet runs; and, at warning severity, a follower near a bound or an autopilot
+    whose parameters its companion found changing the setpoints."""
     out: list[Alarm] = []
     a = Severity.ALARM
     for v in snap.vessels:
@@ -179,6 +182,9 @@ def active_alarms(snap: FleetSnapshot) -> tuple[Alarm, ...]:
             )
         if v.mavlink.failsafe:
             out.append(Alarm(i, "failsafe", a, "FAILSAFE", "failsafe cleared"))
+        if v.param_findings:
+            text = "autopilot parameters change its setpoints: " + ", ".join(v.param_findings)
+            out.append(Alarm(i, "params", Severity.WARNING, text, "autopilot parameters right"))
         if not v.alive and snap.run_state == RunState.RUNNING:
             out.append(Alarm(i, "companion", a, "companion GONE", "companion back"))
     return tuple(out)

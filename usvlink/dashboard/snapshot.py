@@ -169,6 +169,7 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
         saturated=d.get("saturated") is True,
         loop_rate_hz=_number(d.get("telemetry_rate_hz")),
         loop_rate_short=_findings(d.get("telemetry_rate_findings")),
+        param_findings=_parameters_named(d.get("autopilot_param_findings")),
         hold_ms=hold_ms,
         hold_long=hold_ms is not None and hold_ms > 1e3 / sc.controller.control_rate_hz * HOLD_OVER,
         latency_ms_p99=_number(d.get("latency_ms_p99")),
@@ -177,6 +178,15 @@ def vessel_view(sc: Scenario, v: LeaderVessel | FollowerVessel, heard: Heard) ->
         east_m=state.east_m if state is not None else None,
         psi_rad=state.psi_rad if state is not None else None,
     )
+
+
+def _parameters_named(value: Any) -> tuple[str, ...]:
+    """The parameter each finding starts with (``usvlink.companion.autopilot_params``); only
+    strings count, and at most a handful."""
+    if not isinstance(value, list):
+        return ()
+    names = [f.split(" ", 1)[0] for f in value if isinstance(f, str) and f]
+    return tuple(n[:24] for n in names[:12])
 
 
 def _findings(value: Any) -> bool:

@@ -143,6 +143,12 @@ class AutopilotLink(Closing):
     def request_message(self, message_id: int) -> None:
         self.command(MAV.MAV_CMD_REQUEST_MESSAGE, message_id)
 
+    def request_parameter(self, name: str) -> None:
+        """PARAM_REQUEST_READ by name (index -1); the autopilot answers with PARAM_VALUE."""
+        self.conn.mav.param_request_read_send(
+            self.target, MAV.MAV_COMP_ID_AUTOPILOT1, name.encode("ascii"), -1
+        )
+
     def set_mode(self, mode: RoverMode) -> None:
         self._pending_mode = int(mode)
         self.command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))

@@ -1,0 +1,28 @@
+"""A follower's companion reads its autopilot's parameters over MAVLink (PARAM_REQUEST_READ)
+and names those that change its setpoints: real processes, real sockets, the paper's pair in
+lockstep."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mavhelpers import pair_fleet_run
+
+from usvlink.companion.autopilot_params import AUDITED
+
+#: the follower of the paper's pair (``sitl.synthetic.pair_toml``)
+FOLLOWER = "1"
+
+
+def test_the_fleet_file_passes_and_firmware_defaults_are_named(tmp_path: Path) -> None:
+    for name in ("shipped", "left"):
+        (tmp_path / name).mkdir()
+    shipped = pair_fleet_run(tmp_path / "shipped", seconds=4.0)["controllers"][FOLLOWER]
+    assert sorted(shipped["autopilot_params"]) == sorted(AUDITED)  # every one read
+    assert shipped["autopilot_param_findings"] == []
+    parm = tmp_path / "defaults.parm"
+    parm.write_text("MOT_SLEWRATE 100\nPILOT_STEER_TYPE 0\nRC_OVERRIDE_TIME 3\n")
+    left = pair_fleet_run(tmp_path / "left", "--params", str(parm), seconds=4.0)
+    found = left["controllers"][FOLLOWER]["autopilot_param_findings"]
+    assert [f.split()[0] for f in found] == ["RC_OVERRIDE_TIME", "MOT_SLEWRATE", "PILOT_STEER_TYPE"]
+    assert left["controllers"][FOLLOWER]["autopilot_params"]["MOT_SLEWRATE"] == 100.0

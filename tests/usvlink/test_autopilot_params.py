@@ -1,0 +1,67 @@
+"""The follower's judgement of its autopilot's parameters (pure)."""
+
+from __future__ import annotations
+
+import pytest
+
+from sitl.autopilot.params import SPECS
+from sitl.scenario import FLEET_PARAMETERS
+from usvlink.companion.autopilot_params import AUDITED, parameter_findings, sysid_is_gcs
+
+COMPANION = 255
+
+
+def firmware(**values: float) -> dict[str, float]:
+    """The audited parameters at ArduPilot Rover's own defaults, ``values`` over them."""
+    return {**{name: float(SPECS[name].default) for name in AUDITED}, **values}
+
+
+def test_the_fleet_parameter_file_gives_no_finding() -> None:
+    fleet = {**firmware(), **{k: float(v) for k, v in FLEET_PARAMETERS.items() if k in AUDITED}}
+    assert parameter_findings(fleet, COMPANION) == []
+
+
+def test_the_firmware_defaults_are_named_one_by_one() -> None:
+    found = parameter_findings(firmware(), COMPANION)
+    named = [f.split()[0] for f in found]
+    assert named == [
+        "RC_OVERRIDE_TIME",
+        "RC1_DZ",
+        "RC3_DZ",
+        "MOT_SLEWRATE",
+        "PILOT_STEER_TYPE",
+        "FS_THR_ENABLE",
+    ]
+    assert "RC_OVERRIDE_TIME 3 s" in found[0] and found[0].endswith("set 1")
+    assert "reversed whenever the surge force is negative" in found[4]
+
+
+@pytest.mark.parametrize(
+    ("values", "expected"),
+    [
+        ({"MAV_GCS_SYSID": 250, "MAV_GCS_SYSID_HI": 0}, "no ground station's"),
+        ({"RC_OVERRIDE_TIME": 0}, "overrides are off"),
+        ({"RC_OVERRIDE_TIME": -1}, "never expires"),
+        ({"PILOT_STEER_TYPE": 1}, "two paddles"),
+        ({"MOT_THR_MAX": 40}, "MOT_THR_MAX 40 %"),
+    ],
+)
+def test_each_setting_that_changes_the_setpoints_is_found(
+    values: dict[str, float], expected: str
+) -> None:
+    fleet = {k: float(v) for k, v in FLEET_PARAMETERS.items() if k in AUDITED}
+    found = parameter_findings({**firmware(), **fleet, **values}, COMPANION)
+    assert len(found) == 1 and expected in found[0], found
+
+
+def test_unread_unknown_or_not_finite_values_are_not_judged() -> None:
+    assert parameter_findings({}, COMPANION) == []
+    assert parameter_findings({"MOT_SLEWRATE": float("nan"), "NOT_OURS": 1.0}, COMPANION) == []
+    # one half of the GCS range read: not judged until both are
+    assert parameter_findings({"MAV_GCS_SYSID": 1.0}, COMPANION) == []
+
+
+def test_gcs_ids_as_rover_reads_them() -> None:
+    assert sysid_is_gcs(255, 255, 0)  # HI below: one id
+    assert not sysid_is_gcs(254, 255, 0)
+    assert sysid_is_gcs(250, 245, 255) and not sysid_is_gcs(244, 245, 255)

@@ -1,0 +1,98 @@
+"""What a follower's companion needs of its autopilot's parameters, judged from their values
+(pure: the companion asks for them with PARAM_REQUEST_READ and hands over what came back).
+
+A follower drives its boat in MANUAL with MANUAL_CONTROL, which ArduPilot Rover takes as RC
+overrides and reads through its RC channels and MANUAL's mixing (docs/real-rover.md, "The
+parameter file" and "What reaches the thrusters"). Left at the firmware's defaults, several
+parameters change what reaches the thrusters or whether anything does. Each finding names the
+parameter, its value, what it does to the setpoints and the value that avoids it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+#: the parameters judged, in the order their findings are given
+AUDITED = (
+    "MAV_GCS_SYSID",
+    "MAV_GCS_SYSID_HI",
+    "RC_OVERRIDE_TIME",
+    "RC1_DZ",
+    "RC3_DZ",
+    "MOT_SLEWRATE",
+    "PILOT_STEER_TYPE",
+    "MOT_THR_MAX",
+    "FS_THR_ENABLE",
+)
+#: ``PILOT_STEER_TYPE`` 3: the steering as sent, whatever the throttle's sign
+STEERING_AS_SENT = 3
+#: the longest an override should outlive its companion (s): the fleet's file sets 1
+OVERRIDE_TIME_MAX_S = 1.0
+
+
+def sysid_is_gcs(sysid: int, gcs_sysid: float, gcs_sysid_hi: float) -> bool:
+    """``GCS::sysid_is_gcs``: ``MAV_GCS_SYSID``, or the range up to ``MAV_GCS_SYSID_HI`` when
+    that is not below it."""
+    low, high = int(gcs_sysid), int(gcs_sysid_hi)
+    return low <= sysid <= high if high >= low else sysid == low
+
+
+def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> list[str]:
+    """What the parameters read so far do to a follower's setpoints; [] when nothing. A
+    parameter not (yet) read, or not a finite number, is not judged."""
+    v = {k: x for k, x in values.items() if k in AUDITED and math.isfinite(x)}
+    found: list[str] = []
+    if "MAV_GCS_SYSID" in v and "MAV_GCS_SYSID_HI" in v:
+        low, high = v["MAV_GCS_SYSID"], v["MAV_GCS_SYSID_HI"]
+        if not sysid_is_gcs(companion_sysid, low, high):
+            found.append(
+                f"MAV_GCS_SYSID {low:g} and MAV_GCS_SYSID_HI {high:g}: this companion's system "
+                f"id {companion_sysid} is no ground station's, and Rover drops its setpoints "
+                f"(GCS::sysid_is_gcs); set MAV_GCS_SYSID {companion_sysid}"
+            )
+    if "RC_OVERRIDE_TIME" in v:
+        life = v["RC_OVERRIDE_TIME"]
+        if life == 0.0:
+            found.append("RC_OVERRIDE_TIME 0: overrides are off and no setpoint acts; set 1")
+        elif life < 0.0:
+            found.append(
+                f"RC_OVERRIDE_TIME {life:g}: an override never expires, so the last setpoint "
+                "of a companion that died drives the thrusters until a failsafe; set 1"
+            )
+        elif life > OVERRIDE_TIME_MAX_S:
+            found.append(
+                f"RC_OVERRIDE_TIME {life:g} s: the last setpoint of a companion that died "
+                "drives the thrusters that long; set 1"
+            )
+    for channel in ("RC1_DZ", "RC3_DZ"):
+        if v.get(channel, 0.0) > 0.0:
+            axis = "steering" if channel == "RC1_DZ" else "throttle"
+            found.append(
+                f"{channel} {v[channel]:g} us: {axis} setpoints within that much of trim read "
+                "as zero (RC_Channel::pwm_to_angle_dz_trim); set 0"
+            )
+    if v.get("MOT_SLEWRATE", 0.0) > 0.0:
+        found.append(
+            f"MOT_SLEWRATE {v['MOT_SLEWRATE']:g} %/s: the throttle moves no faster, so the "
+            "surge force arrives late (AP_MotorsUGV::get_slew_limited_throttle); set 0"
+        )
+    if "PILOT_STEER_TYPE" in v and int(v["PILOT_STEER_TYPE"]) != STEERING_AS_SENT:
+        kind = int(v["PILOT_STEER_TYPE"])
+        what = (
+            "the channels are read as two paddles and the setpoints mixed"
+            if kind == 1
+            else "the yaw moment is reversed whenever the surge force is negative"
+        )
+        found.append(f"PILOT_STEER_TYPE {kind}: {what} (Mode::get_pilot_input); set 3")
+    if v.get("MOT_THR_MAX", 100.0) < 100.0:
+        found.append(
+            f"MOT_THR_MAX {v['MOT_THR_MAX']:g} %: the surge force is capped below the limit "
+            "the controller assumes; set 100, or lower the vessel's max_surge_force_n"
+        )
+    if v.get("FS_THR_ENABLE", 0.0) != 0.0:
+        found.append(
+            f"FS_THR_ENABLE {v['FS_THR_ENABLE']:g}: without an RC receiver the radio failsafe "
+            "sends the boat to HOLD (Rover::radio_failsafe_check); set 0 if none is fitted"
+        )
+    return found
