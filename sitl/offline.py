@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from sitl.autopilot.channels import rover_applied
+from sitl.autopilot.channels import rover_applied, skid_steering
 from sitl.autopilot.params import ParameterTable
 from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
@@ -252,6 +252,7 @@ def _closed_loop(
                             (channels[0, 0], channels[0, 1], channels[0, 2], channels[0, 3]),
                             (channels[1, 0], channels[1, 1], channels[1, 2], channels[1, 3]),
                             channels[2, 0],
+                            channels[2, 1] != 0,
                         )
                     write_output_row(out, last_diag[f])
                     last_good[f] = ks
@@ -331,8 +332,8 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
 def rover_channels(world: World) -> npt.NDArray[np.int64]:
     """How the networked autopilot reads and mixes every setpoint, from the vessels' parameter
     file: the throttle (RC3) and steering (RC1) channels' (min, max, trim, dead zone), then
-    (``PILOT_STEER_TYPE``, 0, 0, 0). The offline loop has no main loop to slew the throttle on,
-    so a file with ``MOT_SLEWRATE`` on is refused."""
+    (``PILOT_STEER_TYPE``, 1 for a skid-steering boat else 0, 0, 0). The offline loop has no
+    main loop to slew the throttle on, so a file with ``MOT_SLEWRATE`` on is refused."""
     p = ParameterTable({}, world.autopilot.params)
     if p["MOT_SLEWRATE"] > 0:
         raise ScenarioError(
@@ -342,7 +343,8 @@ def rover_channels(world: World) -> npt.NDArray[np.int64]:
             "leave sim.offline.quantise_commands off",
         )
     rows = [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)]
-    rows.append([int(p["PILOT_STEER_TYPE"]), 0, 0, 0])
+    skid = skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"])))
+    rows.append([int(p["PILOT_STEER_TYPE"]), int(skid), 0, 0])
     return np.array(rows, dtype=np.int64)
 
 

@@ -53,8 +53,7 @@ MAX_RATE_HZ = 2000.0
 #: (MAVProxy, QGroundControl, the companion) are GCS ids and nobody else is heard; no RC receiver
 #: is fitted, so the radio failsafe is off and the GCS failsafe (heartbeats and setpoints) on;
 #: an override lives 1 s; no dead zone, so small setpoints are not lost; the main loop at 400 Hz,
-#: so that telemetry can stream at 200 Hz; the throttle not slewed, the steering not reversed
-#: with it. A leader on waypoints
+#: so that telemetry can stream at 200 Hz; the throttle not slewed. A leader on waypoints
 #: sails at the paper's 0.2 m/s and turns at most 6 deg/s (the paper's leader: 0.1 rad/s).
 FLEET_PARAMETERS: dict[str, float] = {
     "MAV_GCS_SYSID": 245,
@@ -72,11 +71,10 @@ FLEET_PARAMETERS: dict[str, float] = {
     # ArduPilot sends no message faster than 0.8 x the loop rate (Rover's default 50 Hz gives
     # ODOMETRY at 40 Hz at most); 400 lets the paper's 200 Hz through
     "SCHED_LOOP_RATE": 400,
-    # the companion's surge force and yaw moment as it computed them: no throttle slew, and the
-    # yaw moment's sign kept when the surge force is negative (a skid-steering boat in MANUAL
-    # reverses it by default)
+    # the companion's surge force as it computed it: no throttle slew. The vessels steer with a
+    # servo (the firmware's SERVO1_FUNCTION 26, SERVO3_FUNCTION 70), whose MANUAL applies the
+    # steering as sent with the default PILOT_STEER_TYPE 0 (docs/real-rover.md)
     "MOT_SLEWRATE": 0,
-    "PILOT_STEER_TYPE": 3,
 }
 DEFAULT_ZETA_TOLERANCE_M = 1e-6
 

@@ -9,17 +9,21 @@ offline kernel, so the offline loop can apply exactly what the networked autopil
   the two-paddle steer type reads instead.
 - ``manual_pilot``: MANUAL's throttle and steering from the two readings
   (``Mode::get_pilot_input``, ``Mode::get_pilot_desired_steering_and_throttle``): the steer
-  type's mixing and its reversal of the steering when the throttle is negative, then the skid
-  steering boat's proportional reduction where |steering| + |throttle| exceeds full scale.
-- ``slew_limited``: ``AP_MotorsUGV::get_slew_limited_throttle`` (``MOT_SLEWRATE``), and whether
-  the limit reversed the throttle's sign (MANUAL then reverses the steering too).
+  type's mixing and its reversal of the steering when the throttle is negative, then, on a
+  skid-steering boat, the proportional reduction where |steering| + |throttle| exceeds full
+  scale.
+- ``slew_limited``: ``AP_MotorsUGV::get_slew_limited_throttle`` (``MOT_SLEWRATE``).
+- ``motor_steering``: the steering the motors apply (``AP_MotorsUGV::output_regular`` reverses
+  it again on a boat with a steering servo while the throttle is negative; the skid-steering
+  mixer does not).
 - ``rover_applied``: a companion's force and moment commands (N, N m) as the hull receives them
   after the channels and MANUAL's mixing (the slew, a state of the loop, apart).
 
 Read in ArduPilot's ``Rover/mode.cpp`` and ``libraries/AR_Motors/AP_MotorsUGV.cpp`` (master,
-2026). The simulated vessels are skid-steering boats: a thruster each side
-(``SERVOn_FUNCTION`` 73 and 74), so the hull gets a surge force and a yaw moment whose sign does
-not depend on the direction of travel.
+2026). The frame is ArduPilot's: a skid-steering boat has the left and right throttle functions
+(``SERVOn_FUNCTION`` 73 and 74, ``AP_MotorsUGV::have_skid_steering``); otherwise it steers with
+a servo (26) and one throttle (70), the firmware's defaults. The simulated hull takes the
+steering as its yaw moment either way, with the sign the motors give it.
 """
 
 from __future__ import annotations
@@ -37,8 +41,17 @@ THROTTLE_HIGH = 100
 STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
 STEER_TWO_PADDLES = 1  # left paddle on the steering channel, right on the throttle channel
 STEER_DIR_REVERSED_WHEN_REVERSING = 2  # as the default
-STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read: what a force-and-moment law needs
-SKID_STEERING = True  # the simulated boats (``AP_MotorsUGV::have_skid_steering``)
+STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read
+#: ``SERVOn_FUNCTION`` values (``SRV_Channel::Aux_servo_function_t``)
+SERVO_GROUND_STEERING = 26
+SERVO_THROTTLE = 70
+SERVO_THROTTLE_LEFT = 73
+SERVO_THROTTLE_RIGHT = 74
+
+
+def skid_steering(servo_functions: tuple[int, ...]) -> bool:
+    """``AP_MotorsUGV::have_skid_steering``: the left and right throttles both assigned."""
+    return SERVO_THROTTLE_LEFT in servo_functions and SERVO_THROTTLE_RIGHT in servo_functions
 
 
 @jitable
@@ -107,6 +120,15 @@ def manual_pilot(
 
 
 @jitable
+def motor_steering(throttle_pct: float, steering_cd: float, skid: bool) -> float:
+    """The steering the motors apply to MANUAL's: ``AP_MotorsUGV::output_regular`` reverses it
+    while the throttle is negative; the skid-steering mixer takes it as it is."""
+    if not skid and throttle_pct < 0.0:
+        return -steering_cd
+    return steering_cd
+
+
+@jitable
 def slew_limited(throttle_pct: float, previous_pct: float, change_max_pct: float) -> float:
     """``AP_MotorsUGV::get_slew_limited_throttle``: within ``change_max_pct`` of the previous
     loop's throttle (``MOT_SLEWRATE`` x the loop's time step)."""
@@ -130,10 +152,12 @@ def rover_applied(
     throttle_channel: tuple[int, int, int, int],
     steering_channel: tuple[int, int, int, int],
     steer_type: int,
+    skid: bool,
 ) -> tuple[float, float]:
     """A companion's surge force and yaw moment commands (clipped to their limits), sent as
     MANUAL_CONTROL axes, read by Rover's throttle (RC3) and steering (RC1) channels, each
-    (min, max, trim, dead zone), and mixed as MANUAL mixes them: what the hull then gets."""
+    (min, max, trim, dead zone), and mixed as MANUAL and the motors of the frame (``skid``) mix
+    them: what the hull then gets."""
     t_low, t_high, t_trim, t_dz = throttle_channel
     s_low, s_high, s_trim, s_dz = steering_channel
     t_pwm = axis_to_pwm(axis_from_unit(surge_n / surge_limit_n), t_low, t_high)
@@ -146,7 +170,8 @@ def rover_applied(
     else:
         throttle = float(rc_control_in(t_pwm, t_low, t_high, t_trim, t_dz, THROTTLE_HIGH))
         steering = float(rc_control_in(s_pwm, s_low, s_high, s_trim, s_dz, STEERING_HIGH))
-    throttle, steering = manual_pilot(throttle, steering, steer_type, SKID_STEERING)
+    throttle, steering = manual_pilot(throttle, steering, steer_type, skid)
+    steering = motor_steering(throttle, steering, skid)
     # in the autopilot's order (``Autopilot.actuator_commands``: the reading over its full
     # scale, then times the limit): reading * limit / full differs in the last bit for 2112 of
     # the 9001 steering readings, and the offline loop then drifts from the networked one

@@ -114,6 +114,22 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
         doc="the throttle moves at most this fast (%/s); 0: at once (AP_MotorsUGV)",
     ),
     ParamSpec(
+        "SERVO1_FUNCTION",
+        26,
+        0,
+        200,
+        True,
+        doc="output 1: 26 steering servo, 73 left throttle (with 74: a skid-steering boat)",
+    ),
+    ParamSpec(
+        "SERVO3_FUNCTION",
+        70,
+        0,
+        200,
+        True,
+        doc="output 3: 70 throttle, 74 right throttle (with 73: a skid-steering boat)",
+    ),
+    ParamSpec(
         "PILOT_STEER_TYPE",
         0,
         0,

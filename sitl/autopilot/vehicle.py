@@ -17,9 +17,11 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   constrained to its range, a dead zone ``RCn_DZ`` around ``RCn_TRIM``, throttle in whole
   percent, steering in centidegrees of 45 degrees.
 - **MANUAL's mixing** (``Mode::get_pilot_input``, ``Mode::get_pilot_desired_steering_and_throttle``,
-  ``AP_MotorsUGV::slew_limit_throttle``; ``sitl.autopilot.channels``): ``PILOT_STEER_TYPE``
-  0 and 2 reverse the steering while the throttle is negative, 1 reads two paddles; the
-  skid-steering boat scales throttle and steering down where their sum passes full scale; the
+  ``AP_MotorsUGV::output_regular``, ``AP_MotorsUGV::slew_limit_throttle``;
+  ``sitl.autopilot.channels``): ``PILOT_STEER_TYPE`` 0 and 2 reverse the steering while the
+  throttle is negative, 1 reads two paddles; a boat with a steering servo (``SERVO1_FUNCTION``
+  26, ``SERVO3_FUNCTION`` 70, the firmware's) reverses it again in its motors, a skid-steering
+  one (73 and 74) scales throttle and steering down where their sum passes full scale; the
   throttle moves at most ``MOT_SLEWRATE`` % a second, one main-loop tick
   (``SCHED_LOOP_RATE``) at a time, and the outputs change only on those ticks while it does.
 - **Failsafes** (``Rover::radio_failsafe_check``, ``Rover::gcs_failsafe_check``,
@@ -48,17 +50,18 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.channels import (
-    SKID_STEERING,
     STEER_DIR_UNCHANGED_WHEN_REVERSING,
     STEER_TWO_PADDLES,
     STEERING_HIGH,
     THROTTLE_HIGH,
     axis_to_pwm,
     manual_pilot,
+    motor_steering,
     paddles,
     rc_control_in,
     rc_norm_input_dz,
     reverses_steering,
+    skid_steering,
     slew_limited,
 )
 from sitl.autopilot.guided import (
@@ -385,7 +388,14 @@ class Autopilot:
         else:
             throttle = float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH))
             steering = float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH))
-        return manual_pilot(throttle, steering, steer_type, SKID_STEERING)
+        return manual_pilot(throttle, steering, steer_type, self.skid)
+
+    @property
+    def skid(self) -> bool:
+        """A skid-steering boat (``SERVO1_FUNCTION`` and ``SERVO3_FUNCTION`` the left and right
+        throttles), else one with a steering servo."""
+        p = self.params
+        return skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"])))
 
     def _beyond_full_scale(self) -> bool:
         """The channels' throttle and steering together pass full scale: the skid-steering
@@ -405,9 +415,12 @@ class Autopilot:
         return rc_norm_input_dz(held[0], *self._rc_range(channel))
 
     def _manual_output(self) -> tuple[float, float]:
+        """(throttle %, steering cd) as the motors apply them."""
         if self.params["MOT_SLEWRATE"] > 0.0:
-            return self._motor_out
-        return self.pilot_input()
+            throttle, steering = self._motor_out
+        else:
+            throttle, steering = self.pilot_input()
+        return throttle, motor_steering(throttle, steering, self.skid)
 
     # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
     def step_motors(self, t_s: float) -> None:
@@ -692,7 +705,7 @@ class Autopilot:
         if self.armed and self.mode == RoverMode.MANUAL:
             self.counters["setpoints"] += 1
             paddles_ = int(self.params["PILOT_STEER_TYPE"]) == STEER_TWO_PADDLES
-            if SKID_STEERING and not paddles_ and self._beyond_full_scale():
+            if self.skid and not paddles_ and self._beyond_full_scale():
                 self.counters["setpoints_scaled_back"] += 1
         else:
             self.counters["setpoints_not_manual"] += 1  # kept, acts once in MANUAL

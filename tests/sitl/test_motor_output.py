@@ -1,6 +1,6 @@
-"""MANUAL's motor output on the simulated autopilot with the firmware's own MOT_SLEWRATE and
-PILOT_STEER_TYPE, over real UDP with pymavlink as a ground station would drive it: what a
-companion meets on a Rover boat whose parameters were left at their defaults."""
+"""MANUAL's motor output on a simulated skid-steering boat with the firmware's own MOT_SLEWRATE
+and PILOT_STEER_TYPE, over real UDP with pymavlink as a ground station would drive it: what a
+companion meets on a twin-thruster Rover boat whose parameters were left at their defaults."""
 
 from __future__ import annotations
 
@@ -28,7 +28,12 @@ def boat(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     tmp = tmp_path_factory.mktemp("motors")
     scenario = tmp / "line.toml"
     rates = {**FAST_RATES, "VFR_HUD": 50.0}
-    params = {"MOT_SLEWRATE": 100, "PILOT_STEER_TYPE": 0}
+    params = {
+        "MOT_SLEWRATE": 100,
+        "PILOT_STEER_TYPE": 0,
+        "SERVO1_FUNCTION": 73,
+        "SERVO3_FUNCTION": 74,
+    }
     scenario.write_text(line_fleet_toml(2, base, "", rates, params=params))
     sim = SitlProcess(scenario, tmp / "run")
     try:
@@ -94,9 +99,9 @@ def test_the_firmware_slew_ramps_the_throttle_over_a_second_and_reverses_the_ste
     assert last.yawspeed < 0.0  # starboard steering, astern: to port
 
 
-def test_the_fleet_parameter_file_turns_both_off() -> None:
-    """The simulated fleet and the file for a real boat set the same: no slew, the steering
-    as sent."""
+def test_the_fleet_parameter_file_turns_the_slew_off() -> None:
+    """The simulated fleet and the file for a real boat set the same: no slew. The steer type
+    is the frame's (the simulated fleet steers with a servo and keeps the default)."""
     values = load_parm(Path(__file__).resolve().parents[2] / "configs" / "rover-boat.parm")
-    for name, want in (("MOT_SLEWRATE", 0), ("PILOT_STEER_TYPE", 3)):
-        assert FLEET_PARAMETERS[name] == want and values[name] == want
+    assert FLEET_PARAMETERS["MOT_SLEWRATE"] == 0 and values["MOT_SLEWRATE"] == 0
+    assert "PILOT_STEER_TYPE" not in FLEET_PARAMETERS and "PILOT_STEER_TYPE" not in values

@@ -218,22 +218,39 @@ def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
     raw = steps(world)
     assert np.abs(raw - np.round(raw)).max() > 0.1
     # the offline reading and mixing are the simulated autopilot's, bit for bit, over both
-    # channels together (the skid-steering boat scales a pair beyond full scale back)
-    ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, tuple(world.autopilot.params.items())))
-    ap.handle_manual_control(ManualControl(255, 191, 2, 0, 0, 0, 0), 0.0)  # a GCS seen
-    ap.armed, ap.mode = True, RoverMode.MANUAL
-    ch = rover_channels(world)
-    scaled = 0
-    for surge in np.linspace(-520.0, 520.0, 521):
-        for yaw in (-510.0, -260.0, -3.0, 0.0, 41.0, 499.0):
-            x = axis_from_unit(max(-1.0, min(1.0, surge / 500.0)))
-            y = axis_from_unit(max(-1.0, min(1.0, yaw / 500.0)))
-            ap.handle_manual_control(ManualControl(255, 191, 2, 0, y, x, 0), 0.0)
-            u, r = max(-500.0, min(500.0, surge)), max(-500.0, min(500.0, yaw))
-            expected = rover_applied(u, r, 500.0, 500.0, tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]))
-            assert ap.actuator_commands() == expected
-            scaled += abs(expected[0]) + abs(expected[1]) < abs(u) + abs(r) - 10.0
-    assert scaled > 100  # the mixing was exercised
+    # channels together, for both frames and the steer types that reverse or keep the steering
+    frames = {"servo": (26, 70), "skid": (73, 74)}
+    for frame, steer_type in (("servo", 0), ("servo", 3), ("skid", 0), ("skid", 3)):
+        servo1, servo3 = frames[frame]
+        w = world.variant(
+            {
+                "sim.autopilot.params.SERVO1_FUNCTION": servo1,
+                "sim.autopilot.params.SERVO3_FUNCTION": servo3,
+                "sim.autopilot.params.PILOT_STEER_TYPE": steer_type,
+            }
+        )
+        params = tuple(w.autopilot.params.items())
+        ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, params))
+        ap.handle_manual_control(ManualControl(255, 191, 2, 0, 0, 0, 0), 0.0)  # a GCS seen
+        ap.armed, ap.mode = True, RoverMode.MANUAL
+        ch = rover_channels(w)
+        assert bool(ch[2, 1]) == (frame == "skid")
+        scaled = reversed_ = 0
+        for surge in np.linspace(-520.0, 520.0, 261):
+            for yaw in (-510.0, -260.0, -3.0, 0.0, 41.0, 499.0):
+                x = axis_from_unit(max(-1.0, min(1.0, surge / 500.0)))
+                y = axis_from_unit(max(-1.0, min(1.0, yaw / 500.0)))
+                ap.handle_manual_control(ManualControl(255, 191, 2, 0, y, x, 0), 0.0)
+                u, r = max(-500.0, min(500.0, surge)), max(-500.0, min(500.0, yaw))
+                expected = rover_applied(
+                    u, r, 500.0, 500.0, tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]), bool(ch[2, 1])
+                )
+                assert ap.actuator_commands() == expected
+                scaled += abs(expected[0]) + abs(expected[1]) < abs(u) + abs(r) - 10.0
+                reversed_ += expected[1] * r < -1.0
+        assert (scaled > 100) == (frame == "skid")  # only a skid-steering boat scales back
+        # the steering as sent: a servo boat with type 0, a skid-steering one with 3
+        assert (reversed_ > 100) == ((frame, steer_type) in (("servo", 3), ("skid", 0)))
 
 
 def test_offline_rover_path_refuses_a_throttle_slew(case2_path: Path) -> None:

@@ -21,7 +21,11 @@ def test_the_fleet_file_passes_and_firmware_defaults_are_named(tmp_path: Path) -
     assert sorted(shipped["autopilot_params"]) == sorted(AUDITED)  # every one read
     assert shipped["autopilot_param_findings"] == []
     parm = tmp_path / "defaults.parm"
-    parm.write_text("MOT_SLEWRATE 100\nPILOT_STEER_TYPE 0\nRC_OVERRIDE_TIME 3\n")
+    # a skid-steering boat at the firmware's steer type, slew and override time
+    parm.write_text(
+        "MOT_SLEWRATE 100\nPILOT_STEER_TYPE 0\nRC_OVERRIDE_TIME 3\n"
+        "SERVO1_FUNCTION 73\nSERVO3_FUNCTION 74\n"
+    )
     left = pair_fleet_run(tmp_path / "left", "--params", str(parm), seconds=4.0)
     found = left["controllers"][FOLLOWER]["autopilot_param_findings"]
     assert [f.split()[0] for f in found] == ["RC_OVERRIDE_TIME", "MOT_SLEWRATE", "PILOT_STEER_TYPE"]

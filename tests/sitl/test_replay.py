@@ -140,7 +140,7 @@ def test_a_sample_taken_late_waits_for_its_leader_state(tmp_path: Path, case2_pa
         clip_symmetric(out.surge_force_n, vessel.max_surge_force_n),
         clip_symmetric(out.yaw_moment_nm, vessel.max_yaw_moment_nm),
         vessel.max_surge_force_n, vessel.max_yaw_moment_nm,
-        tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]),
+        tuple(ch[0]), tuple(ch[1]), int(ch[2, 0]), bool(ch[2, 1]),
     )  # fmt: skip
     assert want != (0.0, 0.0)
     assert tuple(r.applied[2, i]) == (0.0, 0.0)  # 1.010 s: not yet

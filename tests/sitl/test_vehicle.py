@@ -129,7 +129,7 @@ def test_a_skid_steering_boat_scales_a_pair_beyond_full_scale_back() -> None:
     """``Mode::get_pilot_desired_steering_and_throttle``: with a thruster each side, throttle
     and steering share full scale; where |throttle| + |steering| passes it, both are divided by
     that sum."""
-    ap = Autopilot(CONFIG)
+    ap = Autopilot(with_params(SERVO1_FUNCTION=73, SERVO3_FUNCTION=74))
     arm_manual(ap)
     ap.handle(manual(z=500, y=-1000), 0.1)  # 50 % and full port: 1.5 of full scale
     assert ap.actuator_commands() == pytest.approx((250.0 / 1.5, -100.0 / 1.5))
@@ -141,13 +141,20 @@ def test_a_skid_steering_boat_scales_a_pair_beyond_full_scale_back() -> None:
     assert ap.counters["setpoints_scaled_back"] == 2  # what summary.json counts per autopilot
 
 
-@pytest.mark.parametrize(("steer_type", "reversed_"), [(0, True), (2, True), (3, False)])
-def test_the_steer_type_decides_the_steering_when_reversing(
-    steer_type: int, reversed_: bool
+@pytest.mark.parametrize(
+    ("skid", "steer_type", "reversed_"),
+    [(True, 0, True), (True, 2, True), (True, 3, False), (False, 0, False), (False, 3, True)],
+)
+def test_the_frame_and_steer_type_decide_the_steering_when_reversing(
+    skid: bool, steer_type: int, reversed_: bool
 ) -> None:
     """``Mode::get_pilot_input``: types 0 and 2 reverse the steering while the throttle is
-    negative (a skid-steering boat then turns the other way); 3 keeps it as read."""
-    ap = Autopilot(with_params(PILOT_STEER_TYPE=steer_type))
+    negative. A skid-steering boat (``SERVO1_FUNCTION`` 73, ``SERVO3_FUNCTION`` 74) then turns
+    the other way; a boat with a steering servo (26 and 70, the firmware's) reverses it again in
+    its motors (``AP_MotorsUGV::output_regular``), so there type 3 is the one reversed."""
+    frame = {"SERVO1_FUNCTION": 73, "SERVO3_FUNCTION": 74} if skid else {}
+    ap = Autopilot(with_params(PILOT_STEER_TYPE=steer_type, **frame))
+    assert ap.skid == skid
     arm_manual(ap)
     ap.handle(manual(z=200, y=300), 0.1)
     assert ap.actuator_commands() == pytest.approx((100.0, 30.0))  # ahead: as read
@@ -169,9 +176,11 @@ def test_two_paddles_read_the_channels_as_left_and_right() -> None:
 def test_the_throttle_slews_one_loop_tick_at_a_time() -> None:
     """``AP_MotorsUGV::get_slew_limited_throttle``: ``MOT_SLEWRATE`` 100 (the firmware's) lets
     the throttle move 100 % a second, 0.25 % a tick of the 400 Hz loop; the outputs change
-    only on ticks. The default steer type reverses the steering of a throttle astern, except
-    while the slew still has the throttle ahead."""
-    ap = Autopilot(with_params(MOT_SLEWRATE=100, PILOT_STEER_TYPE=0))
+    only on ticks. On a skid-steering boat the default steer type reverses the steering of a
+    throttle astern, except while the slew still has the throttle ahead."""
+    ap = Autopilot(
+        with_params(MOT_SLEWRATE=100, PILOT_STEER_TYPE=0, SERVO1_FUNCTION=73, SERVO3_FUNCTION=74)
+    )
     arm_manual(ap)
     ap.step_motors(0.0)
     ap.handle(manual(z=1000, y=0), 0.0)

@@ -24,16 +24,13 @@ def test_the_fleet_parameter_file_gives_no_finding() -> None:
 def test_the_firmware_defaults_are_named_one_by_one() -> None:
     found = parameter_findings(firmware(), COMPANION)
     named = [f.split()[0] for f in found]
-    assert named == [
-        "RC_OVERRIDE_TIME",
-        "RC1_DZ",
-        "RC3_DZ",
-        "MOT_SLEWRATE",
-        "PILOT_STEER_TYPE",
-        "FS_THR_ENABLE",
-    ]
+    # a boat with a steering servo at the default steer type: its steering is as sent
+    assert named == ["RC_OVERRIDE_TIME", "RC1_DZ", "RC3_DZ", "MOT_SLEWRATE", "FS_THR_ENABLE"]
     assert "RC_OVERRIDE_TIME 3 s" in found[0] and found[0].endswith("set 1")
-    assert "reversed whenever the surge force is negative" in found[4]
+    skid = parameter_findings(firmware(SERVO1_FUNCTION=73, SERVO3_FUNCTION=74), COMPANION)
+    (steer,) = [f for f in skid if f.startswith("PILOT_STEER_TYPE")]
+    assert "reversed whenever the surge force is negative (skid)" in steer
+    assert steer.endswith("set 3")
 
 
 @pytest.mark.parametrize(
@@ -43,6 +40,11 @@ def test_the_firmware_defaults_are_named_one_by_one() -> None:
         ({"RC_OVERRIDE_TIME": 0}, "overrides are off"),
         ({"RC_OVERRIDE_TIME": -1}, "never expires"),
         ({"PILOT_STEER_TYPE": 1}, "two paddles"),
+        ({"PILOT_STEER_TYPE": 3}, "reversed whenever the surge force is negative (servo)"),
+        (
+            {"PILOT_STEER_TYPE": 0, "SERVO1_FUNCTION": 73, "SERVO3_FUNCTION": 74},
+            "(skid) (Mode::get_pilot_input); set 3",
+        ),
         ({"MOT_THR_MAX": 40}, "MOT_THR_MAX 40 %"),
     ],
 )
@@ -59,6 +61,10 @@ def test_unread_unknown_or_not_finite_values_are_not_judged() -> None:
     assert parameter_findings({"MOT_SLEWRATE": float("nan"), "NOT_OURS": 1.0}, COMPANION) == []
     # one half of the GCS range read: not judged until both are
     assert parameter_findings({"MAV_GCS_SYSID": 1.0}, COMPANION) == []
+    # the steer type without the frame, or a frame set up another way: not judged
+    assert parameter_findings({"PILOT_STEER_TYPE": 3.0}, COMPANION) == []
+    other = {"PILOT_STEER_TYPE": 3.0, "SERVO1_FUNCTION": 33.0, "SERVO3_FUNCTION": 34.0}
+    assert parameter_findings(other, COMPANION) == []
 
 
 def test_gcs_ids_as_rover_reads_them() -> None:

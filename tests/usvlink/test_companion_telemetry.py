@@ -138,7 +138,7 @@ def test_parameter_values_are_judged_and_a_fix_clears_the_finding(companion: Com
     companion._on_parameter(parse(value("MOT_SLEWRATE", 100.0)))
     assert [f.split()[0] for f in companion.param_findings] == ["MOT_SLEWRATE"]
     companion._on_parameter(parse(value("PILOT_STEER_TYPE", math.nan)))
-    companion._on_parameter(parse(value("SERVO1_FUNCTION", 73.0)))  # not ours
+    companion._on_parameter(parse(value("SERVO2_FUNCTION", 73.0)))  # not ours
     assert companion.telemetry_rejected["parameter"] == 1
     assert sorted(companion.autopilot_params) == ["MOT_SLEWRATE"]
     companion._on_parameter(parse(value("MOT_SLEWRATE", 0.0)))  # set right from the GCS

@@ -2,10 +2,12 @@
 (pure: the companion asks for them with PARAM_REQUEST_READ and hands over what came back).
 
 A follower drives its boat in MANUAL with MANUAL_CONTROL, which ArduPilot Rover takes as RC
-overrides and reads through its RC channels and MANUAL's mixing (docs/real-rover.md, "The
-parameter file" and "What reaches the thrusters"). Left at the firmware's defaults, several
-parameters change what reaches the thrusters or whether anything does. Each finding names the
-parameter, its value, what it does to the setpoints and the value that avoids it.
+overrides and reads through its RC channels and MANUAL's mixing, which depends on the frame: a
+skid-steering boat, or one with a steering servo (``SERVO1_FUNCTION``, ``SERVO3_FUNCTION``;
+docs/real-rover.md, "The parameter file" and "What reaches the thrusters"). Left at the
+firmware's defaults, several parameters change what reaches the thrusters or whether anything
+does. Each finding names the parameter, its value, what it does to the setpoints and the value
+that avoids it.
 """
 
 from __future__ import annotations
@@ -21,12 +23,19 @@ AUDITED = (
     "RC1_DZ",
     "RC3_DZ",
     "MOT_SLEWRATE",
+    "SERVO1_FUNCTION",
+    "SERVO3_FUNCTION",
     "PILOT_STEER_TYPE",
     "MOT_THR_MAX",
     "FS_THR_ENABLE",
 )
-#: ``PILOT_STEER_TYPE`` 3: the steering as sent, whatever the throttle's sign
-STEERING_AS_SENT = 3
+#: ``PILOT_STEER_TYPE``: 1 two paddles, 3 the steering unchanged when reversing
+TWO_PADDLES = 1
+UNCHANGED_WHEN_REVERSING = 3
+#: ``SERVOn_FUNCTION``: a steering servo; the left and right throttles of a skid-steering boat
+GROUND_STEERING = 26
+THROTTLE_LEFT = 73
+THROTTLE_RIGHT = 74
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
 OVERRIDE_TIME_MAX_S = 1.0
 
@@ -77,14 +86,21 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
             f"MOT_SLEWRATE {v['MOT_SLEWRATE']:g} %/s: the throttle moves no faster, so the "
             "surge force arrives late (AP_MotorsUGV::get_slew_limited_throttle); set 0"
         )
-    if "PILOT_STEER_TYPE" in v and int(v["PILOT_STEER_TYPE"]) != STEERING_AS_SENT:
+    frame = _frame(v)
+    if "PILOT_STEER_TYPE" in v and frame is not None:
         kind = int(v["PILOT_STEER_TYPE"])
-        what = (
-            "the channels are read as two paddles and the setpoints mixed"
-            if kind == 1
-            else "the yaw moment is reversed whenever the surge force is negative"
-        )
-        found.append(f"PILOT_STEER_TYPE {kind}: {what} (Mode::get_pilot_input); set 3")
+        # Mode::get_pilot_input reverses the steering of types 0 and 2 while the throttle is
+        # negative; AP_MotorsUGV::output_regular reverses it again on a boat with a servo
+        reversed_ = kind != UNCHANGED_WHEN_REVERSING if frame == "skid" else kind in (1, 3)
+        if kind == TWO_PADDLES:
+            what = "the channels are read as two paddles and the setpoints mixed"
+        elif reversed_:
+            what = f"the yaw moment is reversed whenever the surge force is negative ({frame})"
+        else:
+            what = ""
+        if what:
+            want = UNCHANGED_WHEN_REVERSING if frame == "skid" else 0
+            found.append(f"PILOT_STEER_TYPE {kind}: {what} (Mode::get_pilot_input); set {want}")
     if v.get("MOT_THR_MAX", 100.0) < 100.0:
         found.append(
             f"MOT_THR_MAX {v['MOT_THR_MAX']:g} %: the surge force is capped below the limit "
@@ -96,3 +112,16 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
             "sends the boat to HOLD (Rover::radio_failsafe_check); set 0 if none is fitted"
         )
     return found
+
+
+def _frame(v: Mapping[str, float]) -> str | None:
+    """ "skid" (the left and right throttles on outputs 1 and 3), "servo" (a steering servo on
+    one of them), or None: not read, or set up another way."""
+    if "SERVO1_FUNCTION" not in v or "SERVO3_FUNCTION" not in v:
+        return None
+    functions = {int(v["SERVO1_FUNCTION"]), int(v["SERVO3_FUNCTION"])}
+    if {THROTTLE_LEFT, THROTTLE_RIGHT} <= functions:
+        return "skid"
+    if GROUND_STEERING in functions:
+        return "servo"
+    return None
