@@ -435,6 +435,9 @@ class Companion(Closing):
         if self.params is not None:  # the restarted autopilot's stream is judged afresh
             self.params = follower_params(self.scenario, self.vessel.id)
         self._stamps.clear()
+        # the parameters read again: the autopilot may have been set up anew before it booted
+        self.autopilot_params.clear()
+        self._param_asks.clear()
         self._hold_said_s = 1.0 / self.scenario.controller.control_rate_hz
         self._next_rate_judged_s = 0.0
         self._next_diag_s = 0.0
