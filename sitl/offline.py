@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from sitl.autopilot.channels import rover_applied, skid_steering
+from sitl.autopilot.channels import rover_applied
 from sitl.autopilot.params import ParameterTable
 from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
@@ -67,6 +67,7 @@ from usvlink.control.formation import (
 from usvlink.control.prediction import predict_pose
 from usvlink.control.sampling import HOLD_JUDGED_FROM, StampWindow
 from usvlink.errors import ScenarioError
+from usvlink.mavlink.ardupilot import skid_steering
 from usvlink.numeric import clip_symmetric
 from usvlink.rundir import create_run_directory, write_obstacles, write_scenario, write_summary
 

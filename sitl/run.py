@@ -527,9 +527,7 @@ class FleetSim(Closing):
                     (
                         self.model.commands[ep.index, 0],
                         self.model.commands[ep.index, 1],
-                        float(
-                            abs(ep.autopilot.throttle) >= 1.0 or abs(ep.autopilot.steering) >= 1.0
-                        ),
+                        float(max(map(abs, ep.autopilot.applied_fractions())) >= 1.0),
                         float(ep.autopilot.mode),
                         float(ep.autopilot.armed),
                         float(ep.autopilot.failsafe),

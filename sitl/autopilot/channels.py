@@ -21,9 +21,9 @@ offline kernel, so the offline loop can apply exactly what the networked autopil
 
 Read in ArduPilot's ``Rover/mode.cpp`` and ``libraries/AR_Motors/AP_MotorsUGV.cpp`` (master,
 2026). The frame is ArduPilot's: a skid-steering boat has the left and right throttle functions
-(``SERVOn_FUNCTION`` 73 and 74, ``AP_MotorsUGV::have_skid_steering``); otherwise it steers with
-a servo (26) and one throttle (70), the firmware's defaults. The simulated hull takes the
-steering as its yaw moment either way, with the sign the motors give it.
+(``SERVOn_FUNCTION`` 73 and 74, ``usvlink.mavlink.ardupilot.skid_steering``); otherwise it
+steers with a servo (26) and one throttle (70), the firmware's defaults. The simulated hull
+takes the steering as its yaw moment either way, with the sign the motors give it.
 """
 
 from __future__ import annotations
@@ -31,27 +31,16 @@ from __future__ import annotations
 import math
 
 from usvlink._jit import jitable
+from usvlink.mavlink.ardupilot import (
+    STEER_DEFAULT,
+    STEER_DIR_REVERSED_WHEN_REVERSING,
+    STEER_TWO_PADDLES,
+)
 from usvlink.mavlink.codec import INT16_MAX, axis_from_unit
 
 #: What ``get_control_in`` returns at full deflection: centidegrees (SERVO_MAX), percent.
 STEERING_HIGH = 4500
 THROTTLE_HIGH = 100
-
-#: ``PILOT_STEER_TYPE`` (``Rover::PilotSteerType``)
-STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
-STEER_TWO_PADDLES = 1  # left paddle on the steering channel, right on the throttle channel
-STEER_DIR_REVERSED_WHEN_REVERSING = 2  # as the default
-STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read
-#: ``SERVOn_FUNCTION`` values (``SRV_Channel::Aux_servo_function_t``)
-SERVO_GROUND_STEERING = 26
-SERVO_THROTTLE = 70
-SERVO_THROTTLE_LEFT = 73
-SERVO_THROTTLE_RIGHT = 74
-
-
-def skid_steering(servo_functions: tuple[int, ...]) -> bool:
-    """``AP_MotorsUGV::have_skid_steering``: the left and right throttles both assigned."""
-    return SERVO_THROTTLE_LEFT in servo_functions and SERVO_THROTTLE_RIGHT in servo_functions
 
 
 @jitable
@@ -110,13 +99,20 @@ def manual_pilot(
     if reverses_steering(steer_type) and throttle_pct < 0.0:
         steering_cd = -steering_cd
     if skid:
-        s = abs(max(-1.0, min(1.0, steering_cd / STEERING_HIGH))) + abs(
-            max(-1.0, min(1.0, throttle_pct * 0.01))
-        )
+        s = full_scale_sum(throttle_pct, steering_cd)
         if s > 1.0:
             steering_cd /= s
             throttle_pct /= s
     return throttle_pct, steering_cd
+
+
+@jitable
+def full_scale_sum(throttle_pct: float, steering_cd: float) -> float:
+    """|throttle| + |steering|, each constrained to full scale: a skid-steering boat scales a
+    pair back where this passes 1."""
+    return abs(max(-1.0, min(1.0, steering_cd / STEERING_HIGH))) + abs(
+        max(-1.0, min(1.0, throttle_pct * 0.01))
+    )
 
 
 @jitable

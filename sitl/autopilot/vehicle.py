@@ -50,18 +50,16 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from sitl.autopilot.channels import (
-    STEER_DIR_UNCHANGED_WHEN_REVERSING,
-    STEER_TWO_PADDLES,
     STEERING_HIGH,
     THROTTLE_HIGH,
     axis_to_pwm,
+    full_scale_sum,
     manual_pilot,
     motor_steering,
     paddles,
     rc_control_in,
     rc_norm_input_dz,
     reverses_steering,
-    skid_steering,
     slew_limited,
 )
 from sitl.autopilot.guided import (
@@ -85,6 +83,7 @@ from sitl.autopilot.params import (
 )
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
+from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, skid_steering, sysid_is_gcs
 from usvlink.mavlink.codec import (
     INT16_MAX,
     MAV,
@@ -111,6 +110,15 @@ HOME_UNKNOWN = MissionItem(int(MAV.MAV_CMD_NAV_WAYPOINT), int(MAV.MAV_FRAME_GLOB
 #: Rover's RC channels: steering on RC1, throttle on RC3 (``RCMAP_ROLL`` / ``RCMAP_THROTTLE``).
 STEERING_CHANNEL = 1
 THROTTLE_CHANNEL = 3
+
+
+@dataclass(frozen=True)
+class Mixing:
+    """MANUAL's mixing as the parameters set it (``sitl.autopilot.channels``)."""
+
+    steer_type: int  # PILOT_STEER_TYPE
+    skid: bool  # SERVO1_FUNCTION and SERVO3_FUNCTION the left and right throttles
+    slew_pct_per_s: float  # MOT_SLEWRATE; 0: the throttle at once
 
 
 class OutputSource(enum.IntEnum):
@@ -308,6 +316,8 @@ class Autopilot:
         )
         #: channel -> (the table, its version, its RC range), as _rc_range read them
         self._rc_ranges: dict[int, tuple[ParameterTable, int, tuple[int, int, int, int]]] = {}
+        #: (the table, its version, MANUAL's mixing), as _mixing read it
+        self._mixing_read: tuple[ParameterTable, int, Mixing] | None = None
         #: MOT_SLEWRATE's state: the last main-loop tick taken, and the (throttle %, steering
         #: cd) it set (``AP_MotorsUGV::_throttle_prev`` and the outputs until the next tick)
         self._motor_tick = -1
@@ -337,11 +347,7 @@ class Autopilot:
 
     def sysid_is_gcs(self, sysid: int) -> bool:
         """``GCS::sysid_is_gcs``: MAV_GCS_SYSID, or the range up to MAV_GCS_SYSID_HI."""
-        low = int(self.params["MAV_GCS_SYSID"])
-        high = int(self.params["MAV_GCS_SYSID_HI"])
-        if high >= low:
-            return low <= sysid <= high
-        return sysid == low
+        return sysid_is_gcs(sysid, self.params["MAV_GCS_SYSID"], self.params["MAV_GCS_SYSID_HI"])
 
     # ---- the RC channels ------------------------------------------------------------------
     def channel_in(self, channel: int, full: int) -> int:
@@ -370,43 +376,53 @@ class Autopilot:
     @property
     def throttle(self) -> float:
         """Throttle in [-1, 1] as MANUAL applies it now (``actuator_commands``)."""
-        return self._manual_output()[0] / THROTTLE_HIGH
+        return self.applied_fractions()[0]
 
     @property
     def steering(self) -> float:
         """Steering in [-1, 1] as MANUAL applies it now."""
-        return self._manual_output()[1] / STEERING_HIGH
+        return self.applied_fractions()[1]
 
-    def pilot_input(self) -> tuple[float, float]:
-        """MANUAL's (throttle %, steering cd) from the channels now, before the slew
-        (``sitl.autopilot.channels.manual_pilot``)."""
-        steer_type = int(self.params["PILOT_STEER_TYPE"])
-        if steer_type == STEER_TWO_PADDLES:
-            throttle, steering = paddles(
-                self._norm_in(STEERING_CHANNEL), self._norm_in(THROTTLE_CHANNEL)
-            )
-        else:
-            throttle = float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH))
-            steering = float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH))
-        return manual_pilot(throttle, steering, steer_type, self.skid)
+    def applied_fractions(self) -> tuple[float, float]:
+        """(throttle, steering) in [-1, 1] as MANUAL applies them now."""
+        throttle, steering = self._manual_output()
+        return throttle / THROTTLE_HIGH, steering / STEERING_HIGH
 
     @property
     def skid(self) -> bool:
         """A skid-steering boat (``SERVO1_FUNCTION`` and ``SERVO3_FUNCTION`` the left and right
         throttles), else one with a steering servo."""
-        p = self.params
-        return skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"])))
+        return self._mixing().skid
 
-    def _beyond_full_scale(self) -> bool:
-        """The channels' throttle and steering together pass full scale: the skid-steering
-        boat scales them back (``manual_pilot``)."""
-        raw = manual_pilot(
+    def _mixing(self) -> Mixing:
+        """MANUAL's mixing parameters, read again only after a parameter changed (they are
+        read several times a physics step)."""
+        p = self.params
+        read = self._mixing_read
+        if read is not None and read[0] is p and read[1] == p.version:
+            return read[2]
+        mixing = Mixing(
+            int(p["PILOT_STEER_TYPE"]),
+            skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"]))),
+            p["MOT_SLEWRATE"],
+        )
+        self._mixing_read = (p, p.version, mixing)
+        return mixing
+
+    def _readings(self, steer_type: int) -> tuple[float, float]:
+        """(throttle %, steering cd) as the steer type reads the two channels."""
+        if steer_type == STEER_TWO_PADDLES:
+            return paddles(self._norm_in(STEERING_CHANNEL), self._norm_in(THROTTLE_CHANNEL))
+        return (
             float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH)),
             float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH)),
-            STEER_DIR_UNCHANGED_WHEN_REVERSING,
-            False,
         )
-        return abs(raw[0]) / THROTTLE_HIGH + abs(raw[1]) / STEERING_HIGH > 1.0
+
+    def pilot_input(self) -> tuple[float, float]:
+        """MANUAL's (throttle %, steering cd) from the channels now, before the slew
+        (``sitl.autopilot.channels.manual_pilot``)."""
+        m = self._mixing()
+        return manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
 
     def _norm_in(self, channel: int) -> float:
         held = self.overrides.get(channel)
@@ -416,18 +432,20 @@ class Autopilot:
 
     def _manual_output(self) -> tuple[float, float]:
         """(throttle %, steering cd) as the motors apply them."""
-        if self.params["MOT_SLEWRATE"] > 0.0:
+        m = self._mixing()
+        if m.slew_pct_per_s > 0.0:
             throttle, steering = self._motor_out
         else:
             throttle, steering = self.pilot_input()
-        return throttle, motor_steering(throttle, steering, self.skid)
+        return throttle, motor_steering(throttle, steering, m.skid)
 
     # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
     def step_motors(self, t_s: float) -> None:
         """The main loop's ticks up to ``t_s`` (``SCHED_LOOP_RATE``, from boot), each moving the
         throttle at most ``MOT_SLEWRATE`` x its period towards MANUAL's; nothing when the slew
         is off. Ticks that pass without a call (the inputs unchanged) are taken at once."""
-        rate = self.params["MOT_SLEWRATE"]
+        m = self._mixing()
+        rate = m.slew_pct_per_s
         if rate <= 0.0:
             return
         loop = self._loop
@@ -443,15 +461,14 @@ class Autopilot:
             return
         throttle, steering = self.pilot_input()
         limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
-        steer_type = int(self.params["PILOT_STEER_TYPE"])
-        if reverses_steering(steer_type) and (throttle < 0.0) != (limited < 0.0):
+        if reverses_steering(m.steer_type) and (throttle < 0.0) != (limited < 0.0):
             steering = -steering  # Mode::get_pilot_desired_steering_and_throttle
         self._motor_out = (limited, steering)
 
     def motors_due_s(self) -> float:
         """The next main-loop tick while the slew is on (the outputs change only on ticks),
         else never."""
-        if self.params["MOT_SLEWRATE"] <= 0.0:
+        if self._mixing().slew_pct_per_s <= 0.0:
             return math.inf
         return self._loop.anchor_s + (self._motor_tick + 1) * self._loop.period_s
 
@@ -704,8 +721,8 @@ class Autopilot:
     def _count_setpoint(self) -> None:
         if self.armed and self.mode == RoverMode.MANUAL:
             self.counters["setpoints"] += 1
-            paddles_ = int(self.params["PILOT_STEER_TYPE"]) == STEER_TWO_PADDLES
-            if self.skid and not paddles_ and self._beyond_full_scale():
+            m = self._mixing()
+            if m.skid and full_scale_sum(*self._readings(m.steer_type)) > 1.0:
                 self.counters["setpoints_scaled_back"] += 1
         else:
             self.counters["setpoints_not_manual"] += 1  # kept, acts once in MANUAL

@@ -6,7 +6,8 @@ import pytest
 
 from sitl.autopilot.params import SPECS
 from sitl.scenario import FLEET_PARAMETERS
-from usvlink.companion.autopilot_params import AUDITED, parameter_findings, sysid_is_gcs
+from usvlink.companion.autopilot_params import AUDITED, parameter_findings
+from usvlink.mavlink.ardupilot import sysid_is_gcs
 
 COMPANION = 255
 

@@ -15,6 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from usvlink.mavlink.ardupilot import (
+    SERVO_GROUND_STEERING,
+    STEER_DIR_UNCHANGED_WHEN_REVERSING,
+    STEER_TWO_PADDLES,
+    skid_steering,
+    sysid_is_gcs,
+)
+
 #: the parameters judged, in the order their findings are given
 AUDITED = (
     "MAV_GCS_SYSID",
@@ -29,22 +37,8 @@ AUDITED = (
     "MOT_THR_MAX",
     "FS_THR_ENABLE",
 )
-#: ``PILOT_STEER_TYPE``: 1 two paddles, 3 the steering unchanged when reversing
-TWO_PADDLES = 1
-UNCHANGED_WHEN_REVERSING = 3
-#: ``SERVOn_FUNCTION``: a steering servo; the left and right throttles of a skid-steering boat
-GROUND_STEERING = 26
-THROTTLE_LEFT = 73
-THROTTLE_RIGHT = 74
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
 OVERRIDE_TIME_MAX_S = 1.0
-
-
-def sysid_is_gcs(sysid: int, gcs_sysid: float, gcs_sysid_hi: float) -> bool:
-    """``GCS::sysid_is_gcs``: ``MAV_GCS_SYSID``, or the range up to ``MAV_GCS_SYSID_HI`` when
-    that is not below it."""
-    low, high = int(gcs_sysid), int(gcs_sysid_hi)
-    return low <= sysid <= high if high >= low else sysid == low
 
 
 def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> list[str]:
@@ -91,15 +85,16 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
         kind = int(v["PILOT_STEER_TYPE"])
         # Mode::get_pilot_input reverses the steering of types 0 and 2 while the throttle is
         # negative; AP_MotorsUGV::output_regular reverses it again on a boat with a servo
-        reversed_ = kind != UNCHANGED_WHEN_REVERSING if frame == "skid" else kind in (1, 3)
-        if kind == TWO_PADDLES:
+        as_sent = STEER_DIR_UNCHANGED_WHEN_REVERSING
+        reversed_ = kind != as_sent if frame == "skid" else kind in (STEER_TWO_PADDLES, as_sent)
+        if kind == STEER_TWO_PADDLES:
             what = "the channels are read as two paddles and the setpoints mixed"
         elif reversed_:
             what = f"the yaw moment is reversed whenever the surge force is negative ({frame})"
         else:
             what = ""
         if what:
-            want = UNCHANGED_WHEN_REVERSING if frame == "skid" else 0
+            want = as_sent if frame == "skid" else 0
             found.append(f"PILOT_STEER_TYPE {kind}: {what} (Mode::get_pilot_input); set {want}")
     if v.get("MOT_THR_MAX", 100.0) < 100.0:
         found.append(
@@ -119,9 +114,9 @@ def _frame(v: Mapping[str, float]) -> str | None:
     one of them), or None: not read, or set up another way."""
     if "SERVO1_FUNCTION" not in v or "SERVO3_FUNCTION" not in v:
         return None
-    functions = {int(v["SERVO1_FUNCTION"]), int(v["SERVO3_FUNCTION"])}
-    if {THROTTLE_LEFT, THROTTLE_RIGHT} <= functions:
+    functions = (int(v["SERVO1_FUNCTION"]), int(v["SERVO3_FUNCTION"]))
+    if skid_steering(functions):
         return "skid"
-    if GROUND_STEERING in functions:
+    if SERVO_GROUND_STEERING in functions:
         return "servo"
     return None

@@ -1,0 +1,31 @@
+"""ArduPilot Rover's rules that the companion and the simulated autopilot both apply: who counts
+as a ground station, what frame the servo functions make, and the steer types (pure)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+#: ``PILOT_STEER_TYPE`` (``Rover::PilotSteerType``)
+STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
+STEER_TWO_PADDLES = 1  # left paddle on the steering channel, right on the throttle channel
+STEER_DIR_REVERSED_WHEN_REVERSING = 2  # as the default
+STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read
+
+#: ``SERVOn_FUNCTION`` values (``SRV_Channel::Aux_servo_function_t``)
+SERVO_GROUND_STEERING = 26
+SERVO_THROTTLE = 70
+SERVO_THROTTLE_LEFT = 73
+SERVO_THROTTLE_RIGHT = 74
+
+
+def sysid_is_gcs(sysid: int, gcs_sysid: float, gcs_sysid_hi: float) -> bool:
+    """``GCS::sysid_is_gcs``: ``MAV_GCS_SYSID``, or the range up to ``MAV_GCS_SYSID_HI`` when
+    that is not below it."""
+    low, high = int(gcs_sysid), int(gcs_sysid_hi)
+    return low <= sysid <= high if high >= low else sysid == low
+
+
+def skid_steering(servo_functions: Iterable[int]) -> bool:
+    """``AP_MotorsUGV::have_skid_steering``: the left and right throttles both assigned."""
+    functions = set(servo_functions)
+    return SERVO_THROTTLE_LEFT in functions and SERVO_THROTTLE_RIGHT in functions
