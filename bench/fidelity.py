@@ -14,7 +14,9 @@ what the wall clock's timing does (a paced run's difference from it).
 Runs ``sitl fleet --headless`` once and ``sitl offline`` three ways, of one scenario, in one
 invocation (never while another fleet runs: the networked loop's timing is what is measured).
 The first offline run is the ideal loop: exact states, commands as computed, acting at their
-sample. The second reproduces the networked loop's command path (``--set`` keys of
+sample. The next applies Rover's reading of the setpoints only (``[sim.offline]
+quantise_commands``), at the ideal loop's timing: what the firmware's steps do, apart from any
+network. The next reproduces the networked loop's command path (``--set`` keys of
 ``[sim.offline]``, from the networked run just made): commands in the MANUAL_CONTROL steps the
 companion sends (1/1000 of full scale), states rounded to float32 as ODOMETRY carries them,
 each command acting after a delay drawn from the networked run's own distribution (once per
@@ -105,12 +107,15 @@ def compare(
     config: Path,
     from_s: float,
     replay_dir: Path | None = None,
+    stepped_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Per follower and quantity: the ideal loop, the networked-path runs (the first, and the
     spread over all their delay seeds), the networked run, and whether it is within target of
     the ideal loop, of the first path run, and of the path runs' spread (between its ends, or
     within target of one of them); with ``replay_dir``, also the offline replay of the
-    networked run's own timing and whether the networked run equals it (to 1e-9 relative)."""
+    networked run's own timing and whether the networked run equals it (to 1e-9 relative);
+    with ``stepped_dir``, also the ideal loop through Rover's steps and whether the networked
+    run is within target of it."""
     scenario = load_scenario(config)
     result: dict[str, Any] = {}
     for f in scenario.followers:
@@ -118,6 +123,7 @@ def compare(
         paths = [metrics(d, f.id, from_s) for d in path_dirs]
         net = metrics(networked_dir, f.id, from_s)
         rep = metrics(replay_dir, f.id, from_s) if replay_dir is not None else None
+        step = metrics(stepped_dir, f.id, from_s) if stepped_dir is not None else None
         rows = {}
         for k in off:
             values = [pm[k] for pm in paths]
@@ -135,6 +141,9 @@ def compare(
                     (finite and lo <= net[k] <= hi) or any(within(k, v, net[k]) for v in values)
                 ),
             }
+            if step is not None:
+                rows[k]["offline_stepped"] = step[k]
+                rows[k]["within_stepped"] = within(k, step[k], net[k])
             if rep is not None:
                 rows[k]["offline_replayed"] = rep[k]
                 rows[k]["equals_replay"] = bool(
@@ -161,11 +170,15 @@ def score(ideal_dir: Path, run_dir: Path, config: Path, from_s: float) -> tuple[
 
 def table(result: dict[str, Any]) -> str:
     replayed = all("offline_replayed" in r for rows in result.values() for r in rows.values())
+    stepped = all("offline_stepped" in r for rows in result.values() for r in rows.values())
     head = (
         "| vessel | quantity | offline, ideal | offline, networked path (seeds' spread) "
         "| networked | within target of ideal | of the path run | of the path spread |"
     )
     rule = "| --- | --- | ---: | ---: | ---: | --- | --- | --- |"
+    if stepped:
+        head += " offline, ideal timing, Rover's steps | within target of it |"
+        rule += " ---: | --- |"
     if replayed:
         head += " offline, the run's own timing | equal |"
         rule += " ---: | --- |"
@@ -179,6 +192,8 @@ def table(result: dict[str, Any]) -> str:
                 f"{yes[r['within']]} | {yes[r['within_networked_path']]} | "
                 f"{yes[r['within_path_spread']]} |"
             )
+            if stepped:
+                line += f" {r['offline_stepped']:.4g} | {yes[r['within_stepped']]} |"
             if replayed:
                 line += f" {r['offline_replayed']:.4g} | {yes[r['equals_replay']]} |"
             lines.append(line)
@@ -193,6 +208,11 @@ def table(result: dict[str, Any]) -> str:
         f"{count('within_networked_path')} of {total} against the networked path's first run, "
         f"{count('within_path_spread')} of {total} against its spread over delay seeds"
     )
+    if stepped:
+        lines.append(
+            f"within target of the ideal loop's timing through Rover's steps (no network): "
+            f"{count('within_stepped')} of {total}"
+        )
     if replayed:
         lines.append(
             f"equal to the offline replay of the run's own timing: {count('equals_replay')} "
@@ -291,10 +311,11 @@ def main(argv: list[str] | None = None) -> int:
         return score_runs(out / "offline", [Path(d) for d in args.score], args)
     offline, networked = out / "offline", out / "networked"
     replayed = out / "offline-replayed"
+    stepped = out / "offline-stepped"
     paths = [out / f"offline-networked-path-{k}" for k in range(1, args.path_seeds + 1)]
     if not args.reuse:
         out.mkdir(parents=True, exist_ok=True)
-        for d in (offline, networked, replayed, *paths):
+        for d in (offline, stepped, networked, replayed, *paths):
             if d.exists():
                 raise SystemExit(f"{d} exists: choose another --out, or --reuse it")
         py = sys.executable
@@ -311,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         print("offline, networked path: " + " ".join(settings), file=sys.stderr)
         same = [] if args.params is None else parm_settings(Path(args.params))
         settings = [*same, *settings]
-        runs = [(offline, same)]
+        runs = [(offline, same), (stepped, [*same, "--set", "sim.offline.quantise_commands=true"])]
         # the delay draws' seed is the radio's: a lossless, delay-free radio does not use it
         runs += [(d, [*settings, "--set", f"sim.radio.seed={k}"]) for k, d in enumerate(paths, 1)]
         for d, extra in runs:
@@ -326,9 +347,10 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.config),
         args.from_s,
         replayed if (replayed / "summary.json").exists() else None,
+        stepped if (stepped / "summary.json").exists() else None,
     )
-    stepped = "lockstep" in json.loads((networked / "summary.json").read_text())
-    pace = "in lockstep" if stepped else "paced by the wall clock"
+    in_lockstep = "lockstep" in json.loads((networked / "summary.json").read_text())
+    pace = "in lockstep" if in_lockstep else "paced by the wall clock"
     print(
         f"machine: {platform.node()}, {os.cpu_count()} cores; networked run {pace}; "
         f"window from {args.from_s:g} s after the start"
