@@ -330,21 +330,38 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
     return VesselPose(row[0], row[1], row[2], row[3], row[4], row[5])
 
 
+#: the motors' parameters the offline loop takes only at these values, and why
+OFFLINE_MOTOR_DEFAULTS: dict[str, tuple[float, str]] = {
+    "MOT_SLEWRATE": (0.0, "without the throttle slew"),
+    "MOT_REV_DELAY": (0.0, "without the reversal delay"),
+    "MOT_THR_MAX": (100.0, "with the whole throttle range"),
+    "MOT_THR_MIN": (0.0, "with throttle outputs that start at zero"),
+    "MOT_THST_EXPO": (0.0, "with a linear thrust curve"),
+    "MOT_THST_ASYM": (1.0, "with symmetric skid-steering motors"),
+    "MOT_STR_THR_MIX": (0.5, "with the skid-steering mixer's fair scaling"),
+}
+#: of those, the ones a boat with a steering servo does not use
+SKID_ONLY = frozenset({"MOT_THST_ASYM", "MOT_STR_THR_MIX"})
+
+
 def rover_channels(world: World) -> npt.NDArray[np.int64]:
     """How the networked autopilot reads and mixes every setpoint, from the vessels' parameter
     file: the throttle (RC3) and steering (RC1) channels' (min, max, trim, dead zone), then
     (``PILOT_STEER_TYPE``, 1 for a skid-steering boat else 0, 0, 0). The offline loop has no
-    main loop to slew the throttle on, so a file with ``MOT_SLEWRATE`` on is refused."""
+    main loop to slew the throttle or delay its reversal on, and applies the motors' output
+    stage at the firmware's defaults, so a file that sets any of them otherwise is refused
+    (``OFFLINE_MOTOR_DEFAULTS``)."""
     p = ParameterTable({}, world.autopilot.params)
-    if p["MOT_SLEWRATE"] > 0:
-        raise ScenarioError(
-            "sim.autopilot.params.MOT_SLEWRATE",
-            f"{p['MOT_SLEWRATE']:g} %/s; the offline loop applies Rover's setpoint path "
-            "without the throttle slew: set it to 0 (as configs/rover-boat.parm does) or "
-            "leave sim.offline.quantise_commands off",
-        )
-    rows = [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)]
     skid = skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"])))
+    for name, (default, why) in OFFLINE_MOTOR_DEFAULTS.items():
+        if p[name] != default and (skid or name not in SKID_ONLY):
+            raise ScenarioError(
+                f"sim.autopilot.params.{name}",
+                f"{p[name]:g}; the offline loop applies Rover's setpoint path {why}: set "
+                f"{default:g}, what the companion's setpoints assume, or leave "
+                "sim.offline.quantise_commands off",
+            )
+    rows = [[int(p[f"RC{n}_{k}"]) for k in ("MIN", "MAX", "TRIM", "DZ")] for n in (3, 1)]
     rows.append([int(p["PILOT_STEER_TYPE"]), int(skid), 0, 0])
     return np.array(rows, dtype=np.int64)
 

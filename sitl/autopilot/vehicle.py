@@ -24,6 +24,11 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   one (73 and 74) scales throttle and steering down where their sum passes full scale; the
   throttle moves at most ``MOT_SLEWRATE`` % a second, one main-loop tick
   (``SCHED_LOOP_RATE``) at a time, and the outputs change only on those ticks while it does.
+  The motors' output stage follows (``AP_MotorsUGV::output_skid_steering``,
+  ``get_scaled_throttle``, ``ReverseThrottle``): the skid-steering mixer (``MOT_THST_ASYM``,
+  ``MOT_STR_THR_MIX``), then on each throttle output ``MOT_THR_MIN``, ``MOT_THST_EXPO``'s curve
+  and ``MOT_REV_DELAY`` (on ticks too), against a hull whose thrust is linear and symmetric
+  in its outputs.
 - **Failsafes** (``Rover::radio_failsafe_check``, ``Rover::gcs_failsafe_check``,
   ``Rover::failsafe_trigger``): the radio failsafe (``FS_THR_ENABLE``) when no RC input or new
   override came for ``RC_FS_TIMEOUT``; the GCS failsafe (``FS_GCS_ENABLE``) when a GCS id once
@@ -59,7 +64,11 @@ from sitl.autopilot.channels import (
     paddles,
     rc_control_in,
     rc_norm_input_dz,
+    reverse_delayed,
     reverses_steering,
+    scaled_throttle,
+    skid_mix,
+    skid_motors,
     slew_limited,
 )
 from sitl.autopilot.guided import (
@@ -114,11 +123,33 @@ THROTTLE_CHANNEL = 3
 
 @dataclass(frozen=True)
 class Mixing:
-    """MANUAL's mixing as the parameters set it (``sitl.autopilot.channels``)."""
+    """MANUAL's mixing and the motors' output stage as the parameters set them
+    (``sitl.autopilot.channels``)."""
 
     steer_type: int  # PILOT_STEER_TYPE
     skid: bool  # SERVO1_FUNCTION and SERVO3_FUNCTION the left and right throttles
     slew_pct_per_s: float  # MOT_SLEWRATE; 0: the throttle at once
+    throttle_max_pct: float = 100.0  # MOT_THR_MAX
+    throttle_min_pct: float = 0.0  # MOT_THR_MIN
+    thrust_expo: float = 0.0  # MOT_THST_EXPO
+    thrust_asymmetry: float = 1.0  # MOT_THST_ASYM
+    steering_throttle_mix: float = 0.5  # MOT_STR_THR_MIX
+    reverse_delay_s: float = 0.0  # MOT_REV_DELAY
+
+    @property
+    def ticks(self) -> bool:
+        """The outputs change only on main-loop ticks: the slew or the reversal delay is on."""
+        return self.slew_pct_per_s > 0.0 or self.reverse_delay_s > 0.0
+
+    @property
+    def plain_skid_outputs(self) -> bool:
+        """The left and right motors give the mixer's throttle and steering back unchanged."""
+        return (
+            self.throttle_min_pct == 0.0
+            and self.thrust_expo == 0.0
+            and self.thrust_asymmetry == 1.0
+            and self.reverse_delay_s == 0.0
+        )
 
 
 class OutputSource(enum.IntEnum):
@@ -322,6 +353,11 @@ class Autopilot:
         #: cd) it set (``AP_MotorsUGV::_throttle_prev`` and the outputs until the next tick)
         self._motor_tick = -1
         self._motor_out = (0.0, 0.0)
+        #: the (surge, yaw) fractions the hull got at the last tick, while the outputs tick
+        self._hull_out = (0.0, 0.0)
+        #: MOT_REV_DELAY's state per throttle output (the throttle, or left and right): the
+        #: last throttle passed and its tick's time (``ReverseThrottle``)
+        self._reverse_state = [(0.0, -math.inf), (0.0, -math.inf)]
         self._loop = LoopClock(int(self.params["SCHED_LOOP_RATE"]))  # read at boot
 
     @property
@@ -375,18 +411,55 @@ class Autopilot:
 
     @property
     def throttle(self) -> float:
-        """Throttle in [-1, 1] as MANUAL applies it now (``actuator_commands``)."""
-        return self.applied_fractions()[0]
+        """Throttle in [-1, 1] as MANUAL sets the motors now, before their output stage
+        (``AP_MotorsUGV::get_throttle``, what VFR_HUD reports)."""
+        return self._manual_output()[0] / THROTTLE_HIGH
 
     @property
     def steering(self) -> float:
-        """Steering in [-1, 1] as MANUAL applies it now."""
-        return self.applied_fractions()[1]
+        """Steering in [-1, 1] as MANUAL sets the motors now."""
+        return self._manual_output()[1] / STEERING_HIGH
 
     def applied_fractions(self) -> tuple[float, float]:
-        """(throttle, steering) in [-1, 1] as MANUAL applies them now."""
-        throttle, steering = self._manual_output()
-        return throttle / THROTTLE_HIGH, steering / STEERING_HIGH
+        """(surge, yaw) in [-1, 1] of the hull's full force and moment, as MANUAL and the
+        motors' output stage apply them now (``actuator_commands``)."""
+        m = self._mixing()
+        if m.ticks:
+            return self._hull_out
+        throttle, steering = self._motor_input()
+        return self._outputs(m, throttle, steering, None)
+
+    def _outputs(
+        self, m: Mixing, throttle_pct: float, steering_cd: float, now_s: float | None
+    ) -> tuple[float, float]:
+        """(surge, yaw) fractions from the motors' input: the frame's output stage
+        (``AP_MotorsUGV::output_regular`` / ``output_skid_steering``, ``output_throttle``);
+        ``now_s``, a main-loop tick's time, also applies ``MOT_REV_DELAY``."""
+        steering_cd = motor_steering(throttle_pct, steering_cd, m.skid)
+        tick = now_s if m.reverse_delay_s > 0.0 else None
+        if not m.skid:
+            out = scaled_throttle(throttle_pct, m.throttle_min_pct, m.thrust_expo)
+            if tick is not None:
+                out = self._reverse(0, out, tick, m.reverse_delay_s)
+            return out / THROTTLE_HIGH, steering_cd / STEERING_HIGH
+        t, s = skid_mix(throttle_pct, steering_cd, m.thrust_asymmetry, m.steering_throttle_mix)
+        if m.plain_skid_outputs:
+            return t, s
+        left, right = skid_motors(t, s, m.thrust_asymmetry)
+        left = scaled_throttle(left * THROTTLE_HIGH, m.throttle_min_pct, m.thrust_expo)
+        right = scaled_throttle(right * THROTTLE_HIGH, m.throttle_min_pct, m.thrust_expo)
+        if tick is not None:
+            left = self._reverse(0, left, tick, m.reverse_delay_s)
+            right = self._reverse(1, right, tick, m.reverse_delay_s)
+        # each motor gives half the hull's force; their difference, its moment
+        return (left + right) / (2 * THROTTLE_HIGH), (left - right) / (2 * THROTTLE_HIGH)
+
+    def _reverse(self, output: int, throttle_pct: float, now_s: float, delay_s: float) -> float:
+        """One throttle output through ``MOT_REV_DELAY`` at the tick ``now_s``."""
+        last, when = self._reverse_state[output]
+        out, last, when = reverse_delayed(throttle_pct, last, when, now_s, delay_s)
+        self._reverse_state[output] = (last, when)
+        return out
 
     @property
     def skid(self) -> bool:
@@ -405,6 +478,12 @@ class Autopilot:
             int(p["PILOT_STEER_TYPE"]),
             skid_steering((int(p["SERVO1_FUNCTION"]), int(p["SERVO3_FUNCTION"]))),
             p["MOT_SLEWRATE"],
+            p["MOT_THR_MAX"],
+            p["MOT_THR_MIN"],
+            p["MOT_THST_EXPO"],
+            p["MOT_THST_ASYM"],
+            p["MOT_STR_THR_MIX"],
+            p["MOT_REV_DELAY"],
         )
         self._mixing_read = (p, p.version, mixing)
         return mixing
@@ -424,6 +503,13 @@ class Autopilot:
         m = self._mixing()
         return manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
 
+    def _motor_input(self) -> tuple[float, float]:
+        """MANUAL's (throttle %, steering cd) as it sets the motors, before the slew:
+        ``AP_MotorsUGV::set_throttle`` keeps the throttle within ``MOT_THR_MAX``."""
+        throttle, steering = self.pilot_input()
+        limit = self._mixing().throttle_max_pct
+        return max(-limit, min(limit, throttle)), steering
+
     def _norm_in(self, channel: int) -> float:
         held = self.overrides.get(channel)
         if held is None or held[0] == 0:
@@ -431,22 +517,23 @@ class Autopilot:
         return rc_norm_input_dz(held[0], *self._rc_range(channel))
 
     def _manual_output(self) -> tuple[float, float]:
-        """(throttle %, steering cd) as the motors apply them."""
+        """(throttle %, steering cd) the motors take, after the slew, with the steering the
+        frame's motors apply."""
         m = self._mixing()
-        if m.slew_pct_per_s > 0.0:
+        if m.ticks:
             throttle, steering = self._motor_out
         else:
-            throttle, steering = self.pilot_input()
+            throttle, steering = self._motor_input()
         return throttle, motor_steering(throttle, steering, m.skid)
 
     # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
     def step_motors(self, t_s: float) -> None:
         """The main loop's ticks up to ``t_s`` (``SCHED_LOOP_RATE``, from boot), each moving the
-        throttle at most ``MOT_SLEWRATE`` x its period towards MANUAL's; nothing when the slew
-        is off. Ticks that pass without a call (the inputs unchanged) are taken at once."""
+        throttle at most ``MOT_SLEWRATE`` x its period towards MANUAL's and applying the
+        reversal delay (``MOT_REV_DELAY``); nothing when both are off. Ticks that pass without
+        a call (the inputs unchanged) are taken at once."""
         m = self._mixing()
-        rate = m.slew_pct_per_s
-        if rate <= 0.0:
+        if not m.ticks:
             return
         loop = self._loop
         k = math.floor((t_s - loop.anchor_s + SAME_INSTANT_S) / loop.period_s)
@@ -455,20 +542,25 @@ class Autopilot:
             return
         self._motor_tick = k
         if not (self.armed and self.mode == RoverMode.MANUAL):
-            # disarmed or in another mode the simulated thrust is zero at once (Rover's stop
-            # controller is not simulated)
-            self._motor_out = (0.0, 0.0)
+            # disarmed or in another mode the simulated thrust is zero at once (Rover's HOLD
+            # sets it to zero; the slew towards it is not simulated). A zero output leaves
+            # the reversal delay's state as it was, as in ReverseThrottle
+            self._motor_out = self._hull_out = (0.0, 0.0)
             return
-        throttle, steering = self.pilot_input()
-        limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
-        if reverses_steering(m.steer_type) and (throttle < 0.0) != (limited < 0.0):
-            steering = -steering  # Mode::get_pilot_desired_steering_and_throttle
-        self._motor_out = (limited, steering)
+        throttle, steering = self._motor_input()
+        rate = m.slew_pct_per_s
+        if rate > 0.0:
+            limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
+            if reverses_steering(m.steer_type) and (throttle < 0.0) != (limited < 0.0):
+                steering = -steering  # Mode::get_pilot_desired_steering_and_throttle
+            throttle = limited
+        self._motor_out = (throttle, steering)
+        self._hull_out = self._outputs(m, throttle, steering, loop.anchor_s + k * loop.period_s)
 
     def motors_due_s(self) -> float:
-        """The next main-loop tick while the slew is on (the outputs change only on ticks),
-        else never."""
-        if self._mixing().slew_pct_per_s <= 0.0:
+        """The next main-loop tick while the slew or the reversal delay is on (the outputs
+        change only on ticks), else never."""
+        if not self._mixing().ticks:
             return math.inf
         return self._loop.anchor_s + (self._motor_tick + 1) * self._loop.period_s
 
@@ -484,13 +576,8 @@ class Autopilot:
     def actuator_commands(self) -> tuple[float, float]:
         """(surge force N, yaw moment N m) applied now: the channels, armed in MANUAL."""
         if self.armed and self.mode == RoverMode.MANUAL:
-            limit = self.params["MOT_THR_MAX"] / 100.0  # AP_MotorsUGV: |throttle| <= THR_MAX
-            throttle_pct, steering_cd = self._manual_output()
-            throttle = max(-limit, min(limit, throttle_pct / THROTTLE_HIGH))
-            return (
-                throttle * self.config.max_surge_force_n,
-                (steering_cd / STEERING_HIGH) * self.config.max_yaw_moment_nm,
-            )
+            surge, yaw = self.applied_fractions()
+            return surge * self.config.max_surge_force_n, yaw * self.config.max_yaw_moment_nm
         return 0.0, 0.0
 
     def output_source(self, companion: tuple[int, int]) -> OutputSource:

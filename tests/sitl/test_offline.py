@@ -271,6 +271,39 @@ def test_offline_rover_path_refuses_a_throttle_slew(case2_path: Path) -> None:
     run_closed_loop(world.variant({"sim.offline.quantise_commands": False}))  # the ideal loop
 
 
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("MOT_REV_DELAY", 0.3),
+        ("MOT_THR_MAX", 80),
+        ("MOT_THR_MIN", 5),
+        ("MOT_THST_EXPO", 0.4),
+        ("MOT_THST_ASYM", 1.5),
+        ("MOT_STR_THR_MIX", 0.8),
+    ],
+)
+def test_offline_rover_path_refuses_motor_parameters_it_does_not_apply(
+    case2_path: Path, name: str, value: float
+) -> None:
+    """The offline loop applies the motors' output stage at the firmware's defaults only
+    (``sitl.offline.OFFLINE_MOTOR_DEFAULTS``). The skid-steering mixer's two are refused on a
+    skid-steering boat, and taken on one with a steering servo, which does not use them."""
+    from sitl.offline import SKID_ONLY, rover_channels
+    from usvlink.errors import ScenarioError
+
+    key = f"sim.autopilot.params.{name}"
+    skid = {"sim.autopilot.params.SERVO1_FUNCTION": 73, "sim.autopilot.params.SERVO3_FUNCTION": 74}
+    world = load_world(case2_path).variant({key: value})
+    with pytest.raises(ScenarioError, match=name) as refused:
+        rover_channels(world.variant(skid))
+    assert refused.value.key == key
+    if name in SKID_ONLY:
+        assert rover_channels(world)[2][1] == 0  # a servo boat: taken
+    else:
+        with pytest.raises(ScenarioError, match=name):
+            rover_channels(world)
+
+
 def test_offline_timing_must_fit_the_samples(case2_doc: dict[str, Any]) -> None:
     from scenario_helpers import assert_refused
 

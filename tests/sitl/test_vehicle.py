@@ -7,12 +7,19 @@ simulated time; nothing here opens a socket or reads a clock.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
 import pytest
 
-from sitl.autopilot.channels import rc_control_in
+from sitl.autopilot.channels import (
+    rc_control_in,
+    reverse_delayed,
+    scaled_throttle,
+    skid_mix,
+    skid_motors,
+)
 from sitl.autopilot.vehicle import (
     Ack,
     Autopilot,
@@ -202,6 +209,81 @@ def test_the_throttle_slews_one_loop_tick_at_a_time() -> None:
     arm_manual(off)
     off.handle(manual(z=1000, y=0), 0.0)
     assert off.actuator_commands()[0] == 500.0 and off.motors_due_s() == float("inf")
+
+
+def test_each_throttle_output_starts_at_thr_min_and_undoes_the_thrust_curve() -> None:
+    """``AP_MotorsUGV::get_scaled_throttle``: ``MOT_THR_MIN`` lifts an output to start there
+    either side of zero; ``MOT_THST_EXPO`` e bends it by the inverse of the thrust curve
+    (1 - e) x + e x^2 the firmware takes the thruster to have, so a thruster with that curve
+    gives the throttle asked for. Zero stays zero; an exponent outside [-1, 1] is ignored."""
+    assert scaled_throttle(0.0, 10.0, 0.3) == 0.0
+    assert scaled_throttle(1.0, 10.0, 0.0) == pytest.approx(10.9)
+    assert scaled_throttle(-1.0, 10.0, 0.0) == pytest.approx(-10.9)
+    assert scaled_throttle(100.0, 10.0, 0.0) == pytest.approx(100.0)
+    for e in (-0.5, 0.2, 0.6, 1.0):
+        for t in (-80.0, -5.0, 3.0, 50.0, 100.0):
+            x = scaled_throttle(t, 0.0, e) / 100.0
+            assert abs(x) <= 1.0 and math.copysign(1.0, x) == math.copysign(1.0, t)
+            assert math.copysign((1 - e) * abs(x) + e * x * x, x) == pytest.approx(t / 100.0)
+    assert scaled_throttle(50.0, 0.0, 1.5) == 50.0
+
+
+def test_the_skid_steering_mixer_scales_back_by_its_priority_and_asymmetry() -> None:
+    """``AP_MotorsUGV::output_skid_steering``: past full scale, ``MOT_STR_THR_MIX`` 0.5 scales
+    throttle and steering back fairly, 1 keeps the steering, 0.2 most of the throttle.
+    ``MOT_THST_ASYM`` 2 (astern half as strong) halves the range astern and doubles the
+    outputs there."""
+    fair = 1.0 / 1.4
+    assert skid_mix(80.0, 2700.0, 1.0, 0.5) == pytest.approx((0.8 * fair, 0.6 * fair))
+    assert skid_mix(80.0, 2700.0, 1.0, 1.0) == pytest.approx((0.4, 0.6))
+    t = 0.8 * (fair + 0.6 * (1.0 - fair))  # linear_interpolate(fair, 1, 0.3, 0, 0.5)
+    assert skid_mix(80.0, 2700.0, 1.0, 0.2) == pytest.approx((t, 1.0 - t))
+    assert skid_mix(30.0, 1350.0, 1.0, 0.5) == (0.3, 0.3)  # within full scale: as they are
+    astern = skid_mix(-100.0, 0.0, 2.0, 0.5)
+    assert astern == (-0.5, 0.0) and skid_motors(*astern, 2.0) == (-1.0, -1.0)
+    assert skid_motors(0.25, 0.5, 2.0) == (0.75, -0.5)
+
+
+def test_a_throttle_output_changing_sign_waits_out_the_reversal_delay() -> None:
+    """``ReverseThrottle::output``: (output, last throttle passed, its time)."""
+    assert reverse_delayed(40.0, 0.0, -math.inf, 1.0, 0.5) == (40.0, 40.0, 1.0)
+    assert reverse_delayed(-40.0, 40.0, 1.0, 1.3, 0.5) == (0.0, 40.0, 1.0)
+    assert reverse_delayed(0.0, 40.0, 1.0, 1.4, 0.5) == (0.0, 40.0, 1.0)  # passes, forgotten
+    assert reverse_delayed(-40.0, 40.0, 1.0, 1.5, 0.5) == (-40.0, -40.0, 1.5)
+
+
+def test_the_motors_parameters_reach_the_hull_on_both_frames() -> None:
+    """The output stage after MANUAL, against the simulated hull's linear, symmetric thrust:
+    ``MOT_THR_MIN`` 10 makes a 1 % setpoint 10.9 % of full force (VFR_HUD still says 1 %),
+    ``MOT_THST_ASYM`` 2 on a skid-steering boat doubles a half-astern setpoint, and
+    ``MOT_REV_DELAY`` 0.5 holds the thrust at zero for 0.5 s after the last tick ahead."""
+    servo = Autopilot(with_params(MOT_THR_MIN=10))
+    arm_manual(servo)
+    servo.handle(manual(z=10, y=0), 0.0)  # 1504 us: 1 %
+    assert servo.actuator_commands()[0] == pytest.approx(500.0 * 0.109)
+    assert servo.throttle == pytest.approx(0.01)
+    skid = Autopilot(with_params(MOT_THST_ASYM=2, SERVO1_FUNCTION=73, SERVO3_FUNCTION=74))
+    arm_manual(skid)
+    skid.handle(manual(z=-500, y=0), 0.0)
+    assert skid.actuator_commands() == pytest.approx((-500.0, 0.0))
+    plain = Autopilot(with_params(SERVO1_FUNCTION=73, SERVO3_FUNCTION=74))
+    arm_manual(plain)
+    plain.handle(manual(z=-500, y=0), 0.0)
+    assert plain.actuator_commands() == pytest.approx((-250.0, 0.0))
+    delayed = Autopilot(with_params(MOT_REV_DELAY=0.5))
+    assert delayed.motors_due_s() == pytest.approx(0.0)  # the outputs tick
+    arm_manual(delayed)
+    delayed.handle(manual(z=400, y=0), 0.0)
+    delayed.step_motors(0.0)
+    assert delayed.actuator_commands()[0] == pytest.approx(200.0)
+    delayed.step_motors(0.9975)  # the loop ran on, ahead, to the tick before the reversal
+    delayed.handle(manual(z=-400, y=0), 1.0)
+    delayed.step_motors(1.0)
+    assert delayed.actuator_commands() == (0.0, 0.0)
+    delayed.step_motors(1.49)
+    assert delayed.actuator_commands() == (0.0, 0.0)
+    delayed.step_motors(1.5)
+    assert delayed.actuator_commands()[0] == pytest.approx(-200.0)
 
 
 def test_the_firmware_dead_zone_swallows_small_setpoints() -> None:

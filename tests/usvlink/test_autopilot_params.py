@@ -47,14 +47,30 @@ def test_the_firmware_defaults_are_named_one_by_one() -> None:
             "(skid) (Mode::get_pilot_input); set 3",
         ),
         ({"MOT_THR_MAX": 40}, "MOT_THR_MAX 40 %"),
+        ({"MOT_THR_MIN": 10}, "a 1 % surge setpoint leaves as 10.9 %"),
+        ({"MOT_THST_EXPO": 0.3}, "MOT_THST_EXPO 0.3: the throttle outputs undo"),
+        (
+            {
+                "MOT_THST_ASYM": 2,
+                "SERVO1_FUNCTION": 73,
+                "SERVO3_FUNCTION": 74,
+                "PILOT_STEER_TYPE": 3,
+            },
+            "astern outputs are 2 times the setpoint and reach full astern at 1/2",
+        ),
+        ({"MOT_THST_ASYM": 2}, None),  # a boat with a steering servo does not use it
+        ({"MOT_REV_DELAY": 0.5}, "MOT_REV_DELAY 0.5 s"),
     ],
 )
 def test_each_setting_that_changes_the_setpoints_is_found(
-    values: dict[str, float], expected: str
+    values: dict[str, float], expected: str | None
 ) -> None:
     fleet = {k: float(v) for k, v in FLEET_PARAMETERS.items() if k in AUDITED}
     found = parameter_findings({**firmware(), **fleet, **values}, COMPANION)
-    assert len(found) == 1 and expected in found[0], found
+    if expected is None:
+        assert found == []
+    else:
+        assert len(found) == 1 and expected in found[0], found
 
 
 def test_unread_unknown_or_not_finite_values_are_not_judged() -> None:

@@ -35,6 +35,10 @@ AUDITED = (
     "SERVO3_FUNCTION",
     "PILOT_STEER_TYPE",
     "MOT_THR_MAX",
+    "MOT_THR_MIN",
+    "MOT_THST_EXPO",
+    "MOT_THST_ASYM",
+    "MOT_REV_DELAY",
     "FS_THR_ENABLE",
 )
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
@@ -101,10 +105,48 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
             f"MOT_THR_MAX {v['MOT_THR_MAX']:g} %: the surge force is capped below the limit "
             "the controller assumes; set 100, or lower the vessel's max_surge_force_n"
         )
+    found += _output_stage_findings(v, frame)
     if v.get("FS_THR_ENABLE", 0.0) != 0.0:
         found.append(
             f"FS_THR_ENABLE {v['FS_THR_ENABLE']:g}: without an RC receiver the radio failsafe "
             "sends the boat to HOLD (Rover::radio_failsafe_check); set 0 if none is fitted"
+        )
+    return found
+
+
+def _output_stage_findings(v: Mapping[str, float], frame: str | None) -> list[str]:
+    """The motors' output stage (``AP_MotorsUGV::get_scaled_throttle``,
+    ``output_skid_steering``, ``ReverseThrottle``). The controller's setpoints are forces: they
+    reach the hull in proportion only while these undo what the thrusters really do, so each
+    one set is named, with what it assumes of them."""
+    found: list[str] = []
+    low = v.get("MOT_THR_MIN", 0.0)
+    if low > 0.0:
+        found.append(
+            f"MOT_THR_MIN {low:g} %: every throttle output starts there, so a 1 % surge "
+            f"setpoint leaves as {low + (100.0 - low) * 0.01:.3g} % "
+            "(AP_MotorsUGV::get_scaled_throttle); right only for thrusters with that dead "
+            "band, else set 0"
+        )
+    expo = v.get("MOT_THST_EXPO", 0.0)
+    if expo != 0.0:
+        found.append(
+            f"MOT_THST_EXPO {expo:g}: the throttle outputs undo that thrust curve "
+            "(AP_MotorsUGV::get_scaled_throttle); right only for thrusters with it, else set 0"
+        )
+    asym = v.get("MOT_THST_ASYM", 1.0)
+    if asym != 1.0 and frame == "skid":
+        found.append(
+            f"MOT_THST_ASYM {asym:g}: astern outputs are {asym:g} times the setpoint and "
+            f"reach full astern at 1/{asym:g} of it (AP_MotorsUGV::output_skid_steering); "
+            "right only for thrusters that much weaker astern, else set 1"
+        )
+    delay = v.get("MOT_REV_DELAY", 0.0)
+    if delay > 0.0:
+        found.append(
+            f"MOT_REV_DELAY {delay:g} s: a thruster changing direction gives nothing for that "
+            "long (ReverseThrottle), and a follower's surge force changes sign often; set 0 "
+            "unless the ESCs need it"
         )
     return found
 
