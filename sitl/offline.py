@@ -339,6 +339,7 @@ OFFLINE_MOTOR_DEFAULTS: dict[str, tuple[float, str]] = {
     "MOT_THST_EXPO": (0.0, "with a linear thrust curve"),
     "MOT_THST_ASYM": (1.0, "with symmetric skid-steering motors"),
     "MOT_STR_THR_MIX": (0.5, "with the skid-steering mixer's fair scaling"),
+    "MANUAL_STR_EXPO": (0.0, "with the steering as read"),
 }
 #: of those, the ones a boat with a steering servo does not use
 SKID_ONLY = frozenset({"MOT_THST_ASYM", "MOT_STR_THR_MIX"})

@@ -150,6 +150,13 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
         doc="a throttle output changing sign is held at zero this long (s); 0: at once",
     ),
     ParamSpec(
+        "MANUAL_STR_EXPO",
+        0.0,
+        -0.5,
+        0.95,
+        doc="MANUAL's steering curve (1 - e) x / (1 - e |x|); 0: as read (ModeManual)",
+    ),
+    ParamSpec(
         "SERVO1_FUNCTION",
         26,
         0,

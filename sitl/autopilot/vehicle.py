@@ -24,7 +24,8 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   one (73 and 74) scales throttle and steering down where their sum passes full scale; the
   throttle moves at most ``MOT_SLEWRATE`` % a second, one main-loop tick
   (``SCHED_LOOP_RATE``) at a time, and the outputs change only on those ticks while it does.
-  The motors' output stage follows (``AP_MotorsUGV::output_skid_steering``,
+  MANUAL bends the steering by ``MANUAL_STR_EXPO``'s curve (``ModeManual::update``,
+  ``input_expo``). The motors' output stage follows (``AP_MotorsUGV::output_skid_steering``,
   ``get_scaled_throttle``, ``ReverseThrottle``): the skid-steering mixer (``MOT_THST_ASYM``,
   ``MOT_STR_THR_MIX``), then on each throttle output ``MOT_THR_MIN``, ``MOT_THST_EXPO``'s curve
   and ``MOT_REV_DELAY`` (on ticks too), against a hull whose thrust is linear and symmetric
@@ -92,7 +93,7 @@ from sitl.autopilot.params import (
 )
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
-from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, skid_steering, sysid_is_gcs
+from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, input_expo, skid_steering, sysid_is_gcs
 from usvlink.mavlink.codec import (
     INT16_MAX,
     MAV,
@@ -135,6 +136,7 @@ class Mixing:
     thrust_asymmetry: float = 1.0  # MOT_THST_ASYM
     steering_throttle_mix: float = 0.5  # MOT_STR_THR_MIX
     reverse_delay_s: float = 0.0  # MOT_REV_DELAY
+    steering_expo: float = 0.0  # MANUAL_STR_EXPO
 
     @property
     def ticks(self) -> bool:
@@ -484,6 +486,7 @@ class Autopilot:
             p["MOT_THST_ASYM"],
             p["MOT_STR_THR_MIX"],
             p["MOT_REV_DELAY"],
+            p["MANUAL_STR_EXPO"],
         )
         self._mixing_read = (p, p.version, mixing)
         return mixing
@@ -504,10 +507,14 @@ class Autopilot:
         return manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
 
     def _motor_input(self) -> tuple[float, float]:
-        """MANUAL's (throttle %, steering cd) as it sets the motors, before the slew:
-        ``AP_MotorsUGV::set_throttle`` keeps the throttle within ``MOT_THR_MAX``."""
+        """MANUAL's (throttle %, steering cd) as it sets the motors, before the slew
+        (``ModeManual::update``): the steering through ``MANUAL_STR_EXPO``'s curve, and the
+        throttle within ``MOT_THR_MAX`` (``AP_MotorsUGV::set_throttle``)."""
         throttle, steering = self.pilot_input()
-        limit = self._mixing().throttle_max_pct
+        m = self._mixing()
+        if m.steering_expo != 0.0:
+            steering = STEERING_HIGH * input_expo(steering / STEERING_HIGH, m.steering_expo)
+        limit = m.throttle_max_pct
         return max(-limit, min(limit, throttle)), steering
 
     def _norm_in(self, channel: int) -> float:

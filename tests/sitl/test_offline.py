@@ -280,6 +280,7 @@ def test_offline_rover_path_refuses_a_throttle_slew(case2_path: Path) -> None:
         ("MOT_THST_EXPO", 0.4),
         ("MOT_THST_ASYM", 1.5),
         ("MOT_STR_THR_MIX", 0.8),
+        ("MANUAL_STR_EXPO", 0.35),
     ],
 )
 def test_offline_rover_path_refuses_motor_parameters_it_does_not_apply(

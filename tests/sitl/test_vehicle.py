@@ -255,8 +255,9 @@ def test_a_throttle_output_changing_sign_waits_out_the_reversal_delay() -> None:
 def test_the_motors_parameters_reach_the_hull_on_both_frames() -> None:
     """The output stage after MANUAL, against the simulated hull's linear, symmetric thrust:
     ``MOT_THR_MIN`` 10 makes a 1 % setpoint 10.9 % of full force (VFR_HUD still says 1 %),
-    ``MOT_THST_ASYM`` 2 on a skid-steering boat doubles a half-astern setpoint, and
-    ``MOT_REV_DELAY`` 0.5 holds the thrust at zero for 0.5 s after the last tick ahead."""
+    ``MOT_THST_ASYM`` 2 on a skid-steering boat doubles a half-astern setpoint,
+    ``MANUAL_STR_EXPO`` bends the steering by ``input_expo``, and ``MOT_REV_DELAY`` 0.5 holds
+    the thrust at zero for 0.5 s after the last tick ahead."""
     servo = Autopilot(with_params(MOT_THR_MIN=10))
     arm_manual(servo)
     servo.handle(manual(z=10, y=0), 0.0)  # 1504 us: 1 %
@@ -270,6 +271,10 @@ def test_the_motors_parameters_reach_the_hull_on_both_frames() -> None:
     arm_manual(plain)
     plain.handle(manual(z=-500, y=0), 0.0)
     assert plain.actuator_commands() == pytest.approx((-250.0, 0.0))
+    bent = Autopilot(with_params(MANUAL_STR_EXPO=0.35))
+    arm_manual(bent)
+    bent.handle(manual(z=0, y=200), 0.0)  # 1580 us: 20 % of the steering
+    assert bent.actuator_commands()[1] == pytest.approx(100.0 * 0.65 * 0.2 / (1 - 0.35 * 0.2))
     delayed = Autopilot(with_params(MOT_REV_DELAY=0.5))
     assert delayed.motors_due_s() == pytest.approx(0.0)  # the outputs tick
     arm_manual(delayed)

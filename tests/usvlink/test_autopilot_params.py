@@ -7,7 +7,7 @@ import pytest
 from sitl.autopilot.params import SPECS
 from sitl.scenario import FLEET_PARAMETERS
 from usvlink.companion.autopilot_params import AUDITED, parameter_findings
-from usvlink.mavlink.ardupilot import sysid_is_gcs
+from usvlink.mavlink.ardupilot import input_expo, sysid_is_gcs
 
 COMPANION = 255
 
@@ -60,6 +60,8 @@ def test_the_firmware_defaults_are_named_one_by_one() -> None:
         ),
         ({"MOT_THST_ASYM": 2}, None),  # a boat with a steering servo does not use it
         ({"MOT_REV_DELAY": 0.5}, "MOT_REV_DELAY 0.5 s"),
+        ({"MANUAL_STR_EXPO": 0.35}, "10 % of full scale leaves as 6.74 %"),
+        ({"MANUAL_STR_EXPO": 0.95}, None),  # input_expo leaves the steering as it is
     ],
 )
 def test_each_setting_that_changes_the_setpoints_is_found(
@@ -88,3 +90,14 @@ def test_gcs_ids_as_rover_reads_them() -> None:
     assert sysid_is_gcs(255, 255, 0)  # HI below: one id
     assert not sysid_is_gcs(254, 255, 0)
     assert sysid_is_gcs(250, 245, 255) and not sysid_is_gcs(244, 245, 255)
+
+
+def test_the_steering_expo_is_ardupilots_input_expo() -> None:
+    """``input_expo``: odd, 0 and the ends fixed, a flatter centre for e > 0, and no change
+    from 0.95 on or at 0."""
+    for e in (-0.5, 0.2, 0.35, 0.9):
+        assert input_expo(0.0, e) == 0.0 and input_expo(1.0, e) == pytest.approx(1.0)
+        assert input_expo(-0.3, e) == -input_expo(0.3, e)
+        assert (input_expo(0.3, e) < 0.3) == (e > 0)
+    assert input_expo(0.3, 0.0) == 0.3 and input_expo(0.3, 0.95) == 0.3
+    assert input_expo(1.7, 0.35) == pytest.approx(1.0)  # constrained first

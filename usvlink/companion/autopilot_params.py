@@ -19,6 +19,7 @@ from usvlink.mavlink.ardupilot import (
     SERVO_GROUND_STEERING,
     STEER_DIR_UNCHANGED_WHEN_REVERSING,
     STEER_TWO_PADDLES,
+    input_expo,
     skid_steering,
     sysid_is_gcs,
 )
@@ -39,6 +40,7 @@ AUDITED = (
     "MOT_THST_EXPO",
     "MOT_THST_ASYM",
     "MOT_REV_DELAY",
+    "MANUAL_STR_EXPO",
     "FS_THR_ENABLE",
 )
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
@@ -115,10 +117,11 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
 
 
 def _output_stage_findings(v: Mapping[str, float], frame: str | None) -> list[str]:
-    """The motors' output stage (``AP_MotorsUGV::get_scaled_throttle``,
-    ``output_skid_steering``, ``ReverseThrottle``). The controller's setpoints are forces: they
-    reach the hull in proportion only while these undo what the thrusters really do, so each
-    one set is named, with what it assumes of them."""
+    """MANUAL's steering curve and the motors' output stage (``ModeManual::update``,
+    ``AP_MotorsUGV::get_scaled_throttle``, ``output_skid_steering``, ``ReverseThrottle``).
+    The controller's setpoints are forces: they reach the hull in proportion only while these
+    undo what the thrusters really do, so each one set is named, with what it assumes of
+    them."""
     found: list[str] = []
     low = v.get("MOT_THR_MIN", 0.0)
     if low > 0.0:
@@ -140,6 +143,13 @@ def _output_stage_findings(v: Mapping[str, float], frame: str | None) -> list[st
             f"MOT_THST_ASYM {asym:g}: astern outputs are {asym:g} times the setpoint and "
             f"reach full astern at 1/{asym:g} of it (AP_MotorsUGV::output_skid_steering); "
             "right only for thrusters that much weaker astern, else set 1"
+        )
+    bend = v.get("MANUAL_STR_EXPO", 0.0)
+    if bend != 0.0 and bend < 0.95:
+        found.append(
+            f"MANUAL_STR_EXPO {bend:g}: MANUAL bends the steering, so a yaw moment of 10 % of "
+            f"full scale leaves as {100.0 * input_expo(0.1, bend):.3g} % (ModeManual::update); "
+            "set 0"
         )
     delay = v.get("MOT_REV_DELAY", 0.0)
     if delay > 0.0:

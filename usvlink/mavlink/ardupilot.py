@@ -1,9 +1,12 @@
 """ArduPilot Rover's rules that the companion and the simulated autopilot both apply: who counts
-as a ground station, what frame the servo functions make, and the steer types (pure)."""
+as a ground station, what frame the servo functions make, the steer types, and MANUAL's
+steering expo (pure)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
+
+from usvlink._jit import jitable
 
 #: ``PILOT_STEER_TYPE`` (``Rover::PilotSteerType``)
 STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
@@ -29,3 +32,14 @@ def skid_steering(servo_functions: Iterable[int]) -> bool:
     """``AP_MotorsUGV::have_skid_steering``: the left and right throttles both assigned."""
     functions = set(servo_functions)
     return SERVO_THROTTLE_LEFT in functions and SERVO_THROTTLE_RIGHT in functions
+
+
+@jitable
+def input_expo(value: float, expo: float) -> float:
+    """AP_Math's ``input_expo``, MANUAL's steering curve (``MANUAL_STR_EXPO``, in
+    ``ModeManual::update``): ``value`` in [-1, 1] bent by (1 - e) x / (1 - e |x|); an exponent
+    of 0.95 or more leaves it as it is."""
+    x = max(-1.0, min(1.0, value))
+    if expo < 0.95:
+        return (1.0 - expo) * x / (1.0 - expo * abs(x))
+    return x
