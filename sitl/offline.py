@@ -330,7 +330,7 @@ def _seen(row: npt.NDArray[np.float64], float32: bool) -> VesselPose:
     return VesselPose(row[0], row[1], row[2], row[3], row[4], row[5])
 
 
-#: the motors' parameters the offline loop takes only at these values, and why
+#: MANUAL's and the motors' parameters the offline loop takes only at these values, and why
 OFFLINE_MOTOR_DEFAULTS: dict[str, tuple[float, str]] = {
     "MOT_SLEWRATE": (0.0, "without the throttle slew"),
     "MOT_REV_DELAY": (0.0, "without the reversal delay"),

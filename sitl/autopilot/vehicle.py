@@ -130,13 +130,13 @@ class Mixing:
     steer_type: int  # PILOT_STEER_TYPE
     skid: bool  # SERVO1_FUNCTION and SERVO3_FUNCTION the left and right throttles
     slew_pct_per_s: float  # MOT_SLEWRATE; 0: the throttle at once
-    throttle_max_pct: float = 100.0  # MOT_THR_MAX
-    throttle_min_pct: float = 0.0  # MOT_THR_MIN
-    thrust_expo: float = 0.0  # MOT_THST_EXPO
-    thrust_asymmetry: float = 1.0  # MOT_THST_ASYM
-    steering_throttle_mix: float = 0.5  # MOT_STR_THR_MIX
-    reverse_delay_s: float = 0.0  # MOT_REV_DELAY
-    steering_expo: float = 0.0  # MANUAL_STR_EXPO
+    throttle_max_pct: float  # MOT_THR_MAX
+    throttle_min_pct: float  # MOT_THR_MIN
+    thrust_expo: float  # MOT_THST_EXPO
+    thrust_asymmetry: float  # MOT_THST_ASYM
+    steering_throttle_mix: float  # MOT_STR_THR_MIX
+    reverse_delay_s: float  # MOT_REV_DELAY
+    steering_expo: float  # MANUAL_STR_EXPO
 
     @property
     def ticks(self) -> bool:
@@ -417,18 +417,13 @@ class Autopilot:
         (``AP_MotorsUGV::get_throttle``, what VFR_HUD reports)."""
         return self._manual_output()[0] / THROTTLE_HIGH
 
-    @property
-    def steering(self) -> float:
-        """Steering in [-1, 1] as MANUAL sets the motors now."""
-        return self._manual_output()[1] / STEERING_HIGH
-
     def applied_fractions(self) -> tuple[float, float]:
         """(surge, yaw) in [-1, 1] of the hull's full force and moment, as MANUAL and the
         motors' output stage apply them now (``actuator_commands``)."""
         m = self._mixing()
         if m.ticks:
             return self._hull_out
-        throttle, steering = self._motor_input()
+        throttle, steering = self._motor_input(m)
         return self._outputs(m, throttle, steering, None)
 
     def _outputs(
@@ -500,18 +495,12 @@ class Autopilot:
             float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH)),
         )
 
-    def pilot_input(self) -> tuple[float, float]:
-        """MANUAL's (throttle %, steering cd) from the channels now, before the slew
-        (``sitl.autopilot.channels.manual_pilot``)."""
-        m = self._mixing()
-        return manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
-
-    def _motor_input(self) -> tuple[float, float]:
-        """MANUAL's (throttle %, steering cd) as it sets the motors, before the slew
-        (``ModeManual::update``): the steering through ``MANUAL_STR_EXPO``'s curve, and the
-        throttle within ``MOT_THR_MAX`` (``AP_MotorsUGV::set_throttle``)."""
-        throttle, steering = self.pilot_input()
-        m = self._mixing()
+    def _motor_input(self, m: Mixing) -> tuple[float, float]:
+        """MANUAL's (throttle %, steering cd) from the channels now, as it sets the motors
+        before the slew (``ModeManual::update``): the steer type's mixing
+        (``sitl.autopilot.channels.manual_pilot``), the steering through ``MANUAL_STR_EXPO``'s
+        curve, and the throttle within ``MOT_THR_MAX`` (``AP_MotorsUGV::set_throttle``)."""
+        throttle, steering = manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
         if m.steering_expo != 0.0:
             steering = STEERING_HIGH * input_expo(steering / STEERING_HIGH, m.steering_expo)
         limit = m.throttle_max_pct
@@ -530,7 +519,7 @@ class Autopilot:
         if m.ticks:
             throttle, steering = self._motor_out
         else:
-            throttle, steering = self._motor_input()
+            throttle, steering = self._motor_input(m)
         return throttle, motor_steering(throttle, steering, m.skid)
 
     # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
@@ -554,7 +543,7 @@ class Autopilot:
             # the reversal delay's state as it was, as in ReverseThrottle
             self._motor_out = self._hull_out = (0.0, 0.0)
             return
-        throttle, steering = self._motor_input()
+        throttle, steering = self._motor_input(m)
         rate = m.slew_pct_per_s
         if rate > 0.0:
             limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
