@@ -25,11 +25,13 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
   throttle moves at most ``MOT_SLEWRATE`` % a second, one main-loop tick
   (``SCHED_LOOP_RATE``) at a time, and the outputs change only on those ticks while it does.
   MANUAL bends the steering by ``MANUAL_STR_EXPO``'s curve (``ModeManual::update``,
-  ``input_expo``). The motors' output stage follows (``AP_MotorsUGV::output_skid_steering``,
-  ``get_scaled_throttle``, ``ReverseThrottle``): the skid-steering mixer (``MOT_THST_ASYM``,
-  ``MOT_STR_THR_MIX``), then on each throttle output ``MOT_THR_MIN``, ``MOT_THST_EXPO``'s curve
-  and ``MOT_REV_DELAY`` (on ticks too), against a hull whose thrust is linear and symmetric
-  in its outputs.
+  ``input_expo``). HOLD asks the motors for no throttle and no steering (``ModeHold::update``),
+  and the slew takes the throttle there as from any setpoint; disarmed, the outputs are at trim
+  at once while the slewed throttle still decays (``AP_MotorsUGV::output``). The motors'
+  output stage follows (``AP_MotorsUGV::output_skid_steering``, ``get_scaled_throttle``,
+  ``ReverseThrottle``): the skid-steering mixer (``MOT_THST_ASYM``, ``MOT_STR_THR_MIX``), then
+  on each throttle output ``MOT_THR_MIN``, ``MOT_THST_EXPO``'s curve and ``MOT_REV_DELAY`` (on
+  ticks too), against a hull whose thrust is linear and symmetric in its outputs.
 - **Failsafes** (``Rover::radio_failsafe_check``, ``Rover::gcs_failsafe_check``,
   ``Rover::failsafe_trigger``): the radio failsafe (``FS_THR_ENABLE``) when no RC input or new
   override came for ``RC_FS_TIMEOUT``; the GCS failsafe (``FS_GCS_ENABLE``) when a GCS id once
@@ -158,7 +160,7 @@ class OutputSource(enum.IntEnum):
     """What sets the vessel's force and moment (``Autopilot.output_source``): the codes of
     ``outputs-<id>.csv`` (``usvlink.rundir.output_log_path``)."""
 
-    NONE = 0  # nothing: zero (disarmed, HOLD, or MANUAL without an override)
+    NONE = 0  # nothing: zero, or slewing there (disarmed, HOLD, MANUAL without an override)
     COMPANION = 1  # the companion's setpoints: both channels' overrides, armed in MANUAL
     OTHER = 2  # the autopilot's own navigation or path, or another sender's overrides
 
@@ -423,7 +425,7 @@ class Autopilot:
         m = self._mixing()
         if m.ticks:
             return self._hull_out
-        throttle, steering = self._motor_input(m)
+        throttle, steering = self._mode_input(m)
         return self._outputs(m, throttle, steering, None)
 
     def _outputs(
@@ -506,6 +508,14 @@ class Autopilot:
         limit = m.throttle_max_pct
         return max(-limit, min(limit, throttle)), steering
 
+    def _mode_input(self, m: Mixing) -> tuple[float, float]:
+        """The mode's (throttle %, steering cd) for the motors, before the slew: MANUAL's from
+        the channels; none in HOLD (``ModeHold::update``) and in the other modes whose
+        thrust the hull takes (the navigation's is kinematic, ``sitl.run``)."""
+        if self.mode == RoverMode.MANUAL:
+            return self._motor_input(m)
+        return 0.0, 0.0
+
     def _norm_in(self, channel: int) -> float:
         held = self.overrides.get(channel)
         if held is None or held[0] == 0:
@@ -519,13 +529,13 @@ class Autopilot:
         if m.ticks:
             throttle, steering = self._motor_out
         else:
-            throttle, steering = self._motor_input(m)
+            throttle, steering = self._mode_input(m)
         return throttle, motor_steering(throttle, steering, m.skid)
 
     # ---- the main loop's motor output (MOT_SLEWRATE) ------------------------------------
     def step_motors(self, t_s: float) -> None:
         """The main loop's ticks up to ``t_s`` (``SCHED_LOOP_RATE``, from boot), each moving the
-        throttle at most ``MOT_SLEWRATE`` x its period towards MANUAL's and applying the
+        throttle at most ``MOT_SLEWRATE`` x its period towards the mode's and applying the
         reversal delay (``MOT_REV_DELAY``); nothing when both are off. Ticks that pass without
         a call (the inputs unchanged) are taken at once."""
         m = self._mixing()
@@ -537,17 +547,23 @@ class Autopilot:
         if ticks <= 0:
             return
         self._motor_tick = k
-        if not (self.armed and self.mode == RoverMode.MANUAL):
-            # disarmed or in another mode the simulated thrust is zero at once (Rover's HOLD
-            # sets it to zero; the slew towards it is not simulated). A zero output leaves
-            # the reversal delay's state as it was, as in ReverseThrottle
-            self._motor_out = self._hull_out = (0.0, 0.0)
-            return
-        throttle, steering = self._motor_input(m)
         rate = m.slew_pct_per_s
+        step_pct = rate * loop.period_s * ticks
+        if not self.armed:
+            # AP_MotorsUGV::output: disarmed, the throttle is zero before the slew, which still
+            # moves _throttle_prev, and the outputs sit at trim: no thrust at once. The
+            # reversal delay is not passed an output (output_regular's disarmed branch)
+            held = slew_limited(0.0, self._motor_out[0], step_pct) if rate > 0.0 else 0.0
+            self._motor_out, self._hull_out = (held, 0.0), (0.0, 0.0)
+            return
+        throttle, steering = self._mode_input(m)
         if rate > 0.0:
-            limited = slew_limited(throttle, self._motor_out[0], rate * loop.period_s * ticks)
-            if reverses_steering(m.steer_type) and (throttle < 0.0) != (limited < 0.0):
+            limited = slew_limited(throttle, self._motor_out[0], step_pct)
+            if (
+                self.mode == RoverMode.MANUAL
+                and reverses_steering(m.steer_type)
+                and (throttle < 0.0) != (limited < 0.0)
+            ):
                 steering = -steering  # Mode::get_pilot_desired_steering_and_throttle
             throttle = limited
         self._motor_out = (throttle, steering)
@@ -570,8 +586,10 @@ class Autopilot:
 
     # ---- what the vessel's actuators do -------------------------------------------------
     def actuator_commands(self) -> tuple[float, float]:
-        """(surge force N, yaw moment N m) applied now: the channels, armed in MANUAL."""
-        if self.armed and self.mode == RoverMode.MANUAL:
+        """(surge force N, yaw moment N m) applied now, armed: the channels in MANUAL, the
+        slew to none in HOLD; zero in the modes that navigate (``sitl.run`` takes their speed
+        and turn rate instead)."""
+        if self.armed and not (self.navigates or self.follows_path):
             surge, yaw = self.applied_fractions()
             return surge * self.config.max_surge_force_n, yaw * self.config.max_yaw_moment_nm
         return 0.0, 0.0

@@ -211,6 +211,41 @@ def test_the_throttle_slews_one_loop_tick_at_a_time() -> None:
     assert off.actuator_commands()[0] == 500.0 and off.motors_due_s() == float("inf")
 
 
+def test_hold_slews_the_throttle_to_none_and_disarming_cuts_the_thrust_at_once() -> None:
+    """``ModeHold::update`` asks for no throttle; ``MOT_SLEWRATE`` 100 takes the thrust there
+    0.25 % a tick, as from any setpoint, and VFR_HUD's throttle with it. Disarmed
+    (``AP_MotorsUGV::output``) the outputs are at trim at once, while the slewed throttle
+    still decays: armed again within the second, MANUAL's throttle starts from where it is."""
+    ap = Autopilot(with_params(MOT_SLEWRATE=100))
+    arm_manual(ap)
+    ap.step_motors(0.0)
+    ap.handle(manual(z=1000, y=300), 0.0)
+    ap.step_motors(1.2)
+    assert ap.actuator_commands() == pytest.approx((500.0, 30.0))
+    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4), 1.2)
+    assert ap.mode == RoverMode.HOLD
+    ap.step_motors(1.45)  # 100 ticks of 0.25 %
+    assert ap.actuator_commands() == pytest.approx((375.0, 0.0))
+    assert ap.throttle == pytest.approx(0.75)
+    ap.step_motors(2.2)
+    assert ap.actuator_commands() == (0.0, 0.0) and ap.throttle == 0.0
+    ap.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0), 2.2)
+    ap.step_motors(3.2)  # MANUAL again: the override still asks for full throttle
+    assert ap.actuator_commands()[0] == pytest.approx(500.0)
+    ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0), 3.2)
+    ap.step_motors(3.2025)
+    assert ap.actuator_commands() == (0.0, 0.0)  # at once
+    ap.step_motors(3.5)
+    ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 3.5)
+    ap.step_motors(3.5025)  # 0.3 s decayed 30 %; one tick up again
+    assert ap.actuator_commands()[0] == pytest.approx(500.0 * 0.7025)
+    at_once = Autopilot(with_params(MOT_SLEWRATE=0))
+    arm_manual(at_once)
+    at_once.handle(manual(z=1000, y=0), 0.0)
+    at_once.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4), 0.1)
+    assert at_once.actuator_commands() == (0.0, 0.0)
+
+
 def test_each_throttle_output_starts_at_thr_min_and_undoes_the_thrust_curve() -> None:
     """``AP_MotorsUGV::get_scaled_throttle``: ``MOT_THR_MIN`` lifts an output to start there
     either side of zero; ``MOT_THST_EXPO`` e bends it by the inverse of the thrust curve
