@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import zenoh
 
+from sitl.autopilot.telemetry import micros
 from sitl.clock import Ticks
 from sitl.radio import Radio
 from sitl.scenario import World
@@ -154,6 +155,9 @@ class SimBus:
         self.diag_rows: dict[int, list[tuple[float, ...]]] = {}
         self._sensor_scans = Ticks(1.0 / world.sim.sensors.obstacle_rate_hz)
         self._sensor_seq = 0
+        #: UTC of simulated t = 0 in microseconds, as the autopilots' RTCs have it (set at the
+        #: run's start): the obstacle reports' stamps, and the lockstep answers' times
+        self.utc_epoch_us = round(time.time() * 1e6)
         listen = world.sim.router.listen
         try:
             self.session = open_session(
@@ -217,7 +221,9 @@ class SimBus:
             except PayloadError:
                 return  # relayed as it came (its receivers judge it); no answer
             if key == keys.state(state.vessel_id):
-                self._answered(state.vessel_id, state.stamp_s)
+                # its UTC stamp back on the simulator's clock: the sample's time to the us
+                sim_s = (round(state.stamp_s * 1e6) - self.utc_epoch_us) * 1e-6
+                self._answered(state.vessel_id, sim_s)
 
     def take_diagnostics(self) -> None:
         """The diagnostics heard since the last call, each vessel's in the order it said them:
@@ -388,7 +394,8 @@ class SimBus:
         range_m = self.world.sim.sensors.obstacle_range_m
         for k, vid in enumerate(self.ids):
             found = detections(truth[k, 0], truth[k, 1], truth[k, 2], obstacles, range_m)
-            payload = encode_obstacles(ObstacleReport(vid, self._sensor_seq, t_s, found))
+            stamp = (self.utc_epoch_us + micros(t_s)) / 1e6  # UTC, as the bus's stamps are
+            payload = encode_obstacles(ObstacleReport(vid, self._sensor_seq, stamp, found))
             # the vessel's own sensor: heard by its own companion, and on the direct key
             own = keys.heard(keys.radio_prefix(vid), keys.obstacles(vid))
             self._publisher(own, _OBSTACLES_ENCODING).put(payload)

@@ -46,6 +46,7 @@ from sitl.scenario import World
 from sitl.summary import WALL_CLOCK, mark_uncontrolled, summarise
 from sitl.supervisor import tree_cpu_s
 from usvlink.bus.access import SIM_USER, load_credentials
+from usvlink.errors import ScenarioError
 from usvlink.mavlink.codec import DatagramParser
 from usvlink.resources import Closing
 from usvlink.rundir import (
@@ -100,6 +101,14 @@ class FleetSim(Closing):
         in the run directory once it exists, when the plan says so). ``bus_plan``: secure the
         bus (credentials made in the run directory, the fleet's access control).
         ``lockstep``: advance on the companions' answers instead of the wall clock (above)."""
+        if lockstep:
+            for k, v in enumerate(world.vessels):
+                if v.booted_before_s:
+                    raise ScenarioError(
+                        f"vessel[{k}].sim.booted_before_s",
+                        f"{v.booted_before_s} s, but lockstep takes each companion's telemetry "
+                        "clock for the simulator's, so its autopilots boot together (0)",
+                    )
         self.world = world
         self.lockstep = lockstep
         self.lockstep_timeout_s = lockstep_timeout_s
@@ -312,9 +321,13 @@ class FleetSim(Closing):
     def _start_clock(self) -> None:
         """Simulated time starts now on the wall clock, and SYSTEM_TIME's epoch with it."""
         self.pacer.start(self.t_s)
-        unix_start_s = time.time() - self.t_s  # SYSTEM_TIME: the epoch of simulated t = 0
+        # SYSTEM_TIME's and the bus stamps' UTC of simulated t = 0: the autopilots boot
+        # together, and their RTCs agree
+        epoch_us = round((time.time() - self.t_s) * 1e6)
         for ep in self.endpoints:
-            ep.unix_start_s = unix_start_s
+            ep.utc_epoch_us = epoch_us
+        if self.bus is not None:
+            self.bus.utc_epoch_us = epoch_us
 
     def _publish_and_report(
         self,

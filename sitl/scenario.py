@@ -251,6 +251,22 @@ class VesselSim(Model):
     hull: Literal["cybership2_2005", "cybership2_2004"] = "cybership2_2005"
     initial: InitialState
     disturbance: Disturbance = Disturbance()
+    #: how long before the run's start the vessel's autopilot booted: its telemetry clock
+    #: (ODOMETRY's time_usec, SYSTEM_TIME's time_boot_ms) reads that much more than the
+    #: simulator's time, as two real autopilots' clocks differ. Whole milliseconds; paced runs
+    #: only (lockstep and the replay take the telemetry clock for the simulator's)
+    booted_before_s: NonNegative = 0.0
+
+    @field_validator("booted_before_s")
+    @classmethod
+    def _whole_ms(cls, value: float) -> float:
+        if abs(value * 1000.0 - round(value * 1000.0)) > 1e-6:
+            raise ValueError("must be a whole number of milliseconds")
+        return value
+
+    @property
+    def booted_us(self) -> int:
+        return round(self.booted_before_s * 1000.0) * 1000
 
     @property
     def hull_params(self) -> HullParams:

@@ -125,6 +125,8 @@ class AutopilotEndpoint(Closing):
         self.sysid = vessel.sysid
         self.datum: Datum = world.fleet.datum
         initial = world.vessels[index].initial
+        #: how long the autopilot had been up at simulated t = 0 (us): its telemetry clock's lead
+        self.booted_us = world.vessels[index].booted_us
         self.home = (initial.x_m, initial.y_m)
         leader = vessel.follower is None
         route = world.sim.leader_waypoints if leader else ()
@@ -186,7 +188,9 @@ class AutopilotEndpoint(Closing):
             for link_id, link in enumerate(self.links):
                 sign_outgoing(link.mav, signing_key, link_id)
         self.parser = DatagramParser(signing_key)
-        self.unix_start_s = time.time()
+        #: UTC of simulated t = 0, in microseconds: every vessel's RTC, set at the run's start
+        #: (``sitl.run.FleetSim._start_clock``)
+        self.utc_epoch_us = round(time.time() * 1e6)
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
         # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
@@ -245,7 +249,8 @@ class AutopilotEndpoint(Closing):
         self.companion_setpoints += 1
         if 0 <= tag < LATENCY_TAG_MODULUS:
             acted_ms = round(t_s * 1000.0)
-            delay_ms = (acted_ms - tag) % LATENCY_TAG_MODULUS
+            # the tag is the sample's ms on the autopilot's clock, booted_us ahead
+            delay_ms = (acted_ms + self.booted_us // 1000 - tag) % LATENCY_TAG_MODULUS
             self.actuation_delay.add(delay_ms / 1000.0)
             self._setpoints.add(acted_ms - delay_ms, acted_ms)
         sent = self._odom_sent.get(tag)
@@ -347,7 +352,7 @@ class AutopilotEndpoint(Closing):
             elif isinstance(action, SendOnce):
                 snap = self.snapshot(t_s, truth, load_permille)
                 self._send(
-                    link, encode(action.message_name, link.mav, snap, self.datum, self.unix_start_s)
+                    link, encode(action.message_name, link.mav, snap, self.datum, self.utc_epoch_us)
                 )
             elif isinstance(action, ParamValue):
                 kind = MAV.MAV_PARAM_TYPE_INT32 if action.integer else MAV.MAV_PARAM_TYPE_REAL32
@@ -480,12 +485,12 @@ class AutopilotEndpoint(Closing):
             if snap is None:
                 snap = self.snapshot(t_s, truth, load_permille)
             for name in names:
-                data = encode_frame(name, link.mav, snap, self.datum, self.unix_start_s)
+                data = encode_frame(name, link.mav, snap, self.datum, self.utc_epoch_us)
                 self._send_frame(link, data)
                 if name == "ODOMETRY" and not link.gcs:
                     self.last_odometry_s = t_s
                     sent = self._odom_sent
-                    sent[latency_tag(micros(t_s) * 1e-6)] = time.monotonic()
+                    sent[latency_tag((micros(t_s) + self.booted_us) * 1e-6)] = time.monotonic()
                     if len(sent) > MAX_PENDING_TAGS:
                         del sent[next(iter(sent))]
         return snap
@@ -515,6 +520,7 @@ class AutopilotEndpoint(Closing):
             ap.mission.current,
             ap.mission.count,
             self._mission_state(),
+            self.booted_us,
         )
 
     def _mission_state(self) -> int:

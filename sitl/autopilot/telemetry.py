@@ -57,6 +57,9 @@ class VehicleSnapshot(NamedTuple):
     mission_seq: int = 0
     mission_total: int = 0
     mission_state: int = 1  # MISSION_STATE_NO_MISSION
+    #: how long the autopilot had been up at simulated t = 0, in microseconds: its telemetry
+    #: clock reads that much more than simulated time (``[vessel.sim] booted_before_s``)
+    booted_us: int = 0
 
 
 def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
@@ -85,7 +88,7 @@ def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
     """
     qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
     payload = _ODOMETRY.unpacker.pack(
-        micros(snap.t_s),
+        micros(snap.t_s) + snap.booted_us,
         snap.north_m,
         snap.east_m,
         0.0,
@@ -111,19 +114,19 @@ def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
 
 
 def encode_frame(
-    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, unix_start_s: float
+    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, utc_epoch_us: int
 ) -> bytes:
     """The telemetry message ``name`` for this snapshot, as a frame with the next sequence."""
     if name == "ODOMETRY" and not mav.signing.sign_outgoing:
         return odometry_frame(mav, snap)
-    return frame(mav, encode(name, mav, snap, datum, unix_start_s))
+    return frame(mav, encode(name, mav, snap, datum, utc_epoch_us))
 
 
 def encode(
-    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, unix_start_s: float
+    name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, utc_epoch_us: int
 ) -> MAVLink_message:
     """The telemetry message ``name`` for this snapshot."""
-    usec = micros(snap.t_s)
+    usec = micros(snap.t_s) + snap.booted_us  # the autopilot's clock
     boot_ms = (usec // 1000) & 0xFFFFFFFF
     if name == "HEARTBEAT":
         return mav.heartbeat_encode(
@@ -220,5 +223,8 @@ def encode(
     if name == "MISSION_CURRENT":
         return mav.mission_current_encode(snap.mission_seq, snap.mission_total, snap.mission_state)
     if name == "SYSTEM_TIME":
-        return mav.system_time_encode(round((unix_start_s + snap.t_s) * 1e6), boot_ms)
+        # UTC of the boot clock's millisecond: ArduPilot's is read a moment before and carries
+        # the microseconds too (up to 1 ms more), which the companion's minimum takes away
+        boot_utc_us = utc_epoch_us - snap.booted_us  # when it booted: every RTC agrees
+        return mav.system_time_encode(boot_utc_us + (usec // 1000) * 1000, boot_ms)
     raise ValueError(f"not a telemetry message: {name}")

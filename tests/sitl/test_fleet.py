@@ -46,6 +46,49 @@ def headless_fleet(config: Path, out: Path, *args: str) -> dict[str, Any]:
     return summary
 
 
+#: vessel 1's and vessel 2's initial states in the paper's Case 2, where each one's boot time
+#: goes (``[vessel.sim] booted_before_s``)
+VESSEL_1_SIM = "initial = { x_m = 0.0, y_m = -5.0, psi_rad = 0.0 } }"
+VESSEL_2_SIM = "initial = { x_m = 0.0, y_m = 5.0, psi_rad = 0.0 } }"
+
+
+@pytest.mark.realtime  # a paced run: lockstep takes the telemetry clock for the simulator's
+def test_autopilots_that_booted_apart_keep_the_formation(tmp_path: Path, case2_path: Path) -> None:
+    """Vessel 1's autopilot booted 73.2 s and vessel 2's (vessel 3's leader) 600 s before the
+    run, the leader's and vessel 3's at its start: four telemetry clocks that disagree by
+    minutes, as on a real fleet. The stamps on the bus are UTC, each companion converts with
+    its autopilot's SYSTEM_TIME, and every follower takes its leader's state at its real age."""
+    base = free_port_block(7)
+    text = with_ports(case2_path.read_text(), base)
+    assert text.count(VESSEL_1_SIM) == 1 and text.count(VESSEL_2_SIM) == 1
+    text = text.replace(VESSEL_1_SIM, VESSEL_1_SIM[:-1] + ", booted_before_s = 73.2 }")
+    text = text.replace(VESSEL_2_SIM, VESSEL_2_SIM[:-1] + ", booted_before_s = 600.0 }")
+    config = tmp_path / "booted.toml"
+    config.write_text(text)
+    out = tmp_path / "run"
+    s = headless_fleet(config, out, "--duration", "15")
+    assert s["constraints_held"] is True, s["violations"]
+    assert s["all_vessels_controlled"] is True
+    for vid in ("1", "2", "3"):
+        c = s["controllers"][vid]
+        assert c["link"] == "OK", c
+        # with the boot clocks' difference every state would be refused (too old on vessel 1,
+        # from the future on vessel 3) and none used; load can make a few late or early
+        rejected = c.get("rejected", {})
+        assert rejected.get("future_stamp", 0) + rejected.get("too_old", 0) < 100, c
+        ages = s["leader_age_used_ms"][vid]
+        assert ages is not None and ages["samples"] > 1500, ages  # of 3000 at 200 Hz
+        assert ages["max"] <= 250.0, ages  # leader_max_age_s: not the boot clocks' minutes
+    # each autopilot's own clock: vessel 2's ODOMETRY reads 600 s more than vessel 0's
+    first: dict[int, float] = {}
+    for vid in (0, 2):
+        log = mavutil.mavlink_connection(str(out / f"vessel-{vid}.tlog"))
+        m = log.recv_match(type="ODOMETRY")
+        assert m is not None
+        first[vid] = m.time_usec * 1e-6
+    assert 599.0 < first[2] - first[0] < 601.0
+
+
 @pytest.mark.realtime  # the wall clock's pacing itself is under test
 def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: Path) -> None:
     base = free_port_block(7)

@@ -107,7 +107,33 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str, str]] = [
         "vessel[1].sim.disturbance.period_s",
         "must be > 0 where amplitude is non-zero",
     ),
+    (
+        "a boot time between milliseconds",
+        lambda d: d["vessel"][2]["sim"].update(booted_before_s=12.0005),
+        "vessel[2].sim.booted_before_s",
+        "whole number of milliseconds",
+    ),
 ]
+
+
+def test_autopilots_that_booted_apart_are_refused_in_lockstep_and_in_a_replay(
+    case2_doc: dict[str, Any], tmp_path: Path
+) -> None:
+    """Lockstep and the replay take each companion's telemetry clock for the simulator's:
+    a vessel whose autopilot booted before the run is refused by its key, before any socket
+    or run directory is opened."""
+    from sitl.replay import replay_world
+    from sitl.run import FleetSim
+    from usvlink.errors import RunDirectoryError
+
+    world = parse_world(case2_doc).variant({"vessel[2].sim.booted_before_s": 600.0})
+    assert world.vessels[2].booted_us == 600_000_000
+    with pytest.raises(ScenarioError, match=re.escape("vessel[2].sim.booted_before_s")):
+        FleetSim(world, tmp_path / "run", lockstep=True)
+    (tmp_path / "net").mkdir()
+    (tmp_path / "net" / "summary.json").write_text(json.dumps({"mode": "sitl", "duration_s": 1}))
+    with pytest.raises(RunDirectoryError, match=re.escape("vessel[2].sim.booted_before_s")):
+        replay_world(world, tmp_path / "net")
 
 
 @pytest.mark.parametrize(("label", "change", "key", "reason"), CASES, ids=[c[0] for c in CASES])

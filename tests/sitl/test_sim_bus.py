@@ -30,6 +30,7 @@ def bus_and_client(tmp_path: Path, case2_path: Path) -> Iterator[tuple[SimBus, z
     config.write_text(with_ports(case2_path.read_text(), base))
     world = load_world(config)
     with contextlib.closing(SimBus(world, lockstep=True)) as bus:
+        bus.utc_epoch_us = 0  # simulated t = 0 at the Unix epoch: a state's stamp is its t
         client = BusConfig(
             mode="client", connect=(f"tcp/127.0.0.1:{base + 5}",), connect_timeout_s=5.0
         )

@@ -80,7 +80,8 @@ GOOD = encode_state(VesselState(1, 2, 3.0, 4.0, 5.0, 63.0, 10.0, 0.5, 0.2, 0.0, 
     [
         (b"", "too short"),
         (b"XX\x01\x01" + GOOD[4:], "bad magic"),
-        (GOOD[:2] + b"\x02" + GOOD[3:], "unsupported version"),
+        (GOOD[:2] + b"\x01" + GOOD[3:], "unsupported version 1"),  # stamps not UTC
+        (GOOD[:2] + b"\x03" + GOOD[3:], "unsupported version"),
         (GOOD[:3] + b"\x02" + GOOD[4:], "kind 2"),
         (GOOD[:-1], "bytes, expected"),
         (GOOD + b"\x00", "bytes, expected"),

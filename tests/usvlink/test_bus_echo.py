@@ -29,17 +29,17 @@ from usvlink.bus.codec import (
 )
 from usvlink.bus.echo import echo_line
 
-STATE = VesselState(1, 7, 12.5, 3.0, -4.0, 63.43, 10.39, 0.5, 0.25, 0.0, -0.125)
+STATE = VesselState(1, 7, 1_767_225_612.5, 3.0, -4.0, 63.43, 10.39, 0.5, 0.25, 0.0, -0.125)
 #: docs/fleet.md's layout of a state, as a reader in another language would write it
 DOCUMENTED_STATE = struct.Struct("<2sBBHIdddddd3f")
 
 
 def test_a_state_decodes_by_its_encoding_and_by_the_documented_layout() -> None:
     line = json.loads(echo_line("usv/1/state", STATE_ENCODING, encode_state(STATE)))
-    assert line["encoding"] == "application/octet-stream;usvlink.VesselState/1"
+    assert line["encoding"] == "application/octet-stream;usvlink.VesselState/2"
     assert line["value"] == STATE._asdict()
     magic, version, kind, *fields = DOCUMENTED_STATE.unpack(encode_state(STATE))
-    assert (magic, version, kind) == (b"UV", 1, 1)
+    assert (magic, version, kind) == (b"UV", 2, 1)
     assert tuple(fields) == STATE
 
 

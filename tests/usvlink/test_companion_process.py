@@ -155,10 +155,12 @@ def test_out_of_radio_range_is_link_lost_within_the_age_limit(pair: dict[str, An
         history = list(w.diag[1])
         states = {s.stamp_s: s for s in w.states[0]}, {s.stamp_s: s for s in w.states[1]}
     first_lost = next(d for d in history if d["link"] == "LINK_LOST")
-    # when did the true distance pass the 8 m range? from the two vessels' published states
+    # when did the true distance pass the 8 m range? from the two vessels' published states,
+    # their UTC stamps on the follower's telemetry clock
+    utc_offset_s = first_lost["utc_offset_us"] * 1e-6
     lead, foll = (sorted(d.values(), key=lambda m: m.stamp_s) for d in states)
-    t_f = np.array([m.stamp_s for m in foll])
-    t_l = np.array([m.stamp_s for m in lead])
+    t_f = np.array([m.stamp_s for m in foll]) - utc_offset_s
+    t_l = np.array([m.stamp_s for m in lead]) - utc_offset_s
     north = np.interp(t_f, t_l, [m.north_m for m in lead]) - [m.north_m for m in foll]
     east = np.interp(t_f, t_l, [m.east_m for m in lead]) - [m.east_m for m in foll]
     beyond = np.nonzero((np.hypot(north, east) >= 8.0) & (t_f <= t_l[-1]))[0]
@@ -206,7 +208,8 @@ def test_controller_killed_and_restarted_resumes(pair: dict[str, Any]) -> None:
     w.until(
         lambda: (
             (d := w.latest(1)) is not None
-            and d["t_s"] > killed_at + 1.0
+            and d["utc_offset_us"] is not None
+            and d["t_s"] + d["utc_offset_us"] * 1e-6 > killed_at + 1.0  # the bus's UTC
             and d["link"] == "OK"
             and d["autopilot"]["mode"] == 0
             and d["samples"] > 50
@@ -275,18 +278,20 @@ def forged_state(vessel_id: int, stamp_s: float, **kw: float) -> bytes:
 
 
 def test_forged_states_and_reports_are_refused_and_counted(pair: dict[str, Any]) -> None:
-    """A state stamped 1e9 s, an empty obstacle report stamped 1e9 s, states 0.2 s ahead and
-    one at north = 1e308: none is taken, the link stays OK on the real leader's states."""
+    """A state stamped 1e9 s ahead, an empty obstacle report stamped 1e9 s ahead, states 0.2 s
+    ahead and one at north = 1e308: none is taken, the link stays OK on the real leader's
+    states."""
     w: Watcher = pair["watch"]
     w.until(lambda: (w.latest(1) or {}).get("link") == "OK", 30.0, "link OK")
     state_key = keys.heard(keys.radio_prefix(1), keys.state(0))
     obstacle_key = keys.heard(keys.radio_prefix(1), keys.obstacles(1))
     t_now = (w.latest(1) or {})["t_s"]
-    w.session.put(state_key, forged_state(0, 1e9))
-    w.session.put(obstacle_key, encode_obstacles(ObstacleReport(1, 1, 1e9, ())))
-    w.session.put(state_key, forged_state(0, t_now - 0.1, north_m=1e308))
+    utc_now = w.states[0][-1].stamp_s  # the bus's stamps are UTC
+    w.session.put(state_key, forged_state(0, utc_now + 1e9))
+    w.session.put(obstacle_key, encode_obstacles(ObstacleReport(1, 1, utc_now + 1e9, ())))
+    w.session.put(state_key, forged_state(0, utc_now - 0.1, north_m=1e308))
     for k in range(20):
-        w.session.put(state_key, forged_state(0, t_now + 0.2 + 0.05 * k, north_m=-3.0))
+        w.session.put(state_key, forged_state(0, utc_now + 0.2 + 0.05 * k, north_m=-3.0))
 
     def counted() -> bool:
         d = w.latest(1) or {}

@@ -1,23 +1,29 @@
 """The fleet's Zenoh payloads: typed messages and their one codec.
 
-Wire format version 1, little-endian, every payload starting with a 4-byte header
+Wire format version 2, little-endian, every payload starting with a 4-byte header
 ``b"UV" + version (u8) + kind (u8)``:
 
-- kind 1, VesselState: header, vessel_id u16, seq u32, stamp_s f64 (the vessel's telemetry
-  clock), north_m f64, east_m f64 (fleet frame), lat_deg f64, lon_deg f64, psi_rad f64,
-  u_mps f32, v_mps f32, r_radps f32. 70 bytes.
+- kind 1, VesselState: header, vessel_id u16, seq u32, stamp_s f64, north_m f64, east_m f64
+  (fleet frame), lat_deg f64, lon_deg f64, psi_rad f64, u_mps f32, v_mps f32, r_radps f32.
+  70 bytes.
 - kind 2, ObstacleReport: header, vessel_id u16, seq u32, stamp_s f64, count u16, then count
   times (obstacle_id u16, north_m f64, east_m f64, radius_m f32, range_m f32, bearing_rad f32).
 - kind 3, LockstepTick (simulation only, ``sitl --lockstep``): header, vessel_id u16 (0 from
   the simulator), t_s f64. The simulator's says it has published everything due up to t_s;
   a companion's says it has done everything it does for its telemetry sample at t_s.
 
+``stamp_s`` is UTC, seconds since the Unix epoch: the instant of the sample or detection on
+the sender's autopilot's clock, turned into UTC with that autopilot's offset
+(``usvlink.companion.fleettime``). Version 1 stamped it on the sender's telemetry clock, which
+only vessels whose autopilots booted together share. A lockstep tick's ``t_s`` is the
+simulator's time.
+
 Diagnostics are plain UTF-8 JSON of an object, no header (for people, the dashboard and any
 JSON tool).
 
 Every payload is put with a Zenoh encoding that names its schema and version, so a reader that
 does not import this module can dispatch on it: ``STATE_ENCODING``, ``OBSTACLES_ENCODING``,
-``DIAG_ENCODING`` (``application/octet-stream;usvlink.VesselState/1`` and so on).
+``DIAG_ENCODING`` (``application/octet-stream;usvlink.VesselState/2`` and so on).
 docs/fleet.md gives the layouts for a reader in another language.
 
 ``decode_*`` raise ``PayloadError`` on anything else (wrong length, header, version, kind,
@@ -34,7 +40,7 @@ from typing import Any, NamedTuple
 from usvlink.errors import UsvlinkError
 
 MAGIC = b"UV"
-VERSION = 1
+VERSION = 2
 KIND_STATE = 1
 KIND_OBSTACLES = 2
 KIND_TICK = 3

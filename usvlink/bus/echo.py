@@ -1,7 +1,7 @@
 """A bus sample as one JSON line, as ``usvlink bus echo`` prints it (like ``ros2 topic echo``):
 pure, no sessions.
 
-The payload is decoded by the schema its Zenoh encoding names (``usvlink.VesselState/1`` and
+The payload is decoded by the schema its Zenoh encoding names (``usvlink.VesselState/2`` and
 so on, ``usvlink.bus.codec``); a sample without one is decoded by its key's last part (state,
 obstacles, diag), as a publisher of the first release sent it. What does not decode becomes a
 line with ``error`` and the payload's size: nothing a publisher sends can stop the echo.

@@ -1,10 +1,12 @@
 """What a companion hears on Zenoh: its leader's state and its own obstacle detections.
 
-Zenoh delivers in its own threads. Every payload is decoded and judged on arrival
-(``usvlink.companion.judge``) against the receiver's clock (the companion's latest telemetry
-time) and the last value taken; a ``Slot`` keeps what passed and counts what did not, by reason.
-A value taken before the receiver's clock was known, or before it restarted, is dropped when
-the loop finds it lies far in the future. ``NeighbourInputs`` undeclares its subscriptions on close.
+Zenoh delivers in its own threads. Every payload is decoded, its UTC stamp brought onto the
+receiver's telemetry clock (``usvlink.companion.fleettime``; refused while the receiver has no
+offset), and judged on arrival (``usvlink.companion.judge``) against that clock (the
+companion's latest telemetry time) and the last value taken; a ``Slot`` keeps what passed
+and counts what did not, by reason. A value taken before the receiver's clock was known, or
+before it restarted, is dropped when the loop finds it lies far in the future.
+``NeighbourInputs`` undeclares its subscriptions on close.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from usvlink.bus.codec import (
     decode_state,
 )
 from usvlink.bus.subscriptions import Subscriptions
+from usvlink.companion.fleettime import FleetTime
 from usvlink.companion.judge import Limits, Verdict, judge_report, judge_state
 from usvlink.companion.policy import CLOCK_RESTART_S
 from usvlink.resources import Closing
@@ -40,6 +43,8 @@ Clock = Callable[[], float | None]
 
 #: The reason a payload that does not decode is counted under.
 UNDECODABLE = "undecodable"
+#: The reason a payload is counted under while the receiver has no UTC offset.
+NO_FLEET_TIME = "no_fleet_time"
 
 
 class Slot(Generic[T]):
@@ -100,11 +105,14 @@ class NeighbourInputs(Closing):
         leader_id: int,
         limits: Limits,
         clock: Clock,
+        fleet_time: FleetTime,
         in_order: bool = False,
     ) -> None:
-        """``in_order``: take samples in Zenoh's receiving thread, in the order sent (lockstep:
-        before the simulator's clock that follows them)."""
+        """``fleet_time``: the companion's UTC offset, with which the stamps are brought onto
+        its clock; ``in_order``: take samples in Zenoh's receiving thread, in the order sent
+        (lockstep: before the simulator's clock that follows them)."""
         self.limits = limits
+        self.fleet_time = fleet_time
         self.leader: Slot[VesselState] = Slot(
             lambda s, last, now: judge_state(limits, s, leader_id, last, now), clock
         )
@@ -121,7 +129,11 @@ class NeighbourInputs(Closing):
         except PayloadError:
             self.leader.reject(UNDECODABLE)
             return
-        self.leader.offer(state)
+        own = self.fleet_time.to_own(state.stamp_s)
+        if own is None:
+            self.leader.reject(NO_FLEET_TIME)
+            return
+        self.leader.offer(state._replace(stamp_s=own))
 
     def _on_obstacles(self, sample: zenoh.Sample) -> None:
         try:
@@ -129,7 +141,11 @@ class NeighbourInputs(Closing):
         except PayloadError:
             self.obstacles.reject(UNDECODABLE)
             return
-        self.obstacles.offer(report)
+        own = self.fleet_time.to_own(report.stamp_s)
+        if own is None:
+            self.obstacles.reject(NO_FLEET_TIME)
+            return
+        self.obstacles.offer(report._replace(stamp_s=own))
 
     @property
     def undecodable(self) -> int:

@@ -48,6 +48,7 @@ from usvlink.bus.codec import (
 )
 from usvlink.bus.lockstep import LockstepClock
 from usvlink.companion.autopilot_params import AUDITED, parameter_findings
+from usvlink.companion.fleettime import FleetTime
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
 from usvlink.companion.policy import (
@@ -95,6 +96,8 @@ SETUP_PERIOD_S = 0.2
 PARAM_ASKS_MAX = 25
 #: The companion's own HEARTBEAT period.
 HEARTBEAT_PERIOD_S = 1.0
+#: SYSTEM_TIME's rate: the UTC offset followed as the autopilot's RTC is set or moves.
+SYSTEM_TIME_RATE_HZ = 1.0
 #: A change of the assumed hold is logged at INFO when it moves this fraction from the last
 #: one logged so (at DEBUG otherwise).
 HOLD_SAID_CHANGE = 0.25
@@ -164,6 +167,9 @@ class Companion(Closing):
         self.state = initial_state()
         self.seq = 0
         self.origin_offset: tuple[float, float] | None = None
+        #: the autopilot's clock against UTC (SYSTEM_TIME): the bus's stamps are UTC
+        self.fleet_time = FleetTime()
+        self._rtc_unset_said = False
         self.last_sample_s: float | None = None
         self.output: ControlOutput | None = None
         self.samples = 0
@@ -249,6 +255,7 @@ class Companion(Closing):
                 f.leader_id,
                 self.limits,
                 self.clock,
+                self.fleet_time,
                 in_order=self.lockstep,
             )
 
@@ -318,12 +325,15 @@ class Companion(Closing):
         """The set-up requests still needed: the origin, the telemetry rate, arm and mode."""
         if self.origin_offset is None:
             self.link.request_message(MAV.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+        if self.fleet_time.offset_us is None:
+            self.link.request_message(MAV.MAVLINK_MSG_ID_SYSTEM_TIME)
         want = self._want_rate_hz()
         if silent or self._sample_rate_hz() < RATE_SHORTFALL * want:
             # the port's default streams are bandwidth on a serial link and wake-ups here:
-            # off, and ODOMETRY alone at the control rate
+            # off, and ODOMETRY alone at the control rate, with the UTC offset once a second
             self.link.stop_streams()
             self.link.request_rate(MAV.MAVLINK_MSG_ID_ODOMETRY, want)
+            self.link.request_rate(MAV.MAVLINK_MSG_ID_SYSTEM_TIME, SYSTEM_TIME_RATE_HZ)
         if not self.is_leader:
             for name in AUDITED:
                 if name not in self.autopilot_params and self._param_asks[name] < PARAM_ASKS_MAX:
@@ -412,6 +422,25 @@ class Companion(Closing):
                 log.warning("vessel %d: autopilot parameter %s", self.vessel.id, finding)
         self.param_findings = found
 
+    def _on_system_time(self, msg: Any) -> None:
+        """SYSTEM_TIME: the autopilot's UTC offset, once its RTC is set (GPS); a time no
+        clock has is counted and dropped."""
+        unix_us, boot_ms = msg.time_unix_usec, msg.time_boot_ms
+        if not (isinstance(unix_us, int) and isinstance(boot_ms, int)):
+            self.telemetry_rejected["system_time"] += 1
+            return
+        if unix_us == 0:  # the RTC not yet set: asked again at the next set-up
+            if not self._rtc_unset_said:
+                self._rtc_unset_said = True
+                log.warning(
+                    "vessel %d: the autopilot has no UTC yet (SYSTEM_TIME 0: no GPS fix?); "
+                    "no sample is taken without it",
+                    self.vessel.id,
+                )
+            return
+        if not self.fleet_time.observe(unix_us, boot_ms):
+            self.telemetry_rejected["system_time"] += 1
+
     def _on_origin(self, msg: Any) -> None:
         datum = self.scenario.datum
         origin = Datum(from_deg_e7(msg.latitude), from_deg_e7(msg.longitude), msg.altitude / 1e3)
@@ -427,6 +456,7 @@ class Companion(Closing):
             self.last_sample_s,
         )
         self.origin_offset = None
+        self.fleet_time.clear()
         self.last_sample_s = None
         self.started = False
         self.state = initial_state()
@@ -474,8 +504,8 @@ class Companion(Closing):
         elif verdict == Sample.STALE:
             self.telemetry_rejected[verdict] += 1
             return None
-        if self.origin_offset is None:
-            return None
+        if self.origin_offset is None or self.fleet_time.offset_us is None:
+            return None  # not set up: where the fleet frame is, or when UTC is
         north = msg.x + self.origin_offset[0]
         east = msg.y + self.origin_offset[1]
         own = VesselPose(north, east, quaternion_yaw(msg.q), msg.vx, msg.vy, msg.yawspeed)
@@ -512,10 +542,14 @@ class Companion(Closing):
             self._publish_diag(t)
 
     def _publish_state(self, own: VesselPose, t: float) -> None:
+        """The vessel's state of its sample at ``t``, stamped in UTC (a sample is taken only
+        once the offset is known)."""
+        stamp = self.fleet_time.to_utc(t)
+        assert stamp is not None
         lat, lon = ned_to_geodetic(own.north_m, own.east_m, self.scenario.datum)
         self.seq += 1
         self.pub_state.put(
-            encode_state(VesselState(self.vessel.id, self.seq, t, *own[:2], lat, lon, *own[2:]))
+            encode_state(VesselState(self.vessel.id, self.seq, stamp, *own[:2], lat, lon, *own[2:]))
         )
 
     def _control(self, own: VesselPose, t: float) -> None:
@@ -604,6 +638,9 @@ class Companion(Closing):
                 "failsafe": self.link.failsafe,
             },
             "telemetry_rate_hz": self._sample_rate_hz(),
+            # UTC minus the telemetry clock (us), from SYSTEM_TIME: what the bus's stamps are
+            # converted with (None before the autopilot gave one)
+            "utc_offset_us": self.fleet_time.offset_us,
             "telemetry_rate_findings": list(self.rate_findings),
             "telemetry_rate_warnings": self.rate_warnings,
             "autopilot_params": dict(self.autopilot_params),
@@ -674,6 +711,8 @@ class Companion(Closing):
                         newest = msg
                     elif kind == "GPS_GLOBAL_ORIGIN":
                         self._on_origin(msg)
+                    elif kind == "SYSTEM_TIME":
+                        self._on_system_time(msg)
                     elif kind == "PARAM_VALUE":
                         self._on_parameter(msg)
                 if newest is not None:

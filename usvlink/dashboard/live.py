@@ -92,6 +92,7 @@ class Collector:
         self.leader_ids = {v.id for v in scenario.vessels if v.follower is None}
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL_POINTS)
         self.notes: list[str] = []
+        self.first_stamp_s: float | None = None  # what the dashboard's t counts from
 
     # Zenoh threads ---------------------------------------------------------------------------
     def on_state(self, sample: zenoh.Sample) -> None:
@@ -103,6 +104,8 @@ class Collector:
             return
         with self.lock:
             self.states[s.vessel_id] = s
+            if self.first_stamp_s is None:
+                self.first_stamp_s = s.stamp_s
             if s.vessel_id in self.state_wall:
                 self.state_wall[s.vessel_id].append(time.monotonic())
             if s.vessel_id in self.leader_ids:
@@ -175,6 +178,7 @@ class Collector:
                 mavlink={k: _heard(v, now) for k, v in self.mav.items()},
                 state_rates_hz={k: _rate(w, now) for k, w in self.state_wall.items()},
                 trail=tuple(self.trail),
+                first_stamp_s=self.first_stamp_s,
             )
             notes = tuple(self.notes)
         fleet_t = heard.fleet_time_s

@@ -81,7 +81,7 @@ class ObstacleMark(NamedTuple):
 @dataclass(frozen=True)
 class FleetSnapshot:
     scenario: str
-    sim_time_s: float | None
+    sim_time_s: float | None  # seconds since the first state heard (``Heard.elapsed_s``)
     speed_factor: float | None
     run_state: RunState
     vessels: tuple[VesselView, ...]

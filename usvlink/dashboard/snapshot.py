@@ -64,11 +64,20 @@ class Heard:
     mavlink: Mapping[int, MavHeard]
     state_rates_hz: Mapping[int, float]
     trail: tuple[tuple[float, float], ...] = ()  # the leader's recent positions, oldest first
+    first_stamp_s: float | None = None  # the first state's stamp heard (UTC)
 
     @property
     def fleet_time_s(self) -> float | None:
-        """The newest telemetry stamp of any vessel."""
+        """The newest telemetry stamp of any vessel (UTC, as the bus's stamps are)."""
         return max((s.stamp_s for s in self.states.values()), default=None)
+
+    @property
+    def elapsed_s(self) -> float | None:
+        """The fleet's time since the first state heard: the dashboard's ``t``."""
+        newest, first = self.fleet_time_s, self.first_stamp_s
+        if newest is None:
+            return None
+        return newest - (newest if first is None else first)
 
 
 def run_state(
@@ -214,7 +223,7 @@ def build_snapshot(
     state, speed = run_state(history, heard.now_s)
     views = tuple(vessel_view(scenario, v, heard) for v in scenario.vessels)
     snap = FleetSnapshot(
-        scenario.name, heard.fleet_time_s, speed, state, views, events, 0, notes,
+        scenario.name, heard.elapsed_s, speed, state, views, events, 0, notes,
         heard.trail, obstacle_marks(heard),
     )  # fmt: skip
     return dataclasses.replace(
