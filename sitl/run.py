@@ -618,6 +618,11 @@ class FleetSim(Closing):
                 k: {q: d.pop(f"latency_ms_{q}", None) for q in ("p50", "p99")}
                 for k, d in controllers.items()
             }
+            # UTC minus each autopilot's telemetry clock: the simulated RTCs start on the wall
+            # clock's UTC
+            wall["utc_offset_us"] = {
+                k: d.pop("utc_offset_us", None) for k, d in controllers.items()
+            }
             extra["controllers"] = controllers
             # as the offline summary has it: per follower, from the companions' diagnostics
             extra["leader_age_used_ms"] = {

@@ -63,7 +63,7 @@ def test_frames_parse_back_with_sequence_numbers() -> None:
     seqs = []
     for name in ("HEARTBEAT", "ODOMETRY", "GLOBAL_POSITION_INT", "ATTITUDE", "SYSTEM_TIME"):
         data = (
-            frame(mav, encode(name, mav, snapshot(), DATUM, 1.7e9))
+            frame(mav, encode(name, mav, snapshot(), DATUM, 1_700_000_000_000_000))
             if name != "ODOMETRY"
             else odometry_frame(mav, snapshot())
         )

@@ -50,6 +50,7 @@ def companion(case2_path: Path) -> Iterator[Companion]:
         Companion(scenario, 1, link, session, "") as c,
     ):
         c._on_origin(_MAV.gps_global_origin_encode(634305000, 103951000, 0))
+        c._on_system_time(_MAV.system_time_encode(1_798_761_600_000_000, 0))  # UTC at boot
         yield c
 
 

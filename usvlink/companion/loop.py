@@ -541,16 +541,18 @@ class Companion(Closing):
             self._next_diag_s = t + 1.0 / self.cc.diag_rate_hz
             self._publish_diag(t)
 
-    def _publish_state(self, own: VesselPose, t: float) -> None:
-        """The vessel's state of its sample at ``t``, stamped in UTC (a sample is taken only
-        once the offset is known)."""
+    def _publish_state(self, own: VesselPose, t: float) -> bool:
+        """The vessel's state of its sample at ``t``, stamped in UTC; False, and nothing
+        published, without a UTC offset (a sample is taken only once it is known)."""
         stamp = self.fleet_time.to_utc(t)
-        assert stamp is not None
+        if stamp is None:
+            return False
         lat, lon = ned_to_geodetic(own.north_m, own.east_m, self.scenario.datum)
         self.seq += 1
         self.pub_state.put(
             encode_state(VesselState(self.vessel.id, self.seq, stamp, *own[:2], lat, lon, *own[2:]))
         )
+        return True
 
     def _control(self, own: VesselPose, t: float) -> None:
         assert self.params is not None and self.inputs is not None
@@ -738,8 +740,7 @@ class Companion(Closing):
             self._setup(time.monotonic())  # still asking for the origin
         # the answer, after every MAVLink message of the sample: the state it took (the
         # simulator hears a state stamped t as done with t), or a done tick when it took none
-        if own is not None:
-            self._publish_state(own, t)
+        if own is not None and self._publish_state(own, t):
             # the diagnostics after the answer: the simulator steps on meanwhile (it reads
             # them while the companions take the next sample), so they take a core its step
             # leaves idle instead of delaying the answer
