@@ -169,8 +169,10 @@ def reproducible(summary: dict[str, Any]) -> dict[str, Any]:
 
 def mark_uncontrolled(summary: dict[str, Any]) -> None:
     """Say in the summary when a vessel was without its companion: ``all_vessels_controlled``
-    false, one violation line per span; ``constraints_held`` stays what truth says, and
-    ``verdict`` carries both."""
+    false, one violation line per span; and when a follower's companion ran but never used its
+    leader's state (``followers_never_led``: it heard none it could take, so it commanded no
+    formation at all). ``constraints_held`` stays what truth says, and ``verdict`` carries all
+    three."""
     spans = summary.get("uncontrolled") or []
     summary["all_vessels_controlled"] = not spans
     for span in spans:
@@ -179,11 +181,23 @@ def mark_uncontrolled(summary: dict[str, Any]) -> None:
             f"vessel {span['vessel']}: uncontrolled (no companion) from t = {span['from_s']:.2f} s "
             f"to {to}"
         )
+    # a follower whose companion said its last diagnostics without an age: none used
+    ages = summary.get("leader_age_used_ms") or {}
+    never = sorted(int(k) for k, a in ages.items() if a is None or not a.get("samples"))
+    summary["followers_never_led"] = never
+    for vid in never:
+        summary.setdefault("violations", []).append(
+            f"vessel {vid}: never used its leader's state (none heard that it could take)"
+        )
     held = bool(summary.get("constraints_held"))
-    if spans:
-        summary["verdict"] = "held, with a vessel uncontrolled" if held else "VIOLATED"
+    if not held:
+        summary["verdict"] = "VIOLATED"
+    elif spans:
+        summary["verdict"] = "held, with a vessel uncontrolled"
+    elif never:
+        summary["verdict"] = "held, with a follower never led"
     else:
-        summary["verdict"] = "held" if held else "VIOLATED"
+        summary["verdict"] = "held"
 
 
 def at_law_bound(

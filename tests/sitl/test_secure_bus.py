@@ -32,7 +32,8 @@ def test_only_authenticated_sessions_and_only_their_own_keys(tmp_path: Path) -> 
     router = (f"tcp/127.0.0.1:{base + 2}",)
     try:
         creds_dir = out / "credentials"
-        until(lambda: (creds_dir / "dashboard.cred").exists(), 60.0, "the run's credentials")
+        # the router's dictionary is written after every party's file
+        until(lambda: (creds_dir / "dictionary.txt").exists(), 60.0, "the run's credentials")
         assert stat.S_IMODE((creds_dir / "usv1.cred").stat().st_mode) == 0o600
         with pytest.raises(EndpointError, match="took this session"):
             open_session(BusConfig(connect=router, connect_timeout_s=3.0))  # no credentials

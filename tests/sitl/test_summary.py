@@ -94,3 +94,32 @@ def test_law_bound_counts_what_the_actuator_limit_does_not(two_boats: World) -> 
     s = summarise(two_boats, "offline", t, truth, {}, None, applied)
     assert s["law_bound"] == {"1": {"fraction": 0.5, "longest_s": pytest.approx(0.4)}}
     assert "law_bound" not in summarise(two_boats, "offline", t, truth, {})
+
+
+def test_a_follower_that_never_used_its_leader_is_named_in_the_verdict() -> None:
+    """A follower whose companion ran but took no leader state (all refused, or none heard)
+    commanded no formation: the distances may hold, but the verdict says so. A killed
+    companion is an uncontrolled span instead, and says so first."""
+    from sitl.summary import mark_uncontrolled
+
+    used = {"p50": 5.0, "p99": 15.0, "max": 100.0, "samples": 2974}
+    s: dict[str, Any] = {"constraints_held": True, "leader_age_used_ms": {"1": None, "3": used}}
+    mark_uncontrolled(s)
+    assert s["followers_never_led"] == [1] and s["all_vessels_controlled"] is True
+    assert s["verdict"] == "held, with a follower never led"
+    assert s["violations"] == [
+        "vessel 1: never used its leader's state (none heard that it could take)"
+    ]
+    s = {"constraints_held": True, "leader_age_used_ms": {"1": used}}
+    mark_uncontrolled(s)
+    assert s["verdict"] == "held" and s["followers_never_led"] == []
+    s = {
+        "constraints_held": True,
+        "leader_age_used_ms": {"2": None},
+        "uncontrolled": [{"vessel": 3, "from_s": 2.0, "to_s": None}],
+    }
+    mark_uncontrolled(s)
+    assert s["verdict"] == "held, with a vessel uncontrolled" and s["followers_never_led"] == [2]
+    s = {"constraints_held": False, "leader_age_used_ms": {"2": None}}
+    mark_uncontrolled(s)
+    assert s["verdict"] == "VIOLATED"

@@ -139,3 +139,20 @@ def test_a_companion_that_goes_is_an_event(case2: Scenario) -> None:
     down = build_snapshot(case2, heard(alive=frozenset({0, 1, 2})), ())
     assert [e.split(": ", 1)[1] for e in events_between(up, down)] == ["companion GONE"]
     assert [e.split(": ", 1)[1] for e in events_between(down, up)] == ["companion back"]
+
+
+def test_the_shown_time_counts_from_the_first_state_heard(case2: Scenario) -> None:
+    """The bus's stamps are UTC: the dashboard's t is the fleet's time since the first state
+    it heard, and a state's age is against the newest stamp, both UTC."""
+    utc = 1_798_761_600.0
+    h = heard(
+        states={
+            0: state(0, 10.0, 0.0, stamp=utc + 42.5),
+            1: state(1, 10.0, -4.0, stamp=utc + 42.3),
+        },
+        first_stamp_s=utc,
+    )
+    snap = build_snapshot(case2, h, ())
+    assert snap.sim_time_s == pytest.approx(42.5)
+    assert snap.vessels[1].state_age_s == pytest.approx(0.2)
+    assert build_snapshot(case2, heard(states=h.states), ()).sim_time_s == 0.0

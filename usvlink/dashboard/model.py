@@ -43,7 +43,7 @@ class VesselView:
     leader_id: int | None
     mavlink: MavlinkView = MavlinkView()
     alive: bool = False  # companion liveliness token
-    state_age_s: float | None = None  # telemetry-clock age of its last state (vs fleet time)
+    state_age_s: float | None = None  # age of its last state against the newest stamp (UTC)
     state_rate_hz: float = 0.0
     link: LinkState = LinkState.WAITING  # the controller's view of its leader
     leader_age_s: float | None = None
