@@ -22,7 +22,6 @@ import numpy as np
 import numpy.typing as npt
 import zenoh
 
-from sitl.autopilot.telemetry import micros
 from sitl.clock import Ticks
 from sitl.radio import Radio
 from sitl.scenario import World
@@ -45,6 +44,7 @@ from usvlink.bus.codec import (
 from usvlink.bus.lockstep import Nudger
 from usvlink.bus.session import BusConfig, open_session
 from usvlink.bus.subscriptions import Subscriptions
+from usvlink.companion.fleettime import on_clock_s, to_utc_s
 from usvlink.companion.policy import LinkState
 from usvlink.errors import EndpointError
 
@@ -222,8 +222,7 @@ class SimBus:
                 return  # relayed as it came (its receivers judge it); no answer
             if key == keys.state(state.vessel_id):
                 # its UTC stamp back on the simulator's clock: the sample's time to the us
-                sim_s = (round(state.stamp_s * 1e6) - self.utc_epoch_us) * 1e-6
-                self._answered(state.vessel_id, sim_s)
+                self._answered(state.vessel_id, on_clock_s(state.stamp_s, self.utc_epoch_us))
 
     def take_diagnostics(self) -> None:
         """The diagnostics heard since the last call, each vessel's in the order it said them:
@@ -394,7 +393,7 @@ class SimBus:
         range_m = self.world.sim.sensors.obstacle_range_m
         for k, vid in enumerate(self.ids):
             found = detections(truth[k, 0], truth[k, 1], truth[k, 2], obstacles, range_m)
-            stamp = (self.utc_epoch_us + micros(t_s)) / 1e6  # UTC, as the bus's stamps are
+            stamp = to_utc_s(t_s, self.utc_epoch_us)  # UTC, as the bus's stamps are
             payload = encode_obstacles(ObstacleReport(vid, self._sensor_seq, stamp, found))
             # the vessel's own sensor: heard by its own companion, and on the direct key
             own = keys.heard(keys.radio_prefix(vid), keys.obstacles(vid))

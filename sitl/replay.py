@@ -184,13 +184,11 @@ def replay_world(world: World, run_dir: Path) -> World:
     through MAVLink and Rover's RC reading, float32 ODOMETRY, and no engage delay of its own
     (the companions' samples say when they controlled)."""
     summary = _networked_summary(run_dir)
-    for k, v in enumerate(world.vessels):
-        if v.booted_before_s:
-            raise RunDirectoryError(
-                f"{run_dir}: vessel[{k}].sim.booted_before_s is {v.booted_before_s} s: its "
-                "companion's samples are on its own autopilot's clock, not the simulator's, "
-                "and a replay takes them for the simulator's"
-            )
+    if (apart := world.booted_apart()) is not None:
+        raise RunDirectoryError(
+            f"{run_dir}: {apart[0]} is {apart[1]} s: its companion's samples are on its own "
+            "autopilot's clock, not the simulator's, and a replay takes them for the simulator's"
+        )
     try:
         duration_s = float(summary["duration_s"])
     except (KeyError, TypeError, ValueError) as exc:

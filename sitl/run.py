@@ -101,14 +101,12 @@ class FleetSim(Closing):
         in the run directory once it exists, when the plan says so). ``bus_plan``: secure the
         bus (credentials made in the run directory, the fleet's access control).
         ``lockstep``: advance on the companions' answers instead of the wall clock (above)."""
-        if lockstep:
-            for k, v in enumerate(world.vessels):
-                if v.booted_before_s:
-                    raise ScenarioError(
-                        f"vessel[{k}].sim.booted_before_s",
-                        f"{v.booted_before_s} s, but lockstep takes each companion's telemetry "
-                        "clock for the simulator's, so its autopilots boot together (0)",
-                    )
+        if lockstep and (apart := world.booted_apart()) is not None:
+            raise ScenarioError(
+                apart[0],
+                f"{apart[1]} s, but lockstep takes each companion's telemetry clock for the "
+                "simulator's, so its autopilots boot together (0)",
+            )
         self.world = world
         self.lockstep = lockstep
         self.lockstep_timeout_s = lockstep_timeout_s

@@ -417,6 +417,14 @@ class World:
     def name(self) -> str:
         return self.fleet.name
 
+    def booted_apart(self) -> tuple[str, float] | None:
+        """The first vessel whose autopilot booted before the run (``[vessel.sim]
+        booted_before_s``): its key and value; None when they all boot at the start."""
+        for k, v in enumerate(self.vessels):
+            if v.booted_before_s:
+                return f"vessel[{k}].sim.booted_before_s", v.booted_before_s
+        return None
+
     @property
     def duration_s(self) -> float:
         return self.fleet.duration_s

@@ -589,7 +589,9 @@ class Autopilot:
         """(surge force N, yaw moment N m) applied now, armed: the channels in MANUAL, the
         slew to none in HOLD; zero in the modes that navigate (``sitl.run`` takes their speed
         and turn rate instead)."""
-        if self.armed and not (self.navigates or self.follows_path):
+        if self.armed and (
+            self.mode == RoverMode.MANUAL or not (self.navigates or self.follows_path)
+        ):
             surge, yaw = self.applied_fractions()
             return surge * self.config.max_surge_force_n, yaw * self.config.max_yaw_moment_nm
         return 0.0, 0.0

@@ -35,6 +35,18 @@ UTC_MIN_US = 1_420_070_400 * 1_000_000
 UTC_MAX_US = 4_102_444_800 * 1_000_000
 
 
+def to_utc_s(t_s: float, offset_us: int) -> float:
+    """A time on a telemetry clock as UTC seconds, with that clock's offset (us)."""
+    # divided, not multiplied by 1e-6: one rounding, so that on_clock_s finds the microsecond
+    return (round(t_s * 1e6) + offset_us) / 1e6
+
+
+def on_clock_s(utc_s: float, offset_us: int) -> float:
+    """A UTC stamp on a telemetry clock with that offset (us)."""
+    # as the loop turns ODOMETRY's time_usec into seconds: the same float for the same us
+    return (round(utc_s * 1e6) - offset_us) * 1e-6
+
+
 class FleetTime:
     """One companion's conversion between its autopilot's telemetry clock and UTC."""
 
@@ -65,15 +77,9 @@ class FleetTime:
     def to_utc(self, t_s: float) -> float | None:
         """A time on the telemetry clock as UTC seconds; None without an offset."""
         offset = self.offset_us
-        if offset is None:
-            return None
-        # divided, not multiplied by 1e-6: one rounding, so that to_own finds the microsecond
-        return (round(t_s * 1e6) + offset) / 1e6
+        return None if offset is None else to_utc_s(t_s, offset)
 
     def to_own(self, utc_s: float) -> float | None:
         """A UTC stamp on this telemetry clock; None without an offset."""
         offset = self.offset_us
-        if offset is None:
-            return None
-        # as the loop turns ODOMETRY's time_usec into seconds: the same float for the same us
-        return (round(utc_s * 1e6) - offset) * 1e-6
+        return None if offset is None else on_clock_s(utc_s, offset)
