@@ -64,7 +64,12 @@ from usvlink.control.formation import (
     initial_state,
     write_output_row,
 )
-from usvlink.control.prediction import predict_pose
+from usvlink.control.prediction import (
+    OWN_ACTING_KEPT,
+    OWN_AHEAD_SAMPLES,
+    predict_own_over,
+    predict_pose,
+)
 from usvlink.control.sampling import HOLD_JUDGED_FROM, StampWindow
 from usvlink.errors import ScenarioError
 from usvlink.mavlink.ardupilot import skid_steering
@@ -127,6 +132,11 @@ def _closed_loop(
     hold_samples: int,
     last_good: npt.NDArray[np.int64],
     predict: bool,
+    ahead_own: bool,
+    ahead_given: npt.NDArray[np.float64],
+    acting: npt.NDArray[np.float64],
+    acting_n: npt.NDArray[np.int64],
+    sent: npt.NDArray[np.float64],
     delays: npt.NDArray[np.int64],
     pending: npt.NDArray[np.float64],
     queue: npt.NDArray[np.float64],
@@ -225,6 +235,14 @@ def _closed_loop(
                     if not expired:
                         held = t_seen - micros(clock0_s + last_good[f] * dt_control_s) * 1e-6
                         expired = held > hold_s
+                ahead = 0.0
+                if ahead_given.shape[1] > 0:
+                    # a replay: as far ahead as the networked companion brought it
+                    ahead = min(ahead_given[f, ks], OWN_AHEAD_SAMPLES * dt_control_s)
+                elif ahead_own and delayed and delays[f, ks] > 0:
+                    # [companion] predict_own: to the instant this command acts (the engine
+                    # knows the delay it drew)
+                    ahead = min(delays[f, ks], OWN_AHEAD_SAMPLES * substeps) * dt_physics
                 if ks < engage_k:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
@@ -233,17 +251,38 @@ def _closed_loop(
                     if expired:
                         pending[i, 0] = 0.0
                         pending[i, 1] = 0.0
+                        sent[f, 0] = 0.0
+                        sent[f, 1] = 0.0
                 else:
                     own = _seen(history[ks % depth, i], float32)
                     lead = _seen(history[idx % depth, j], float32)
-                    if predict and lag != 0:
-                        lead = predict_pose(lead, age)
+                    if ahead > 0.0:
+                        # under the commands the companion believes acting until then
+                        pf = params[f]
+                        own = predict_own_over(
+                            own,
+                            t_seen,
+                            ahead,
+                            _in_order(acting[f], acting_n[f]),
+                            pf.surge_inertia_kg,
+                            pf.yaw_inertia_kgm2,
+                            pf.zeta_m,
+                        )
+                    if predict and (lag != 0 or ahead > 0.0):
+                        lead = predict_pose(lead, age + ahead)
                     new_state, out = follower_step(
-                        params[f], states[f], own, lead, obstacles, t_seen
+                        params[f], states[f], own, lead, obstacles, t_seen + ahead
                     )
                     states[f] = new_state
                     pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
                     pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
+                    # as the companion keeps it: its setpoint in [-1, 1] times the limit
+                    sent[f, 0] = (
+                        max(-1.0, min(1.0, out.surge_force_n / limits[i, 0])) * limits[i, 0]
+                    )
+                    sent[f, 1] = (
+                        max(-1.0, min(1.0, out.yaw_moment_nm / limits[i, 1])) * limits[i, 1]
+                    )
                     if channels.shape[0] > 0:
                         pending[i, 0], pending[i, 1] = rover_applied(
                             pending[i, 0],
@@ -257,6 +296,17 @@ def _closed_loop(
                         )
                     write_output_row(out, last_diag[f])
                     last_good[f] = ks
+                if ahead_own and ks >= engage_k:
+                    # when the companion believes this sample's command acts, as it sends it
+                    # (usvlink.companion.loop: in the order they arrive)
+                    n = acting_n[f]
+                    acts = t_seen + ahead
+                    if n > 0:
+                        acts = max(acts, acting[f, (n - 1) % acting.shape[1], 0])
+                    acting[f, n % acting.shape[1], 0] = acts
+                    acting[f, n % acting.shape[1], 1] = sent[f, 0]
+                    acting[f, n % acting.shape[1], 2] = sent[f, 1]
+                    acting_n[f] = n + 1
                 if delayed and ks > 0 and delays[f, ks] >= 0:
                     q = tails[f] % depth_q
                     queue_at[f, q] = ks * substeps + delays[f, ks]
@@ -309,6 +359,24 @@ def _closed_loop(
                             heads[f] += 1
                     x = advance(t + step * dt_physics, x, dt_physics, 1, model)
     return x
+
+
+@jitable
+def _as_sent(value: float, limit: float) -> float:
+    """A force or moment as the companion keeps what it sent: its setpoint in [-1, 1] times
+    the limit (``usvlink.companion.loop``), the same floats."""
+    return max(-1.0, min(1.0, value / limit)) * limit
+
+
+@jitable
+def _in_order(ring: npt.NDArray[np.float64], n: int) -> npt.NDArray[np.float64]:
+    """The rows a ring of ``n`` appended so far still holds, oldest first."""
+    depth = ring.shape[0]
+    kept = min(n, depth)
+    out = np.empty((kept, ring.shape[1]))
+    for r in range(kept):
+        out[r] = ring[(n - kept + r) % depth]
+    return out
 
 
 @jitable
@@ -628,6 +696,12 @@ def run_closed_loop(
     channels = rover_channels(world) if timing.quantise_commands else np.zeros((0, 4), np.int64)
     no_events = np.zeros((len(followers), 0), dtype=np.bool_)
     restarts = no_events if replay is None else replay.restarts
+    ahead_given = np.zeros((len(followers), 0)) if replay is None else replay.ahead_s
+    # [companion] predict_own: each follower's last commands as its companion keeps them, from
+    # when it believes each acts (usvlink.companion.loop), and its last setpoint
+    acting = np.zeros((len(followers), OWN_ACTING_KEPT, 3))
+    acting_n = np.zeros(len(followers), dtype=np.int64)
+    sent = np.zeros((len(followers), 2))
     releases = no_events if replay is None else replay.releases
 
     chunk = max(1, round(chunk_s * grid_hz))
@@ -668,6 +742,11 @@ def run_closed_loop(
             hold_samples,
             last_good,
             predict,
+            cc.predict_own,
+            ahead_given,
+            acting,
+            acting_n,
+            sent,
             delays,
             pending,
             queue,

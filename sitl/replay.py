@@ -70,6 +70,9 @@ class NetworkedTiming:
     #: (the autopilot's output is zero until the next one acts)
     releases: npt.NDArray[np.bool_]
     path_start_s: float  # when the leader's scripted path started, from the start
+    #: (n_followers, k_last + 1): how far ahead the companion brought its own state
+    #: ([companion] predict_own; 0 where it did not)
+    ahead_s: npt.NDArray[np.float64]
     source: Path  # the networked run directory
     notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
     #: what it followed exactly that an unbroken run does not have (restarts, releases)
@@ -97,8 +100,9 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     hold_s = np.full(shape, 1.0 / world.control_rate_hz)
     restarts = np.zeros(shape, dtype=np.bool_)
     releases = np.zeros(shape, dtype=np.bool_)
+    ahead_s = np.zeros(shape)
     notes = {"leader_state_from_before_the_start": 0, "no_fresh_obstacle_report": 0}
-    followed = {"companion_restarts": 0, "torn_sample_rows": 0}
+    followed = {"companion_restarts": 0, "torn_sample_rows": 0, "own_state_brought_ahead": 0}
     max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
 
     def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
@@ -132,6 +136,10 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
             )
         leader_index[f, k] = idx
         restarts[f, k] = first
+        ahead_s[f, k] = log.ahead_s[keep]
+        # the samples whose own state the companion brought ahead over its estimates of the
+        # delays ([companion] predict_own): the offline loop brings them as far
+        followed["own_state_brought_ahead"] += int((log.ahead_s[keep] > 0.0).sum())
         # the hold assumed from each sample on, until the next
         hold_s[f, k] = hold
         hold_s[f] = hold_s[f, last_taken(leader_index[f] != NOT_SAMPLED)]
@@ -173,6 +181,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         restarts,
         releases,
         max(0.0, min(known)) if known else 0.0,
+        ahead_s,
         run_dir,
         {k: v for k, v in notes.items() if v},
         {k: v for k, v in {**followed, "releases": int(releases.sum())}.items() if v},
@@ -292,6 +301,7 @@ class SampleLogRecord:
     obstacles_used: npt.NDArray[np.int64]  # detections used (-1: no fresh report)
     first: npt.NDArray[np.bool_]  # a process's first sample
     torn_rows: int  # rows a killed process left torn (dropped)
+    ahead_s: npt.NDArray[np.float64]  # how far ahead the own states were brought
 
 
 def read_sample_log(path: Path) -> SampleLogRecord:
@@ -308,7 +318,7 @@ def read_sample_log(path: Path) -> SampleLogRecord:
         torn += 1
     if not lines or lines[0] != header:
         raise RunDirectoryError(f"{path}: not a companion's sample log (no header row)")
-    t, leader, hold, used, first = [], [], [], [], []
+    t, leader, hold, used, first, ahead = [], [], [], [], [], []
     starts = True
     for n, line in enumerate(lines[1:], 2):
         if line.endswith(header):  # the next process's (after a row its killed one tore)
@@ -323,6 +333,7 @@ def read_sample_log(path: Path) -> SampleLogRecord:
             leader.append(float(parts[1]) if parts[1] else math.nan)
             hold.append(float(parts[2]))
             used.append(int(parts[4]))
+            ahead.append(float(parts[5]))
         except ValueError as exc:
             raise RunDirectoryError(f"{path}:{n}: not a sample row: {exc}") from exc
         first.append(starts)
@@ -336,4 +347,5 @@ def read_sample_log(path: Path) -> SampleLogRecord:
         np.array(used, dtype=np.int64),
         np.array(first, dtype=np.bool_),
         torn,
+        np.array(ahead),
     )

@@ -283,6 +283,15 @@ class CompanionConfig(Model):
     #: bring the leader's state to this vessel's sample time over its age, at the leader's
     #: own velocities (usvlink.control.prediction); false: use it as it arrived
     predict_leader: bool = True
+    #: bring the own state to the instant the sample's command acts, over the delay the
+    #: companion measures (usvlink.companion.actuation) plus ``unseen_delay_s``, under the
+    #: commands still acting (usvlink.control.prediction.predict_own_over); not in lockstep,
+    #: where a command acts at its sample
+    predict_own: bool = False
+    #: the share of that delay the companion cannot see: the link to the autopilot and the
+    #: wait for the autopilot to take the setpoint (half a physics step in the simulator; on
+    #: a Rover the mean wait for its 50 Hz read_radio, 10 ms, and the serial transfer)
+    unseen_delay_s: NonNegative = Field(0.0005, le=0.1)
     hold_last_s: NonNegative = 0.25  # then the last command is held this long, then zero
     obstacle_max_age_s: Positive = 1.0
     diag_rate_hz: Positive = Field(10.0, le=200.0)

@@ -14,8 +14,12 @@ import numpy as np
 import pytest
 from dashhelpers import unlabelled_axes
 from mavhelpers import ROOT, fleet_with_a_killed_companion, free_port_block
+from offlinehelpers import assert_rows_are_offline
 from pymavlink import mavutil
 
+from sitl.offline import run_closed_loop
+from sitl.replay import read_networked_timing, replay_world
+from sitl.scenario import load_world
 from sitl.synthetic import with_ports
 from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
 from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
@@ -95,7 +99,11 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
     config = tmp_path / "case2.toml"
     config.write_text(with_ports(case2_path.read_text(), base))
     out = tmp_path / "run"
-    s = headless_fleet(config, out, "--duration", "30", "--speedup", "2")
+    # at the wall clock's own pace: a speed-up of 2 doubles every wall-clock latency in
+    # simulated time, and the paper's tuning at 200 Hz limit-cycles from about 3 ms of
+    # actuation delay (docs/controller.md, "Actuation delay"), which a loaded 2-core machine
+    # then reaches
+    s = headless_fleet(config, out, "--duration", "30")
     assert s["mode"] == "sitl"
     assert s["duration_s"] >= 29.9
     assert s["constraints_held"] is True, s["violations"]
@@ -142,6 +150,38 @@ def test_short_paper_fleet_run_keeps_its_formation(tmp_path: Path, case2_path: P
     finally:
         for _, fig in figures:
             plt.close(fig)
+
+
+@pytest.mark.realtime  # the companions measure their own delays on the wall clock
+def test_companions_that_bring_their_state_ahead_say_how_far_and_are_replayed(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """``[companion] predict_own``: each follower brings its own state to the instant its
+    command will act, over the delay it measures (its own time to the send, at the clocks'
+    rate) and ``unseen_delay_s``; it reports the delays (``own_ahead_ms``), logs each with its
+    sample, and the offline loop replays the run over them (``sitl offline --timing-from``)."""
+    base = free_port_block(7)
+    text = with_ports(case2_path.read_text(), base)
+    config = tmp_path / "ahead.toml"
+    config.write_text(text + "\n[companion]\npredict_own = true\nunseen_delay_s = 0.0005\n")
+    out = tmp_path / "run"
+    s = headless_fleet(config, out, "--duration", "10")
+    assert s["constraints_held"] is True, s["violations"]
+    for vid in ("1", "2", "3"):
+        ahead = s["controllers"][vid]["own_ahead_ms"]
+        assert ahead is not None and ahead["samples"] > 1000, ahead  # of 2000 at 200 Hz
+        # at least the unseen share, at most the cap of 4 samples (20 ms at 200 Hz)
+        assert 0.0 <= ahead["p50"] <= 10.0 and ahead["max"] <= 20.0 + 1e-9, ahead
+        rows = (out / f"samples-{vid}.csv").read_text().splitlines()
+        assert rows[0].endswith(",ahead_s")
+        values = [float(r.rsplit(",", 1)[1]) for r in rows[1:]]
+        assert sum(v >= 0.0005 for v in values) > 1000
+    # the replay brings each state as far ahead, under the commands as the companion kept
+    # them: the networked run's rows, to the digits the CSV keeps
+    world = replay_world(load_world(config), out)
+    timing = read_networked_timing(world, out)
+    assert timing.followed["own_state_brought_ahead"] > 3000
+    assert_rows_are_offline(world, run_closed_loop(world, replay=timing), out, applied_lag=0)
 
 
 def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path: Path) -> None:

@@ -196,6 +196,42 @@ def test_the_sampled_data_authority_limit_ends_the_delayed_yaw_limit_cycle(
     assert tv_capped_delayed < 0.001 * tv_uncapped_delayed
 
 
+def test_the_own_state_brought_to_its_command_ends_the_limit_cycle_of_a_longer_delay(
+    case2_path: Path,
+) -> None:
+    """Every command acting 8 ms (1.6 samples) after its sample: the paper's tuning at 200 Hz,
+    capped, rides its yaw-rate law's eps saturation after the leader's turn begins (over the
+    whole 200 s it breaks a bound: ``python bench/delay.py``); with ``[companion]
+    predict_own`` (the state brought to the instant its command acts, under the commands
+    acting until then) the loop is the undelayed one again, to a few millimetres
+    (docs/controller.md, "Actuation delay")."""
+    from sitl.summary import at_law_bound, summarise
+
+    world = load_world(case2_path).variant({"scenario.duration_s": 60.0})
+    delayed = {"sim.offline.actuation_delay_weights": [0.0] * 8 + [1.0]}
+    row2 = world.fleet.index_of(2)
+
+    def run(w: Any) -> tuple[bool, float, float]:
+        r = run_closed_loop(w)
+        late = r.t_s >= 30.0
+        s = summarise(w, "offline", r.t_s, r.truth, None)
+        bound = float(at_law_bound(w, 2, r.applied[:, row2, :])[late].mean())
+        return bool(s["constraints_held"]), bound, float(s["pairs"]["2-0"]["min_distance_m"])
+
+    held_ideal, bound_ideal, closest_ideal = run(world)
+    _, bound_plain, _ = run(world.variant(delayed))
+    held_ahead, bound_ahead, closest_ahead = run(
+        world.variant({**delayed, "companion.predict_own": True})
+    )
+    assert held_ideal and bound_ideal < 0.01
+    assert bound_plain > 0.9
+    assert held_ahead and bound_ahead < 0.01
+    assert closest_ahead == pytest.approx(closest_ideal, abs=0.005)
+    # without a delay there is nothing to bring ahead: the same run, bit for bit
+    same = run_closed_loop(world.variant({"companion.predict_own": True}))
+    assert np.array_equal(same.truth, run_closed_loop(world).truth)
+
+
 def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
     """``quantise_commands``: every applied command is what the networked autopilot applies to
     the companion's setpoint (``sitl.autopilot.channels``): throttle in whole percent of its

@@ -47,6 +47,7 @@ from usvlink.bus.codec import (
     encode_tick,
 )
 from usvlink.bus.lockstep import LockstepClock
+from usvlink.companion.actuation import ActuationDelay
 from usvlink.companion.autopilot_params import AUDITED, parameter_findings
 from usvlink.companion.fleettime import FleetTime
 from usvlink.companion.inputs import NeighbourInputs
@@ -70,7 +71,12 @@ from usvlink.control.formation import (
     initial_state,
     no_obstacles,
 )
-from usvlink.control.prediction import predict_pose
+from usvlink.control.prediction import (
+    OWN_ACTING_KEPT,
+    OWN_AHEAD_SAMPLES,
+    predict_own_over,
+    predict_pose,
+)
 from usvlink.control.sampling import (
     HOLD_JUDGED_FROM,
     RATE_JUDGED_EVERY_S,
@@ -106,6 +112,8 @@ RATE_SHORTFALL = 0.5
 #: Loop latencies kept, and how many of the newest the diagnostics report on.
 LATENCY_WINDOW = 2000
 LATENCY_REPORTED = 400
+#: how quickly the estimate of the companion's own time from a sample to its send follows
+COMPUTE_GAIN = 0.05
 #: Longest wait for a datagram before the loop looks at its timers again.
 SELECT_TIMEOUT_S = 0.05
 #: Consecutive samples beyond the allowed forward jump after which the jump is believed.
@@ -197,6 +205,16 @@ class Companion(Closing):
         self._latency_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
         #: the age of the leader state at every sample that used it, over the whole run
         self.leader_ages = AgeHistogram()
+        #: how far ahead of its sample each command acts ([companion] predict_own), and the
+        #: delays the states were brought over
+        self.actuation = ActuationDelay(
+            self.cc.unseen_delay_s, OWN_AHEAD_SAMPLES / scenario.controller.control_rate_hz
+        )
+        self.own_ahead = AgeHistogram()
+        self._compute_s = 0.0  # the companion's own time from the delay's estimate to the send
+        #: the commands sent last, from when each acts (telemetry clock, estimated): surge
+        #: force (N), yaw moment (N m)
+        self._acting: deque[tuple[float, float, float]] = deque(maxlen=OWN_ACTING_KEPT)
         self._next_diag_s = 0.0
         self._next_beat = 0.0
         self._next_setup = 0.0
@@ -465,6 +483,8 @@ class Companion(Closing):
         if self.params is not None:  # the restarted autopilot's stream is judged afresh
             self.params = follower_params(self.scenario, self.vessel.id)
         self._stamps.clear()
+        self.actuation.clear()
+        self._acting.clear()
         # the parameters read again: the autopilot may have been set up anew before it booted
         self.autopilot_params.clear()
         self._param_asks.clear()
@@ -516,6 +536,7 @@ class Companion(Closing):
         self.last_sample_s = t
         self._taken_wall = wall_s
         self._stamps.add(msg.time_usec)
+        self.actuation.add(t, wall_s)
         self._judge_hold()
         if t >= self._next_rate_judged_s:
             self._judge_rate(t)
@@ -556,6 +577,9 @@ class Companion(Closing):
 
     def _control(self, own: VesselPose, t: float) -> None:
         assert self.params is not None and self.inputs is not None
+        predicting = self.cc.predict_own and not self.lockstep
+        begun = time.monotonic() if predicting else 0.0
+        ahead = self.actuation.delay_s(begun + self._compute_s) if predicting else 0.0
         leader = self.inputs.leader.get(t)
         report = self.inputs.obstacles.get(t)
         decision = decide(
@@ -586,9 +610,20 @@ class Companion(Closing):
             )
             age = t - leader.stamp_s
             self.leader_ages.add(age)
+            if predicting:
+                self.own_ahead.add(ahead)
+                own = predict_own_over(
+                    own,
+                    t,
+                    ahead,
+                    self._acting,
+                    self.params.surge_inertia_kg,
+                    self.params.yaw_inertia_kgm2,
+                    self.params.zeta_m,
+                )
             if self.cc.predict_leader:
-                lead = predict_pose(lead, age)
-            command = self._step(own, lead, table, t)
+                lead = predict_pose(lead, age + ahead)
+            command = self._step(own, lead, table, t + ahead)
         self.policy_state = after(self.policy_state, decision, t, command)
         self.samples += 1
         if self.sample_log is not None:
@@ -598,8 +633,22 @@ class Companion(Closing):
                 self.params.sample_period_s,
                 None if report is None else report.stamp_s,
                 len(report.detections) if report is not None and decision.use_obstacles else -1,
+                ahead,
             )
         self.link.manual_control(command[0], command[1], latency_tag(t))
+        if predicting:
+            # this sample's own time from the estimate to the send, for the next estimate
+            spent = time.monotonic() - begun
+            self._compute_s += COMPUTE_GAIN * (spent - self._compute_s)
+            # the autopilot applies them in the order they arrive
+            acts = t + ahead if not self._acting else max(t + ahead, self._acting[-1][0])
+            self._acting.append(
+                (
+                    acts,
+                    command[0] * self.vessel.max_surge_force_n,
+                    command[1] * self.vessel.max_yaw_moment_nm,
+                )
+            )
 
     def _step(
         self, own: VesselPose, lead: VesselPose, table: npt.NDArray[np.float64], t: float
@@ -667,6 +716,7 @@ class Companion(Closing):
             "lockstep_bad_ticks": self._sim_clock.bad if self._sim_clock is not None else 0,
             "telemetry_silent": self.silent,
             "leader_age_used_ms": self.leader_ages.summary_ms(),
+            "own_ahead_ms": self.own_ahead.summary_ms(),
             "latency_ms_p50": lat[len(lat) // 2] if lat else None,
             "latency_ms_p99": lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None,
             "breaches": list(self.state.breaches),

@@ -3,8 +3,9 @@
 One CSV row per sample at which the follower's companion decided a setpoint, on the
 autopilot's clock: the sample's ODOMETRY time, the stamp of the leader state it had (empty when
 it had none), the command hold its authority limit assumed (s), the stamp of the obstacle
-report it had (empty: none) and how many of its detections it used (-1: none, the report
-missing or too old). Samples it never decided
+report it had (empty: none), how many of its detections it used (-1: none, the report
+missing or too old) and how far ahead of the sample it brought its own state (s;
+``[companion] predict_own``, 0 otherwise). Samples it never decided
 on (a backlog it skipped, a stale or implausible sample, before arming) have no row. With the
 autopilot's record of when each setpoint acted, this is the timing ``sitl offline --timing-from``
 replays. Each process writes its own header row: a companion that restarted shows as a second
@@ -21,7 +22,14 @@ from typing import TextIO
 from usvlink.resources import Closing
 
 #: The header row (and the columns' order).
-SAMPLE_LOG_COLUMNS = ("t_s", "leader_t_s", "hold_s", "obstacles_t_s", "obstacles_used")
+SAMPLE_LOG_COLUMNS = (
+    "t_s",
+    "leader_t_s",
+    "hold_s",
+    "obstacles_t_s",
+    "obstacles_used",
+    "ahead_s",
+)
 
 
 class SampleLog(Closing):
@@ -43,15 +51,17 @@ class SampleLog(Closing):
         hold_s: float,
         obstacles_t_s: float | None = None,
         obstacles_used: int = -1,
+        ahead_s: float = 0.0,
     ) -> None:
         """A sample at ``t_s`` (whole microseconds on the autopilot's clock), with the leader
-        state stamped ``leader_t_s`` (None: no leader state) and the hold assumed."""
+        state stamped ``leader_t_s`` (None: no leader state), the hold assumed, and how far
+        ahead of ``t_s`` its own state was brought (``[companion] predict_own``)."""
         if self._file is None:
             return
         leader = "" if leader_t_s is None else repr(leader_t_s)
         seen = "" if obstacles_t_s is None else repr(obstacles_t_s)
         # repr: the same floats read back
-        self._file.write(f"{t_s!r},{leader},{hold_s!r},{seen},{obstacles_used}\n")
+        self._file.write(f"{t_s!r},{leader},{hold_s!r},{seen},{obstacles_used},{ahead_s!r}\n")
         self.rows += 1
 
     def close(self) -> None:
