@@ -133,6 +133,7 @@ def _closed_loop(
     last_good: npt.NDArray[np.int64],
     predict: bool,
     ahead_own: bool,
+    ahead_max_s: float,
     ahead_given: npt.NDArray[np.float64],
     acting: npt.NDArray[np.float64],
     acting_n: npt.NDArray[np.int64],
@@ -183,7 +184,12 @@ def _closed_loop(
     samples after it wait behind it. ``restarts`` (n_followers, samples or 0): a companion
     process's first sample, where its controller starts as ``fresh``; ``releases`` (same): the
     step from which its autopilot stopped acting on its setpoints, and acted on none until the
-    next (a replay of a companion that was killed and restarted)."""
+    next (a replay of a companion that was killed and restarted).
+    ``ahead_own`` ([companion] predict_own): each controller sees its own state at the instant
+    its command acts, ``delays[f, ks]`` physics steps on (at most ``ahead_max_s``) or, in a
+    replay, ``ahead_given[f, ks]`` s as the companion logged it, under the commands in
+    ``acting`` (n_followers, kept, 3: from when the companion believes each acts, and the
+    force and moment it sent, ``sent``), ``acting_n`` of them appended so far."""
     delayed = delays.shape[1] > 0
     depth_q = queue_at.shape[1]
     depth_w = waits.shape[1]
@@ -221,6 +227,9 @@ def _closed_loop(
                 if restarts.shape[1] > 0 and restarts[f, ks]:
                     states[f] = fresh
                     last_good[f] = -1
+                    acting_n[f] = 0  # a new companion keeps no commands yet
+                    sent[f, 0] = 0.0
+                    sent[f, 1] = 0.0
                 stale = idx < 0 or lag > max_age_samples
                 expired = last_good[f] < 0 or ks - last_good[f] > hold_samples
                 t_seen = ks * dt_control_s
@@ -238,11 +247,11 @@ def _closed_loop(
                 ahead = 0.0
                 if ahead_given.shape[1] > 0:
                     # a replay: as far ahead as the networked companion brought it
-                    ahead = min(ahead_given[f, ks], OWN_AHEAD_SAMPLES * dt_control_s)
+                    ahead = ahead_given[f, ks]
                 elif ahead_own and delayed and delays[f, ks] > 0:
                     # [companion] predict_own: to the instant this command acts (the engine
-                    # knows the delay it drew)
-                    ahead = min(delays[f, ks], OWN_AHEAD_SAMPLES * substeps) * dt_physics
+                    # knows the delay it drew), at most as far as a companion brings it
+                    ahead = min(delays[f, ks] * dt_physics, ahead_max_s)
                 if ks < engage_k:
                     pending[i, 0] = 0.0
                     pending[i, 1] = 0.0
@@ -276,13 +285,8 @@ def _closed_loop(
                     states[f] = new_state
                     pending[i, 0] = clip_symmetric(out.surge_force_n, limits[i, 0])
                     pending[i, 1] = clip_symmetric(out.yaw_moment_nm, limits[i, 1])
-                    # as the companion keeps it: its setpoint in [-1, 1] times the limit
-                    sent[f, 0] = (
-                        max(-1.0, min(1.0, out.surge_force_n / limits[i, 0])) * limits[i, 0]
-                    )
-                    sent[f, 1] = (
-                        max(-1.0, min(1.0, out.yaw_moment_nm / limits[i, 1])) * limits[i, 1]
-                    )
+                    sent[f, 0] = _as_sent(out.surge_force_n, limits[i, 0])
+                    sent[f, 1] = _as_sent(out.yaw_moment_nm, limits[i, 1])
                     if channels.shape[0] > 0:
                         pending[i, 0], pending[i, 1] = rover_applied(
                             pending[i, 0],
@@ -743,6 +747,7 @@ def run_closed_loop(
             last_good,
             predict,
             cc.predict_own,
+            OWN_AHEAD_SAMPLES / world.control_rate_hz,
             ahead_given,
             acting,
             acting_n,
