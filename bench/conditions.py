@@ -30,6 +30,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from sitl.scenario import load_world  # noqa: E402
+from sitl.sweep import figures  # noqa: E402
 
 RATES_HZ = (20.0, 50.0, 100.0, 200.0)
 LATENCIES_S = (0.0, 0.05, 0.1, 0.2)
@@ -75,15 +76,6 @@ def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict
     }
 
 
-def margin(summary: dict[str, Any]) -> float:
-    worst = float("inf")
-    for p in summary["pairs"].values():
-        worst = min(worst, p["min_distance_m"] - p["R_m"], p["L"] - p["max_distance_m"])
-    for o in summary["obstacles"].values():
-        worst = min(worst, o["min_distance_m"] - o["R_m"])
-    return worst
-
-
 def one(args: tuple[str, float, float, float, int]) -> dict[str, Any]:
     from sitl.offline import run_closed_loop
     from sitl.scenario import load_world
@@ -101,7 +93,7 @@ def one(args: tuple[str, float, float, float, int]) -> dict[str, Any]:
         "loss": loss,
         "seed": seed,
         "held": bool(summary["constraints_held"]),
-        "margin_m": margin(summary),
+        "margin_m": figures(summary)["worst_margin_m"],
     }
 
 

@@ -33,24 +33,10 @@ if str(REPO) not in sys.path:
 from sitl.offline import run_closed_loop  # noqa: E402
 from sitl.scenario import World, load_world  # noqa: E402
 from sitl.summary import at_law_bound, summarise  # noqa: E402
+from sitl.sweep import figures  # noqa: E402
 
 CONFIGS = ("configs/paper_case2.toml", "configs/realistic_case2.toml")
 DELAYS_MS = (0, 2, 3, 4, 5, 8, 12, 20, 25, 30, 40, 60)
-
-
-def worst_margin(summary: dict[str, object]) -> float:
-    """The least distance, over every pair and obstacle, to the bound it must stay inside (m;
-    negative: broken)."""
-    margins = []
-    pairs = summary["pairs"]
-    assert isinstance(pairs, dict)
-    for p in pairs.values():
-        margins += [p["min_distance_m"] - p["R_m"], p["L"] - p["max_distance_m"]]
-    obstacles = summary["obstacles"]
-    assert isinstance(obstacles, dict)
-    for o in obstacles.values():
-        margins.append(o["min_distance_m"] - o["R_m"])
-    return min(margins)
 
 
 def cell(world: World, delay_ms: int, predict: bool, seeds: list[int], from_s: float) -> str:
@@ -69,7 +55,7 @@ def cell(world: World, delay_ms: int, predict: bool, seeds: list[int], from_s: f
         r = run_closed_loop(w)
         s = summarise(w, "offline", r.t_s, r.truth, None)
         held = held and bool(s["constraints_held"])
-        margin = min(margin, worst_margin(s))
+        margin = min(margin, figures(s)["worst_margin_m"])
         late = r.t_s >= from_s
         for f, i in zip(w.fleet.followers, r.follower_rows, strict=True):
             at_bound = max(at_bound, float(at_law_bound(w, f.id, r.applied[:, i, :])[late].mean()))

@@ -35,20 +35,18 @@ class ActuationDelay:
         self.unseen_s = unseen_s
         self.max_s = max_s
         self._first: tuple[float, float] | None = None
-        self._taken: tuple[float, float] | None = None
         self.rate = 1.0
 
     def clear(self) -> None:
         """Forget every sample (the autopilot's clock restarted)."""
-        self._first = self._taken = None
+        self._first = None
         self.rate = 1.0
 
     def add(self, stamp_s: float, taken_s: float) -> None:
         """A sample stamped ``stamp_s`` (the autopilot's clock) taken at ``taken_s`` (the
-        companion's)."""
-        self._taken = (stamp_s, taken_s)
+        companion's): the clocks' rate from the first sample since the start or ``clear``."""
         if self._first is None:
-            self._first = self._taken
+            self._first = (stamp_s, taken_s)
             return
         span = taken_s - self._first[1]
         if span >= RATE_BASELINE_S:
@@ -56,8 +54,8 @@ class ActuationDelay:
             if RATE_BOUNDS[0] <= rate <= RATE_BOUNDS[1]:
                 self.rate = rate
 
-    def delay_s(self, sending_s: float) -> float:
-        """The delay of the last sample's command if the companion sends it at ``sending_s``
-        (its own clock), in [0, ``max_s``]."""
-        seen = 0.0 if self._taken is None else self.rate * (sending_s - self._taken[1])
+    def delay_s(self, taken_s: float, sending_s: float) -> float:
+        """The delay of the command for a sample taken at ``taken_s`` and sent at
+        ``sending_s`` (both the companion's clock), in [0, ``max_s``]."""
+        seen = self.rate * (sending_s - taken_s)
         return min(max(seen, 0.0) + self.unseen_s, self.max_s)

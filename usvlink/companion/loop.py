@@ -211,6 +211,8 @@ class Companion(Closing):
             self.cc.unseen_delay_s, OWN_AHEAD_SAMPLES / scenario.controller.control_rate_hz
         )
         self.own_ahead = AgeHistogram()
+        #: [companion] predict_own, outside lockstep (where a command acts at its sample)
+        self._predicting = self.cc.predict_own and not lockstep
         self._compute_s = 0.0  # the companion's own time from the delay's estimate to the send
         #: the commands sent last, from when each acts (telemetry clock, estimated): surge
         #: force (N), yaw moment (N m)
@@ -536,7 +538,8 @@ class Companion(Closing):
         self.last_sample_s = t
         self._taken_wall = wall_s
         self._stamps.add(msg.time_usec)
-        self.actuation.add(t, wall_s)
+        if self._predicting:
+            self.actuation.add(t, wall_s)
         self._judge_hold()
         if t >= self._next_rate_judged_s:
             self._judge_rate(t)
@@ -577,9 +580,11 @@ class Companion(Closing):
 
     def _control(self, own: VesselPose, t: float) -> None:
         assert self.params is not None and self.inputs is not None
-        predicting = self.cc.predict_own and not self.lockstep
+        predicting = self._predicting
         begun = time.monotonic() if predicting else 0.0
-        ahead = self.actuation.delay_s(begun + self._compute_s) if predicting else 0.0
+        ahead = 0.0
+        if predicting and self._taken_wall is not None:
+            ahead = self.actuation.delay_s(self._taken_wall, begun + self._compute_s)
         leader = self.inputs.leader.get(t)
         report = self.inputs.obstacles.get(t)
         decision = decide(
