@@ -7,7 +7,11 @@ Every cell is ``sitl offline`` of the Case 2 geometry at a control (= telemetry)
 leader's state over the radio at 10 Hz with a latency (jitter 30 % of it) and a loss
 probability (in bursts of mean 3), one telemetry sample of pipeline, and the networked command
 path as ``configs/realistic_case2.toml`` models it: commands in MANUAL_CONTROL steps, float32
-states, and actuation delays drawn from those the networked fleet showed. A cell says how
+states, actuation delays drawn from those the networked fleet showed, and each command acting
+from the autopilot's next read of its RC input after that (``Rover::read_radio``, 50 Hz; the
+paper's files read on arrival, and ``--rc-input on_arrival`` reads every tuning so), the
+samples falling on reads: the worst phase, where a command handled on a read waits a whole
+read period. A cell says how
 many seeds held (distances inside (R_m, L) and obstacle clearances above R_m over the whole
 run, from truth) and the worst margin over them: the smallest of l - R_m, L - l and
 l_ob - R_m, in metres, negative when a bound was crossed.
@@ -57,7 +61,9 @@ def networked_delay_weights() -> tuple[float, ...]:
     return load_world(REPO / "configs" / "realistic_case2.toml").sim.offline.actuation_delay_weights
 
 
-def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict[str, Any]:
+def conditions(
+    rate_hz: float, latency_s: float, loss: float, seed: int, rc_input: str = "scheduled"
+) -> dict[str, Any]:
     return {
         "controller.control_rate_hz": rate_hz,
         "sim.log_rate_hz": rate_hz,
@@ -73,17 +79,20 @@ def conditions(rate_hz: float, latency_s: float, loss: float, seed: int) -> dict
         "sim.offline.actuation_delay_weights": networked_delay_weights(),
         "sim.offline.quantise_commands": True,
         "sim.offline.float32_telemetry": True,
+        "sim.autopilot.rc_input": rc_input,
+        "sim.offline.rc_read_offset_s": 0.0,  # samples on reads: the worst phase
     }
 
 
-def one(args: tuple[str, float, float, float, int]) -> dict[str, Any]:
+def one(args: tuple[str, float, float, float, int, str]) -> dict[str, Any]:
     from sitl.offline import run_closed_loop
     from sitl.scenario import load_world
     from sitl.summary import summarise
 
-    name, rate, latency, loss, seed = args
+    name, rate, latency, loss, seed, rc_input = args
     config, changes = TUNINGS[name]
-    world = load_world(REPO / config).variant({**changes, **conditions(rate, latency, loss, seed)})
+    cond = conditions(rate, latency, loss, seed, rc_input)
+    world = load_world(REPO / config).variant({**changes, **cond})
     record = run_closed_loop(world)
     summary = summarise(world, "offline", record.t_s, record.truth, None)
     return {
@@ -124,9 +133,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--out", default="runs/conditions.json")
+    p.add_argument("--rc-input", choices=("scheduled", "on_arrival"), default="scheduled")
     args = p.parse_args(argv)
     jobs = [
-        (name, rate, lat, loss, seed)
+        (name, rate, lat, loss, seed, args.rc_input)
         for name in TUNINGS
         for rate, lat, loss in product(RATES_HZ, LATENCIES_S, LOSSES)
         for seed in range(1, args.seeds + 1)
@@ -137,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rows, indent=1) + "\n")
     print(
-        f"machine: {os.cpu_count()} cores; {len(rows)} offline runs; "
+        f"machine: {os.cpu_count()} cores; {len(rows)} offline runs, rc_input {args.rc_input}; "
         "cell: seeds held, worst margin m"
     )
     for name, (config, changes) in TUNINGS.items():

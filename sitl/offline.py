@@ -11,7 +11,9 @@ relay), brought to the sample time over its age when ``[companion] predict_leade
 beyond ``[companion] leader_max_age_s`` (the last command held ``hold_last_s``, then zero), as
 the companion does. A command takes effect ``[sim.offline] actuation_delay_s`` after its sample
 (whole physics steps), plus a delay drawn per follower and sample from
-``actuation_delay_weights``, the previous one held until then. ``quantise_commands`` sends the
+``actuation_delay_weights``, the previous one held until then, and from there, read as Rover
+reads it (``[sim.autopilot] rc_input``), at the autopilots' next 50 Hz read of their RC input
+(``sitl.autopilot.rcin``; ``rc_read_offset_s`` places the reads). ``quantise_commands`` sends the
 commands as the companion does (MANUAL_CONTROL axes) and has them read as Rover reads its RC
 channels (whole-percent throttle, centidegree steering, the dead zone),
 ``float32_telemetry`` gives the controllers what ODOMETRY carries (float32 states, the yaw from
@@ -21,7 +23,8 @@ and mode change do. The samples are those the autopilots' main loop sends ODOMET
 (``SCHED_LOOP_RATE``; every control sample at the fleet's 400 Hz), on a grid of physics steps
 when its ticks fall between control samples (``World.offline_grid_hz``), and each follower's
 authority limit assumes the hold its companion judges from them (``held_params``). All off by
-default: the paper's ideal loop. With the networked run's timing (``bench/fidelity.py
+default but Rover's read, which ``[sim.autopilot] rc_input = "on_arrival"`` turns off too, as
+the paper's files do: the paper's ideal loop. With the networked run's timing (``bench/fidelity.py
 --lockstep``) the offline loop is the networked one to the bit; a paced run's own timing
 (``sitl.replay``, ``sitl offline --timing-from``) it replays on the physics steps.
 """
@@ -42,6 +45,7 @@ import numpy.typing as npt
 
 from sitl.autopilot.channels import rover_applied
 from sitl.autopilot.params import ParameterTable
+from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL, read_radio_period_s, read_radio_step
 from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
 from sitl.clock import SAME_INSTANT_S
@@ -158,6 +162,8 @@ def _closed_loop(
     fresh: ControllerState,
     max_age_s: float,
     hold_s: float,
+    read_period_s: float,
+    read_anchor_s: float,
 ) -> npt.NDArray[np.float64]:
     """``history`` (max_age_samples + 1, n, 6) keeps the state at the last samples (a ring);
     ``leader_index[f, k]`` is the newest leader sample follower f has heard at sample k (-1:
@@ -189,7 +195,10 @@ def _closed_loop(
     its command acts, ``delays[f, ks]`` physics steps on (at most ``ahead_max_s``) or, in a
     replay, ``ahead_given[f, ks]`` s as the companion logged it, under the commands in
     ``acting`` (n_followers, kept, 3: from when the companion believes each acts, and the
-    force and moment it sent, ``sent``), ``acting_n`` of them appended so far."""
+    force and moment it sent, ``sent``), ``acting_n`` of them appended so far.
+    ``read_period_s`` > 0: a command arriving at its step acts from the autopilots' next read
+    of their RC input (``Rover::read_radio``, every ``read_period_s`` from ``read_anchor_s``;
+    ``sitl.autopilot.rcin``), and needs ``delays``."""
     delayed = delays.shape[1] > 0
     depth_q = queue_at.shape[1]
     depth_w = waits.shape[1]
@@ -313,7 +322,9 @@ def _closed_loop(
                     acting_n[f] = n + 1
                 if delayed and ks > 0 and delays[f, ks] >= 0:
                     q = tails[f] % depth_q
-                    queue_at[f, q] = ks * substeps + delays[f, ks]
+                    queue_at[f, q] = read_radio_step(
+                        ks * substeps + delays[f, ks], dt_physics, read_period_s, read_anchor_s
+                    )
                     queue[f, q, 0] = pending[i, 0]
                     queue[f, q, 1] = pending[i, 1]
                     tails[f] += 1
@@ -612,6 +623,15 @@ def _hold_schedule(
     return tuple(out)
 
 
+def rc_read_period_s(world: World) -> float:
+    """How often the autopilots read a setpoint's override (``Rover::read_radio`` on their
+    main loop, ``sitl.autopilot.rcin``); 0 with ``[sim.autopilot] rc_input = "on_arrival"``,
+    where a command acts as it arrives."""
+    if world.autopilot.rc_input == RC_INPUT_ON_ARRIVAL:
+        return 0.0
+    return read_radio_period_s(autopilot_loop(world.autopilot.params).rate_hz)
+
+
 def run_closed_loop(
     world: World,
     progress: ProgressCallback | None = None,
@@ -670,13 +690,21 @@ def run_closed_loop(
     timing = world.sim.offline
     sampled = telemetry_samples(world, k_last) if replay is None else replay.sampled
     delays = actuation_delays(world, k_last) if replay is None else replay.delays
+    read_period_s = rc_read_period_s(world)
+    if replay is None:
+        read_anchor_s = timing.rc_read_offset_s - scenario.companion.start_s
+    else:
+        read_anchor_s = -replay.start_s  # the networked run's own steps, on its clock
+    if read_period_s > 0.0 and delays.shape[1] == 0:
+        delays = np.zeros((len(followers), k_last + 1), dtype=np.int64)  # read, not at once
     cc = scenario.companion
     max_age_samples = math.floor(cc.leader_max_age_s * grid_hz + 1e-9)
     hold_samples = math.floor(cc.hold_last_s * grid_hz + 1e-9)
     history = np.zeros((max_age_samples + 1, n, 6))
     pending = np.zeros((n, 2))
     # each follower's commands in flight: as many as can be between a sample and its action
-    depth_q = int(delays.max(initial=0)) // substeps + 3  # and a release
+    read_steps = math.ceil(read_period_s * world.sim.physics_rate_hz)
+    depth_q = (int(delays.max(initial=0)) + read_steps) // substeps + 3  # and a release
     queue = np.zeros((len(followers), depth_q, 2))
     queue_at = np.zeros((len(followers), depth_q), dtype=np.int64)
     heads = np.zeros(len(followers), dtype=np.int64)
@@ -772,6 +800,8 @@ def run_closed_loop(
             initial_state(),
             cc.leader_max_age_s,
             cc.hold_last_s,
+            read_period_s,
+            read_anchor_s,
         )
         k = k_end
         if progress is not None:

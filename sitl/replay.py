@@ -1,13 +1,15 @@
 """A networked run's own timing, for ``sitl offline --timing-from RUN_DIR`` to replay.
 
 A run paced by the wall clock has timing no seed can draw again: which samples each companion
-took, how old its leader's state was at each, and on which physics step each setpoint acted.
+took, how old its leader's state was at each, and on which physics step each setpoint was taken.
 ``sitl fleet`` records all of it: each follower's companion writes its samples
 (``samples-<id>.csv``, ``usvlink.companion.samplelog``), and each simulated autopilot the
 setpoints it took from its companion (``setpoints-<id>.csv``: the sample each answers, from
-the ``MANUAL_CONTROL.aux1`` tag, and the ms it acted from). ``read_networked_timing`` turns
+the ``MANUAL_CONTROL.aux1`` tag, and the ms it was taken). ``read_networked_timing`` turns
 them into the offline engine's per-sample schedule, so that the offline loop can be compared
-with that one run sample by sample.
+with that one run sample by sample; read as Rover reads it (``[sim.autopilot] rc_input``),
+each acts from the autopilot's next read of its RC input after that, on its clock from boot
+(``sitl.autopilot.rcin``).
 
 A companion that took a sample late may have had a leader state from after it; the offline
 loop then takes that sample when it has simulated that state, on the follower's own state of
@@ -18,12 +20,12 @@ obstacle report is replayed with the scenario's obstacles, as every offline samp
 
 A companion that was killed and restarted is replayed too. Its sample log has a header row for
 each process, and the offline controller starts afresh at the first sample of each. Meanwhile
-the autopilot acted on the last setpoint until its override expired (``RC_OVERRIDE_TIME``) or a
-failsafe put it in HOLD: each simulated autopilot records who set its actuators from when
-(``outputs-<id>.csv``), and the offline loop zeroes the commands where the companion's
-setpoints stopped acting. A run in which a follower's autopilot set its actuators itself
-(RTL, GUIDED, another sender's overrides) is not replayed, nor a record whose times are off
-the physics steps.
+the autopilot acted on the last setpoint until a failsafe put it in HOLD (or, reading on
+arrival, until its override expired, ``RC_OVERRIDE_TIME``): each simulated autopilot records
+who set its actuators from when (``outputs-<id>.csv``), and the offline loop zeroes the
+commands where the companion's setpoints stopped acting. A run in which a follower's
+autopilot set its actuators itself (RTL, GUIDED, another sender's overrides) is not replayed,
+nor a record whose times are off the physics steps.
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from sitl.autopilot.rcin import read_radio_steps
 from sitl.autopilot.vehicle import OutputSource
-from sitl.offline import NOT_SAMPLED, last_taken
+from sitl.offline import NOT_SAMPLED, last_taken, rc_read_period_s
 from sitl.scenario import World
 from usvlink.companion.samplelog import SAMPLE_LOG_COLUMNS
 from usvlink.errors import RunDirectoryError
@@ -77,6 +80,8 @@ class NetworkedTiming:
     notes: dict[str, int] = field(default_factory=dict)  # what the replay approximated
     #: what it followed exactly that an unbroken run does not have (restarts, releases)
     followed: dict[str, int] = field(default_factory=dict)
+    #: the simulated time of the replay's start (the autopilots booted that long before)
+    start_s: float = 0.0
 
     @property
     def sampled(self) -> npt.NDArray[np.bool_]:
@@ -104,6 +109,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
     notes = {"leader_state_from_before_the_start": 0, "no_fresh_obstacle_report": 0}
     followed = {"companion_restarts": 0, "torn_sample_rows": 0, "own_state_brought_ahead": 0}
     max_ahead = math.floor(world.fleet.companion.leader_max_age_s * grid_hz + 1e-9)
+    read_period_s = rc_read_period_s(world)
 
     def steps(t_s: npt.NDArray[np.float64], path: Path) -> npt.NDArray[np.int64]:
         exact = (t_s - start_s) * grid_hz
@@ -158,7 +164,10 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         releases[f] = _releases(
             output_log_path(run_dir, vessel.id),
             vessel.id,
-            ks[inside] + delays[f, ks[inside]],
+            # the steps they acted from: the autopilot's next read of its RC input
+            read_radio_steps(
+                ks[inside] + delays[f, ks[inside]], 1.0 / physics_hz, read_period_s, -start_s
+            ),
             steps,
             k_last,
             physics_hz,
@@ -185,6 +194,7 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
         run_dir,
         {k: v for k, v in notes.items() if v},
         {k: v for k, v in {**followed, "releases": int(releases.sum())}.items() if v},
+        start_s,
     )
 
 

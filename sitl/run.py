@@ -458,6 +458,7 @@ class FleetSim(Closing):
         for ep in self.endpoints:
             ap = ep.autopilot
             i = ep.index
+            ap.read_radio(self.t_s)  # first in Rover's tick, then the motors (set_servos)
             ap.step_motors(self.t_s)
             ep.note_output(self.t_s)
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()

@@ -103,6 +103,10 @@ class AutopilotSection(Model):
     params: dict[str, float] = Field(default_factory=lambda: dict(FLEET_PARAMETERS))
     rates_hz: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
     gcs_rates_hz: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_GCS_RATES_HZ))
+    #: when a setpoint's RC override is read (``sitl.autopilot.rcin``): "scheduled", by
+    #: ``Rover::read_radio`` at 50 Hz, as every Rover does; "on_arrival", as it is handled
+    #: (an ideal autopilot: the paper's loop)
+    rc_input: Literal["scheduled", "on_arrival"] = "scheduled"
 
     @field_validator("params", mode="before")
     @classmethod
@@ -297,6 +301,11 @@ class OfflineTiming(Model):
     # the followers' first controlled sample after the start: the networked companion arms and
     # sets MANUAL at its first sample and controls from the one after (zero commands until then)
     engage_s: NonNegative = 0.0  # a whole number of control samples
+    # the autopilots' reads of their RC input (``Rover::read_radio``, with ``[sim.autopilot]
+    # rc_input`` scheduled) this long after the grid of their main loop from boot, on which
+    # the offline ODOMETRY samples lie, as in lockstep, where each stream starts at boot; a
+    # paced fleet's companions ask for theirs later, and its samples come that much off it
+    rc_read_offset_s: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
 
     @field_validator("actuation_delay_weights")
     @classmethod

@@ -176,6 +176,7 @@ class AutopilotEndpoint(Closing):
                 ),
                 datum=self.datum,
                 streams=tuple(streams.items()),
+                rc_input=ap.rc_input,
             )
         )
         # stream rates from the vessel's parameter file (SRn_) apply from the start
@@ -193,10 +194,11 @@ class AutopilotEndpoint(Closing):
         self.utc_epoch_us = round(time.time() * 1e6)
         self._odom_sent: dict[int, float] = {}
         self.latency_s: list[float] = []
-        # simulated time from the ODOMETRY sample to the physics step its setpoint first acts on
+        # simulated time from the ODOMETRY sample to the physics step its setpoint is taken on
+        # (on arrival it acts there; read as Rover reads it, from the next read after)
         self.actuation_delay = AgeHistogram()
         #: each of the companion's setpoints since the last flush: the ms of the sample it
-        #: answers, the ms it acted from (what ``sitl offline --timing-from`` replays), written
+        #: answers, the ms it was taken (what ``sitl offline --timing-from`` replays), written
         #: out with the tlogs to ``setpoint_log`` (opened at the first)
         self._setpoints = RowLog(setpoint_log, SETPOINT_LOG_COLUMNS)
         #: who set the actuators from which ms (``note_output``), written out the same way
@@ -245,7 +247,8 @@ class AutopilotEndpoint(Closing):
     def _companion_setpoint(self, tag: int, t_s: float) -> None:
         """A setpoint of the vessel's own companion arrived at simulated ``t_s``: count it, and
         time the loop from the ODOMETRY it answers (wall time, and simulated time to the physics
-        step it first acts on: what ``[sim.offline] actuation_delay_s`` models)."""
+        step it is taken on: what ``[sim.offline] actuation_delay_s`` models; Rover's read of
+        its RC input comes after, ``sitl.autopilot.rcin``)."""
         self.companion_setpoints += 1
         if 0 <= tag < LATENCY_TAG_MODULUS:
             acted_ms = round(t_s * 1000.0)
@@ -463,7 +466,12 @@ class AutopilotEndpoint(Closing):
 
     # ---- outbound ---------------------------------------------------------------------------
     def next_due_s(self) -> float:
-        return min(self.autopilot.motors_due_s(), *(link.rates.next_due_s() for link in self.links))
+        ap = self.autopilot
+        return min(
+            ap.read_radio_due_s(),
+            ap.motors_due_s(),
+            *(link.rates.next_due_s() for link in self.links),
+        )
 
     def emit(
         self,

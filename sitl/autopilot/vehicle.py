@@ -93,6 +93,13 @@ from sitl.autopilot.params import (
     ParameterTable,
     stream_parameter,
 )
+from sitl.autopilot.rcin import (
+    RC_INPUT_ON_ARRIVAL,
+    RC_INPUT_SCHEDULED,
+    RC_INPUTS,
+    read_radio_index,
+    read_radio_period_s,
+)
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, input_expo, skid_steering, sysid_is_gcs
@@ -217,6 +224,9 @@ class AutopilotConfig:
     datum: Datum = NO_DATUM  # the EKF origin: local NED positions are about it
     #: the SRn_ stream rates as the links start with them (the file's values override)
     streams: tuple[tuple[str, float], ...] = ()
+    #: when the overrides are read (``sitl.autopilot.rcin``): by ``Rover::read_radio``, or as
+    #: each is handled (an ideal autopilot)
+    rc_input: str = RC_INPUT_SCHEDULED
 
 
 @dataclass(frozen=True)
@@ -316,8 +326,13 @@ class Autopilot:
     counters: Counter[str] = field(default_factory=Counter)
     #: channel -> (PWM us, simulated time set): the RC overrides in force
     overrides: dict[int, tuple[int, float]] = field(default_factory=dict)
-    last_rc_input_s: float | None = None  # the last new override (no receiver is fitted)
+    last_rc_input_s: float | None = None  # the last new override read (no receiver is fitted)
     override_by: tuple[int, int] | None = None  # who wrote the last override (sysid, compid)
+    #: channel -> PWM us: what the channels read (``RC_Channel::radio_in``), from the
+    #: overrides at each ``read_radio`` (``rc_input`` scheduled); kept when an override is
+    #: released or expires, as Rover keeps it without a receiver
+    radio_in: dict[int, int] = field(default_factory=dict)
+    radio_by: tuple[int, int] | None = None  # who wrote the overrides read last
     gcs_last_seen_s: float | None = None
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
@@ -363,6 +378,15 @@ class Autopilot:
         #: last throttle passed and its tick's time (``ReverseThrottle``)
         self._reverse_state = [(0.0, -math.inf), (0.0, -math.inf)]
         self._loop = LoopClock(int(self.params["SCHED_LOOP_RATE"]))  # read at boot
+        if c.rc_input not in RC_INPUTS:
+            raise ValueError(f"rc_input: {c.rc_input!r} is none of {RC_INPUTS}")
+        #: ``Rover::read_radio``'s interval (0: every override read as it is handled), the
+        #: last read taken, and whether an override came since (``has_new_overrides``)
+        self._read_period_s = (
+            0.0 if c.rc_input == RC_INPUT_ON_ARRIVAL else read_radio_period_s(self._loop.rate_hz)
+        )
+        self._read_index = -1
+        self._new_overrides = False
 
     @property
     def failsafe(self) -> bool:
@@ -390,12 +414,21 @@ class Autopilot:
         return sysid_is_gcs(sysid, self.params["MAV_GCS_SYSID"], self.params["MAV_GCS_SYSID_HI"])
 
     # ---- the RC channels ------------------------------------------------------------------
-    def channel_in(self, channel: int, full: int) -> int:
-        """The channel's control input now: its override, or neutral (no receiver)."""
+    def _pwm(self, channel: int, stored: bool = False) -> int:
+        """What the channel reads now (0: nothing, neutral): its reading at the last
+        ``read_radio``, or with ``rc_input`` on arrival (or ``stored``) its override."""
+        if self._read_period_s > 0.0 and not stored:
+            return self.radio_in.get(channel, 0)
         held = self.overrides.get(channel)
-        if held is None or held[0] == 0:
+        return 0 if held is None else held[0]
+
+    def channel_in(self, channel: int, full: int, stored: bool = False) -> int:
+        """The channel's control input now: its reading, or neutral (no receiver);
+        ``stored``: its override's, read or not."""
+        pwm = self._pwm(channel, stored)
+        if pwm == 0:
             return 0
-        return rc_control_in(held[0], *self._rc_range(channel), full)
+        return rc_control_in(pwm, *self._rc_range(channel), full)
 
     def _rc_range(self, channel: int) -> tuple[int, int, int, int]:
         """RCn_MIN, RCn_MAX, RCn_TRIM, RCn_DZ, read again only after a parameter changed (the
@@ -488,20 +521,27 @@ class Autopilot:
         self._mixing_read = (p, p.version, mixing)
         return mixing
 
-    def _readings(self, steer_type: int) -> tuple[float, float]:
-        """(throttle %, steering cd) as the steer type reads the two channels."""
+    def _readings(self, steer_type: int, stored: bool = False) -> tuple[float, float]:
+        """(throttle %, steering cd) as the steer type reads the two channels (``stored``:
+        their overrides, read or not)."""
         if steer_type == STEER_TWO_PADDLES:
-            return paddles(self._norm_in(STEERING_CHANNEL), self._norm_in(THROTTLE_CHANNEL))
+            return paddles(
+                self._norm_in(STEERING_CHANNEL, stored), self._norm_in(THROTTLE_CHANNEL, stored)
+            )
         return (
-            float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH)),
-            float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH)),
+            float(self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH, stored)),
+            float(self.channel_in(STEERING_CHANNEL, STEERING_HIGH, stored)),
         )
 
     def _motor_input(self, m: Mixing) -> tuple[float, float]:
         """MANUAL's (throttle %, steering cd) from the channels now, as it sets the motors
         before the slew (``ModeManual::update``): the steer type's mixing
         (``sitl.autopilot.channels.manual_pilot``), the steering through ``MANUAL_STR_EXPO``'s
-        curve, and the throttle within ``MOT_THR_MAX`` (``AP_MotorsUGV::set_throttle``)."""
+        curve, and the throttle within ``MOT_THR_MAX`` (``AP_MotorsUGV::set_throttle``). In
+        the radio failsafe's condition none (``Mode::get_pilot_input``: no RC input, no
+        throttle and centred steering)."""
+        if self.failsafe_bits & FAILSAFE_THROTTLE:
+            return 0.0, 0.0
         throttle, steering = manual_pilot(*self._readings(m.steer_type), m.steer_type, m.skid)
         if m.steering_expo != 0.0:
             steering = STEERING_HIGH * input_expo(steering / STEERING_HIGH, m.steering_expo)
@@ -516,11 +556,11 @@ class Autopilot:
             return self._motor_input(m)
         return 0.0, 0.0
 
-    def _norm_in(self, channel: int) -> float:
-        held = self.overrides.get(channel)
-        if held is None or held[0] == 0:
+    def _norm_in(self, channel: int, stored: bool = False) -> float:
+        pwm = self._pwm(channel, stored)
+        if pwm == 0:
             return 0.0
-        return rc_norm_input_dz(held[0], *self._rc_range(channel))
+        return rc_norm_input_dz(pwm, *self._rc_range(channel))
 
     def _manual_output(self) -> tuple[float, float]:
         """(throttle %, steering cd) the motors take, after the slew, with the steering the
@@ -577,12 +617,57 @@ class Autopilot:
         return self._loop.anchor_s + (self._motor_tick + 1) * self._loop.period_s
 
     def _set_override(self, channel: int, pwm: int, t_s: float) -> None:
-        """``RC_Channel::set_override``: 0 releases; any write is new RC input."""
+        """``RC_Channel::set_override``: 0 releases; any write is new RC input, read at the
+        next ``read_radio`` (the reads due up to ``t_s`` come first: the task runs before the
+        GCS's in a tick), or at once with ``rc_input`` on arrival."""
+        self.read_radio(t_s)
         if pwm == 0:
             self.overrides.pop(channel, None)
         else:
             self.overrides[channel] = (pwm, t_s)
-        self.last_rc_input_s = t_s
+        if self._read_period_s > 0.0:
+            self._new_overrides = True
+        else:
+            self.last_rc_input_s = t_s
+
+    # ---- Rover::read_radio (rc_input scheduled) -------------------------------------------
+    def read_radio(self, t_s: float) -> None:
+        """The reads of the RC input due up to ``t_s`` (``Rover::read_radio``,
+        ``sitl.autopilot.rcin``). Only the first after a new override changes anything
+        (``RC_Channels::read_input``): each channel with an override in force reads it
+        (``RC_Channel::update``); a released or expired one keeps its last reading. A read
+        that found one is valid RC input (``failsafe.last_valid_rc_ms``)."""
+        period = self._read_period_s
+        if period <= 0.0:
+            return
+        anchor = self._loop.anchor_s
+        k = read_radio_index(t_s, period, anchor)
+        if k <= self._read_index:
+            return
+        first = self._read_index + 1
+        self._read_index = k
+        if not self._new_overrides:
+            return
+        self._new_overrides = False
+        read_s = anchor + first * period
+        lifetime = self.params["RC_OVERRIDE_TIME"]
+        read = False
+        for channel, (pwm, since) in self.overrides.items():
+            if lifetime > 0.0 and read_s - since > lifetime:
+                continue  # RC_Channel::has_override: expired
+            self.radio_in[channel] = pwm
+            read = True
+        if read:
+            self.radio_by = self.override_by
+            self.last_rc_input_s = read_s
+            self.counters["rc_reads"] += 1
+
+    def read_radio_due_s(self) -> float:
+        """The next read that will change the channels (an override waits for it), else
+        never."""
+        if not self._new_overrides:
+            return math.inf
+        return self._loop.anchor_s + (self._read_index + 1) * self._read_period_s
 
     # ---- what the vessel's actuators do -------------------------------------------------
     def actuator_commands(self) -> tuple[float, float]:
@@ -603,10 +688,11 @@ class Autopilot:
             return OutputSource.OTHER
         if not (self.armed and self.mode == RoverMode.MANUAL):
             return OutputSource.NONE
-        held = [channel in self.overrides for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
+        held = [self._pwm(channel) != 0 for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
         if not any(held):
             return OutputSource.NONE
-        if all(held) and self.override_by == companion:
+        by = self.radio_by if self._read_period_s > 0.0 else self.override_by
+        if all(held) and by == companion:
             return OutputSource.COMPANION
         return OutputSource.OTHER
 
@@ -795,6 +881,7 @@ class Autopilot:
             return self._drop("not_addressed")
         if self.params["RC_OVERRIDE_TIME"] == 0.0:
             return self._drop("overrides_disabled")
+        self._overwrite(t_s)
         for channel, axis in ((STEERING_CHANNEL, y), (THROTTLE_CHANNEL, z)):
             if axis != INT16_MAX and not -1000 <= axis <= 1000:
                 self.counters["setpoint_axis_clamped"] += 1
@@ -813,6 +900,7 @@ class Autopilot:
         channel alone, 0 releases it, anything else overrides it."""
         if self.params["RC_OVERRIDE_TIME"] == 0.0:
             return self._drop("overrides_disabled")
+        self._overwrite(t_s)
         for channel, pwm in enumerate(channels, 1):
             if pwm != UINT16_MAX:
                 self._set_override(channel, int(pwm), t_s)
@@ -821,11 +909,18 @@ class Autopilot:
         self._count_setpoint()
         return []
 
+    def _overwrite(self, t_s: float) -> None:
+        """A setpoint is about to be stored: one still unread (no ``read_radio`` since it
+        came) is overwritten, and never acts."""
+        self.read_radio(t_s)
+        if self._new_overrides:
+            self.counters["setpoints_unread"] += 1
+
     def _count_setpoint(self) -> None:
         if self.armed and self.mode == RoverMode.MANUAL:
             self.counters["setpoints"] += 1
             m = self._mixing()
-            if m.skid and full_scale_sum(*self._readings(m.steer_type)) > 1.0:
+            if m.skid and full_scale_sum(*self._readings(m.steer_type, stored=True)) > 1.0:
                 self.counters["setpoints_scaled_back"] += 1
         else:
             self.counters["setpoints_not_manual"] += 1  # kept, acts once in MANUAL

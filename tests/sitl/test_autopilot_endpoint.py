@@ -197,12 +197,13 @@ def test_wrong_target_or_unauthorised_source_changes_nothing(fleet: dict[str, An
     assert abs(odometry(gcs, sysid).vx) < 1e-9
 
 
-def test_thrust_stops_with_the_override_and_hold_follows_the_silent_gcs(
+def test_the_last_setpoint_drives_until_hold_follows_the_silent_gcs(
     fleet: dict[str, Any],
 ) -> None:
     """Rover's rules on the fleet's parameter file, judged on simulated time (telemetry
-    stamps): the override expires after RC_OVERRIDE_TIME (1 s); the GCS failsafe, 2 s of
-    silence (FS_GCS_TIMEOUT) and then FS_TIMEOUT (1.5 s), sends the vessel to HOLD."""
+    stamps): the override expires after RC_OVERRIDE_TIME (1 s), but without a receiver Rover
+    keeps the channels' last reading, and the last setpoint still drives; the GCS failsafe,
+    2 s of silence (FS_GCS_TIMEOUT) and then FS_TIMEOUT (1.5 s), sends the vessel to HOLD."""
     conn = connect(port(fleet, 8))
     sysid = 9
     arm_manual(conn, sysid)
@@ -226,10 +227,17 @@ def test_thrust_stops_with_the_override_and_hold_follows_the_silent_gcs(
         3.0,
         "ODOMETRY 0.3 s after",
     )
-    assert later.vx < coasting.vx  # no thrust once the override expired: it coasts down
+    assert later.vx > coasting.vx  # the expired override's reading still thrusts
     listen(lambda m: m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe", 6.0, "failsafe")
-    failed_s = listen(own_odometry, 2.0, "ODOMETRY").time_usec * 1e-6
+    failed = listen(own_odometry, 2.0, "ODOMETRY")
+    failed_s = failed.time_usec * 1e-6
     assert 3.4 < failed_s - stopped_s < 3.7  # 2 s + 1.5 s of simulated time
+    held = listen(
+        lambda m: own_odometry(m) and m.time_usec >= failed.time_usec + 300_000,
+        3.0,
+        "ODOMETRY 0.3 s into HOLD",
+    )
+    assert held.vx < failed.vx  # HOLD: no thrust, it coasts down
     hb = listen(
         lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sysid, 4.0, "HEARTBEAT"
     )

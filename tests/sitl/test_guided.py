@@ -23,6 +23,7 @@ from sitl.autopilot.guided import (
     steer,
 )
 from sitl.autopilot.mission import MissionItem
+from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL
 from sitl.autopilot.vehicle import (
     CAPABILITIES,
     HOME_UNKNOWN,
@@ -58,6 +59,7 @@ CONFIG = AutopilotConfig(
     has_path=False,
     params=tuple({**FLEET_PARAMETERS, "WP_SPEED": 0.5, "ATC_STR_RAT_MAX": 20.0}.items()),
     home=_home(),
+    rc_input=RC_INPUT_ON_ARRIVAL,  # the setpoints' reading is tested in test_vehicle.py
     datum=DATUM,
 )
 

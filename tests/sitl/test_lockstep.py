@@ -130,9 +130,8 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
     from sitl.offline import held_params
     from usvlink.control.build import follower_params
 
-    config, _ = case2_config(
-        tmp_path, case2_path, "autopilot = { params = { SCHED_LOOP_RATE = 300 } }\n"
-    )
+    config, _ = case2_config(tmp_path, case2_path)
+    config.write_text(config.read_text() + "\n[sim.autopilot.params]\nSCHED_LOOP_RATE = 300\n")
     # the paper's outer gains correct 1.0 of their error per 5 ms sample: capped at 1.1, they
     # are scaled for the 6 and 7 ms holds, each its own way, in the companions and offline
     config.write_text(
@@ -167,6 +166,44 @@ def test_lockstep_at_an_off_grid_loop_is_the_offline_loop(tmp_path: Path, case2_
     for f in world.fleet.followers:
         hold_ms = summary_of(out)["controllers"][str(f.id)]["command_hold_ms"]
         assert hold_ms == pytest.approx(holds[-1][1][0].sample_period_s * 1e3)
+
+
+def test_lockstep_with_rover_reading_its_setpoints_at_50_hz_is_the_offline_loop(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """The paper's Case 2 with the autopilots reading their setpoints as Rover does
+    (``Rover::read_radio`` every 20 ms on the 400 Hz loop, ``rc_input = "scheduled"``): of
+    each four 200 Hz setpoints only the last before a read acts, from that read. The offline
+    loop acting on each command from the read after its sample is the networked run at every
+    logged row, to the 9 digits the CSV keeps; and the reads are what the autopilots did:
+    three of four setpoints never read."""
+    config, _ = case2_config(tmp_path, case2_path)
+    config.write_text(
+        config.read_text().replace('rc_input = "on_arrival"', 'rc_input = "scheduled"', 1)
+    )
+    out = tmp_path / "run"
+    proc = lockstep_fleet(config, out, "--duration", str(SECONDS))
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    world = load_world(config)
+    assert world.autopilot.rc_input == "scheduled"
+    period_s = 1.0 / world.control_rate_hz
+    world = world.variant(
+        {
+            "scenario.duration_s": SECONDS,
+            "sim.offline.leader_age_s": period_s,
+            "sim.offline.engage_s": period_s,
+            "sim.offline.quantise_commands": True,
+            "sim.offline.float32_telemetry": True,
+        }
+    )
+    assert_rows_are_offline(world, run_closed_loop(world), out, applied_lag=0)
+    for vid in ("1", "2", "3"):
+        counters = summary_of(out)["autopilots"][vid]["counters"]
+        setpoints = counters["setpoints"]
+        assert setpoints > 0.9 * SECONDS * 200
+        assert counters["setpoints_unread"] / setpoints == pytest.approx(0.75, abs=0.01)
+        assert counters["rc_reads"] == pytest.approx(setpoints / 4, abs=2)
 
 
 def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path) -> None:

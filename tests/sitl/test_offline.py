@@ -266,7 +266,7 @@ def test_offline_commands_as_rover_reads_them(case2_path: Path) -> None:
             }
         )
         params = tuple(w.autopilot.params.items())
-        ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, params))
+        ap = Autopilot(AutopilotConfig(2, 500.0, 500.0, False, params, rc_input="on_arrival"))
         ap.handle_manual_control(ManualControl(255, 191, 2, 0, 0, 0, 0), 0.0)  # a GCS seen
         ap.armed, ap.mode = True, RoverMode.MANUAL
         ch = rover_channels(w)
@@ -401,7 +401,10 @@ def test_realistic_case2_at_20_hz_holds_with_our_outer_gains_and_breaks_with_the
     distance loop removes 1.25 of its error per sample and the claims hold; at the paper's
     gains it would remove 2.5, past the forward-Euler bound of 2, and they break. With the
     scenario's cap (``outer_gain_per_sample_max = 1.25``) the paper's gains are scaled back
-    below the bound where they pass it, and the claims hold again."""
+    below the bound where they pass it, and the claims hold again. The commands act as they
+    arrive: Rover's 50 Hz read of its RC input adds 10-20 ms to each 50 ms sample, and with it
+    2 of 40 seeds break vessel 1's obstacle clearance (docs/controller.md, "Rover reads its
+    setpoints at 50 Hz"); this is the outer loops' bound alone."""
     from sitl.summary import summarise
 
     world = load_world(Path(__file__).resolve().parents[2] / "configs" / "realistic_case2.toml")
@@ -411,6 +414,7 @@ def test_realistic_case2_at_20_hz_holds_with_our_outer_gains_and_breaks_with_the
         "sim.log_rate_hz": 20.0,
         "sim.offline.leader_age_s": 0.05,
         "sim.offline.engage_s": 0.05,
+        "sim.autopilot.rc_input": "on_arrival",
     }
     uncapped: dict[str, Any] = {"controller.outer_gain_per_sample_max": None}
     papers = {

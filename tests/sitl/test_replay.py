@@ -331,8 +331,14 @@ def test_a_fleet_whose_companion_was_killed_and_restarted_is_the_offline_loop_on
     every row, to the 9 digits the CSV keeps."""
     # an override that lives 0.2 s (the fleet's file: 1 s) has expired before any new
     # companion can start, so the autopilot lets go of the old one's setpoints in every run
-    more = "\n[sim.autopilot]\nparams = { RC_OVERRIDE_TIME = 0.2 }\n"
-    config, out, _ = fleet_with_a_killed_companion(tmp_path, case2_path, 2, 16, more=more)
+    source = tmp_path / "short_override.toml"
+    source.write_text(
+        case2_path.read_text().replace(
+            'rc_input = "on_arrival"',
+            'rc_input = "on_arrival"\nparams = { RC_OVERRIDE_TIME = 0.2 }',
+        )
+    )
+    config, out, _ = fleet_with_a_killed_companion(tmp_path, source, 2, 16)
     s = json.loads((out / "summary.json").read_text())
     assert [e["returncode"] for e in s["companions"]["2"]["exits"]] == [-signal.SIGKILL]
     assert s["companions"]["2"]["starts"] == 2

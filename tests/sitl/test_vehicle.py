@@ -20,6 +20,7 @@ from sitl.autopilot.channels import (
     skid_mix,
     skid_motors,
 )
+from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL, RC_INPUT_SCHEDULED, read_radio_step
 from sitl.autopilot.vehicle import (
     Ack,
     Autopilot,
@@ -36,14 +37,19 @@ from sitl.scenario import FLEET_PARAMETERS
 from usvlink.mavlink.codec import MAV, DatagramParser, RoverMode
 
 SYSID = 2
-#: the simulated fleet's parameter file (GCS ids 245-255 only, no dead zone, GCS failsafe on)
+#: the simulated fleet's parameter file (GCS ids 245-255 only, no dead zone, GCS failsafe on);
+#: each override read as it is handled, which the tests of the mixing take for granted (when
+#: Rover reads them is tested apart, with ``ROVER_READS``)
 CONFIG = AutopilotConfig(
     sysid=SYSID,
     max_surge_force_n=500.0,
     max_yaw_moment_nm=100.0,
     has_path=False,
     params=tuple(FLEET_PARAMETERS.items()),
+    rc_input=RC_INPUT_ON_ARRIVAL,
 )
+#: the same, read as Rover reads them (``Rover::read_radio``)
+ROVER_READS = dataclasses.replace(CONFIG, rc_input=RC_INPUT_SCHEDULED)
 
 
 def with_params(**values: float) -> AutopilotConfig:
@@ -394,6 +400,95 @@ def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
     forever.handle(rc(65535, 65535, 1900), 0.0)
     forever.update(1000.0)
     assert forever.actuator_commands()[0] == pytest.approx(500.0)
+
+
+def rover(**values: float) -> Autopilot:
+    """An autopilot on the fleet's file with ``values`` over it, reading as Rover reads."""
+    return Autopilot(dataclasses.replace(with_params(**values), rc_input=RC_INPUT_SCHEDULED))
+
+
+def test_rover_acts_on_a_setpoint_at_its_next_read_of_the_rc_input() -> None:
+    """``Rover::read_radio`` runs at 50 Hz, every 8th tick of the fleet's 400 Hz loop, before
+    the GCS task of its tick: a setpoint handled between reads acts from the next; one handled
+    on a read's instant waits for the one after; of two between reads only the second acts,
+    and the first is counted as never read."""
+    ap = rover()
+    arm_manual(ap)
+    ap.handle(manual(800, 0), 0.105)
+    assert ap.actuator_commands() == (0.0, 0.0)  # stored, not read
+    assert ap.read_radio_due_s() == pytest.approx(0.12)
+    ap.read_radio(0.119)
+    assert ap.actuator_commands() == (0.0, 0.0)
+    ap.read_radio(0.12)
+    assert ap.actuator_commands()[0] == pytest.approx(400.0)
+    assert ap.read_radio_due_s() == math.inf  # nothing new to read
+    ap.handle(manual(-800, 0), 0.14)  # on a read's instant: after the read, in the GCS task
+    ap.read_radio(0.14)
+    assert ap.actuator_commands()[0] == pytest.approx(400.0)
+    ap.handle(manual(200, 0), 0.15)  # overwrites the -800 before any read
+    ap.read_radio(0.16)
+    assert ap.actuator_commands()[0] == pytest.approx(100.0)
+    assert ap.counters["setpoints_unread"] == 1
+    # a read that is missed is caught up when the next setpoint comes: it read the old one
+    ap.handle(manual(600, 0), 0.17)
+    ap.handle(manual(1000, 0), 0.185)
+    assert ap.actuator_commands()[0] == pytest.approx(300.0)  # read at 0.18
+    assert ap.counters["setpoints_unread"] == 1
+    # at a main loop of 63 Hz the task runs every tick: every 15.873 ms
+    fast = rover(SCHED_LOOP_RATE=63)
+    arm_manual(fast)
+    fast.handle(manual(800, 0), 0.01)
+    assert fast.read_radio_due_s() == pytest.approx(0.015873)
+
+
+def test_the_offline_engine_acts_on_a_setpoint_from_the_step_rover_reads_it() -> None:
+    """``read_radio_step`` (the offline kernel's) is the step at or after the read the
+    autopilot acts from, for setpoints handled on 1 ms physics steps, either side of the reads
+    and on them, from a boot at -1 s (the offline start) and at 0."""
+    dt = 0.001
+    for anchor in (0.0, -1.0):
+        for handled in range(0, 95):
+            ap = rover()
+            arm_manual(ap)
+            t = handled * dt
+            ap.handle(manual(800, 0), t - anchor)  # the autopilot's time from its boot
+            acts = ap.read_radio_due_s() + anchor
+            assert read_radio_step(handled, dt, 0.02, anchor) == math.ceil(acts / dt - 1e-6)
+            ap.read_radio(acts - anchor - 1e-6)
+            assert ap.actuator_commands() == (0.0, 0.0)
+            ap.read_radio(acts - anchor)
+            assert ap.actuator_commands()[0] == pytest.approx(400.0)
+    assert read_radio_step(7, dt, 0.0, 0.0) == 7  # read as handled
+
+
+def test_an_expired_override_keeps_driving_until_the_radio_failsafe_zeroes_the_input() -> None:
+    """Without a receiver Rover reads no new RC input once the overrides stop, and
+    ``RC_Channel::update`` keeps a channel whose override expired, or was released, at its
+    last reading: the last setpoint still drives. With ``FS_THR_ENABLE`` the radio failsafe's
+    condition, no valid RC input for ``RC_FS_TIMEOUT``, zeroes MANUAL's input at once
+    (``Mode::get_pilot_input``), and ``FS_ACTION`` follows ``FS_TIMEOUT`` later."""
+    ap = rover(RC_OVERRIDE_TIME=1.0, FS_GCS_ENABLE=0)
+    arm_manual(ap)
+    ap.handle(manual(800, 0), 0.0)
+    ap.read_radio(0.02)
+    ap.update(5.0)
+    ap.read_radio(5.0)
+    assert ap.counters["overrides_expired"] == 2  # both channels'
+    assert ap.actuator_commands()[0] == pytest.approx(400.0)  # still the last reading
+    assert ap.output_source((255, 190)) == OutputSource.COMPANION  # its last setpoint
+    ap.handle(rc(0, 65535, 0), 5.0)  # released: nothing new to read, the reading stays
+    ap.read_radio(5.1)
+    assert ap.actuator_commands()[0] == pytest.approx(400.0)
+    guarded = rover(RC_OVERRIDE_TIME=1.0, FS_GCS_ENABLE=0, FS_THR_ENABLE=1, RC_FS_TIMEOUT=0.5)
+    arm_manual(guarded)
+    guarded.handle(manual(800, 0), 0.0)
+    guarded.read_radio(0.02)
+    guarded.update(0.5)
+    assert guarded.actuator_commands()[0] == pytest.approx(400.0)
+    guarded.update(0.53)  # 0.5 s since the read at 0.02
+    assert guarded.actuator_commands() == (0.0, 0.0) and guarded.mode == RoverMode.MANUAL
+    guarded.update(2.1)  # and FS_TIMEOUT (1.5 s) later, FS_ACTION: HOLD
+    assert guarded.mode == RoverMode.HOLD
 
 
 def test_who_sets_the_actuators() -> None:
