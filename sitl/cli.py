@@ -14,11 +14,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL
 from sitl.autopilot.streams import autopilot_loop, loop_pattern
 from sitl.scenario import World, load_world
 from usvlink._cli import run
 from usvlink.control.conditions import check_funnel_conditions
-from usvlink.control.sampling import sampling_warnings, scaling_notes
+from usvlink.control.sampling import sampling_warnings, scaling_notes, setpoint_rate_warning
 
 
 @contextmanager
@@ -178,6 +179,18 @@ def warn_sampling(world: World) -> None:
     loop = loop_rate_warning(world)
     if loop is not None:
         print(f"warning: sim.autopilot.params.SCHED_LOOP_RATE: {loop}", file=sys.stderr)
+    too_fast = setpoint_rate_warning(world.fleet)
+    if too_fast is not None:
+        key, why = too_fast
+        if world.autopilot.rc_input == RC_INPUT_ON_ARRIVAL:
+            # the paper's loop, on purpose: said as a note, for the Rover it is not
+            print(
+                f"note: {key}: the simulated autopilots read each setpoint as it arrives "
+                f'([sim.autopilot] rc_input = "on_arrival"); {why}',
+                file=sys.stderr,
+            )
+        else:
+            print(f"warning: {key}: {why}", file=sys.stderr)
 
 
 def loop_rate_warning(world: World) -> str | None:

@@ -28,9 +28,8 @@ import numpy.typing as npt
 
 from sitl.clock import SAME_INSTANT_S
 from usvlink._jit import jitable
+from usvlink.mavlink.ardupilot import READ_RADIO_HZ
 
-#: ``Rover::scheduler_tasks``: ``SCHED_TASK(read_radio, 50, 200, 3)``
-READ_RADIO_HZ = 50
 #: ``[sim.autopilot] rc_input``: read by ``Rover::read_radio`` (what every Rover does)
 RC_INPUT_SCHEDULED = "scheduled"
 #: ``[sim.autopilot] rc_input``: each override read as it is handled (an ideal autopilot,

@@ -19,6 +19,7 @@ from usvlink.control.sampling import (
     outer_gains_per_sample,
     sampling_warnings,
     scaling_notes,
+    setpoint_rate_warning,
     streamed_rate_hz,
 )
 from usvlink.errors import ScenarioError
@@ -118,6 +119,29 @@ def test_the_simulator_commands_print_the_warnings(capsys: pytest.CaptureFixture
     assert "sitl offline samples the same on its physics steps" in err
     warn_sampling(world.variant({"sim.autopilot.params": {"SCHED_LOOP_RATE": 100}}))
     assert capsys.readouterr().err == ""
+
+
+def test_setpoints_faster_than_rover_reads_them_are_warned_of(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Rover reads MANUAL_CONTROL at 50 Hz (``Rover::read_radio``): at 50 Hz and below nothing
+    is said; the paper's 200 Hz is, as a warning where the simulated autopilots read as Rover
+    does and as a note where they read each setpoint on arrival, as the paper's file has them."""
+    from sitl.cli import warn_sampling
+    from sitl.scenario import load_world
+
+    assert setpoint_rate_warning(at_rate("realistic_case2.toml", 50.0)) is None
+    key, why = setpoint_rate_warning(at_rate("paper_case2.toml", 200.0)) or ("", "")
+    assert key == "controller.control_rate_hz"
+    assert "Rover reads its RC input" in why and "about 1 in 4, and each is held 20 ms" in why
+    assert "about 1 in 2" in (setpoint_rate_warning(at_rate("paper_case2.toml", 100.0)) or "")[1]
+    paper = load_world(CONFIGS / "paper_case2.toml")
+    warn_sampling(paper)
+    err = capsys.readouterr().err
+    assert err.startswith("note: controller.control_rate_hz: the simulated autopilots read ")
+    assert "warning" not in err
+    warn_sampling(paper.variant({"sim.autopilot.rc_input": "scheduled"}))
+    assert "warning: controller.control_rate_hz: setpoints at 200 Hz" in capsys.readouterr().err
 
 
 def test_the_cap_scales_the_three_outer_gains_by_one_factor() -> None:

@@ -85,6 +85,7 @@ from usvlink.control.sampling import (
     measured_rate_findings,
     sampling_warnings,
     scaling_notes,
+    setpoint_rate_warning,
 )
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
@@ -155,6 +156,9 @@ class Companion(Closing):
             log.info("vessel %d: %s: %s", vessel_id, key, what)
         for key, why in sampling_warnings(scenario, vessel_id):
             log.warning("vessel %d: %s: %s", vessel_id, key, why)
+        too_fast = setpoint_rate_warning(scenario) if follower is not None else None
+        if too_fast is not None:
+            log.warning("vessel %d: %s: %s", vessel_id, *too_fast)
         # arrivals were judged against the receiver's clock already (50 ms); at the sample, a
         # state may lead by as much as it may lag, when this companion is the one behind
         self.policy = LinkPolicy(

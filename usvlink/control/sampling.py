@@ -21,6 +21,7 @@ from collections import Counter, deque
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from usvlink.mavlink.ardupilot import READ_RADIO_HZ
 from usvlink.scenario import Scenario
 
 #: K T at which a forward-Euler loop stops converging
@@ -126,6 +127,23 @@ def sampling_warnings(
         for g in outer_gains_per_sample(scenario, rate_hz)
         if g.per_sample >= EULER_BOUND - 1e-9 and vessel_id in (None, g.vessel_id)
     ]
+
+
+def setpoint_rate_warning(scenario: Scenario) -> tuple[str, str] | None:
+    """(key, reason) when the companions send setpoints faster than ArduPilot Rover reads them
+    (``READ_RADIO_HZ``, ``Rover::read_radio``): only the last before each read acts, from the
+    read, so the commands are held for the read's period, not the control period. None at
+    or below it."""
+    rate = scenario.controller.control_rate_hz
+    if rate <= READ_RADIO_HZ * (1.0 + 1e-9):
+        return None
+    return (
+        "controller.control_rate_hz",
+        f"setpoints at {rate:g} Hz, but ArduPilot Rover reads its RC input, and with it "
+        f"MANUAL_CONTROL, at {READ_RADIO_HZ} Hz (Rover::read_radio): only the last setpoint "
+        f"before each read acts, about 1 in {rate / READ_RADIO_HZ:.3g}, and each is held "
+        f"{1000.0 / READ_RADIO_HZ:g} ms; a tuning for {rate:g} Hz samples may not hold there",
+    )
 
 
 #: A measured telemetry rate below this fraction of the one asked for is reported.

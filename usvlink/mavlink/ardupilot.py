@@ -1,6 +1,6 @@
 """ArduPilot Rover's rules that the companion and the simulated autopilot both apply: who counts
-as a ground station, what frame the servo functions make, the steer types, and MANUAL's
-steering expo (pure)."""
+as a ground station, what frame the servo functions make, the steer types, MANUAL's steering
+expo and how often the RC input, where a companion's setpoints land, is read (pure)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,10 @@ STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
 STEER_TWO_PADDLES = 1  # left paddle on the steering channel, right on the throttle channel
 STEER_DIR_REVERSED_WHEN_REVERSING = 2  # as the default
 STEER_DIR_UNCHANGED_WHEN_REVERSING = 3  # the steering as read
+
+#: ``Rover::scheduler_tasks``: ``SCHED_TASK(read_radio, 50, 200, 3)``, the task that reads the
+#: RC input and with it MANUAL_CONTROL's and RC_CHANNELS_OVERRIDE's overrides (Hz)
+READ_RADIO_HZ = 50
 
 #: ``SERVOn_FUNCTION`` values (``SRV_Channel::Aux_servo_function_t``)
 SERVO_GROUND_STEERING = 26
