@@ -1,4 +1,6 @@
-"""Every bad start is one line on stderr and exit 2, leaving no half-written run directory."""
+"""Every bad start is one error line on stderr and exit 2, leaving no half-written run
+directory. The scenario's notes and warnings (``sitl.cli.warn_sampling``: a 200 Hz file is
+told that Rover reads its setpoints at 50 Hz) may come before it, each one line."""
 
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ def run(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str
 def one_error_line(proc: subprocess.CompletedProcess[str], prog: str) -> str:
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    lines = [line for line in lines if not line.startswith(("note: ", "warning: "))]
     assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), proc.stderr
     assert "Traceback" not in proc.stderr
     return lines[0]
