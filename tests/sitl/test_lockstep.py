@@ -45,6 +45,22 @@ def case2_config(tmp: Path, case2_path: Path, extra: str = "") -> tuple[Path, in
     return config, base
 
 
+def with_lockstep_timing(world: Any) -> Any:
+    """``world`` offline with the lockstep loop's timing: the leader's state one sample old,
+    control from the sample after the start, the command path as Rover reads it, what
+    ODOMETRY carries, for ``SECONDS``."""
+    period_s = 1.0 / world.control_rate_hz
+    return world.variant(
+        {
+            "scenario.duration_s": SECONDS,
+            "sim.offline.leader_age_s": period_s,
+            "sim.offline.engage_s": period_s,
+            "sim.offline.quantise_commands": True,
+            "sim.offline.float32_telemetry": True,
+        }
+    )
+
+
 def digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -104,16 +120,7 @@ def test_lockstep_is_the_offline_loop_sample_for_sample(
     loop models differently shows here; it did, for a truncated microsecond stamp, the float32
     yaw, a last-bit steering product and a sample that slipped a physics step."""
     world = load_world(case2_path)
-    period_s = 1.0 / world.control_rate_hz
-    world = world.variant(
-        {
-            "scenario.duration_s": SECONDS,
-            "sim.offline.leader_age_s": period_s,
-            "sim.offline.engage_s": period_s,
-            "sim.offline.quantise_commands": True,
-            "sim.offline.float32_telemetry": True,
-        }
-    )
+    world = with_lockstep_timing(world)
     # a networked row's force acted over the sample before it; an offline row's, after it
     assert_rows_are_offline(world, run_closed_loop(world), two_runs[0], applied_lag=1)
 
@@ -187,16 +194,7 @@ def test_lockstep_with_rover_reading_its_setpoints_at_50_hz_is_the_offline_loop(
     assert proc.returncode == 0, err
     world = load_world(config)
     assert world.autopilot.rc_input == "scheduled"
-    period_s = 1.0 / world.control_rate_hz
-    world = world.variant(
-        {
-            "scenario.duration_s": SECONDS,
-            "sim.offline.leader_age_s": period_s,
-            "sim.offline.engage_s": period_s,
-            "sim.offline.quantise_commands": True,
-            "sim.offline.float32_telemetry": True,
-        }
-    )
+    world = with_lockstep_timing(world)
     assert_rows_are_offline(world, run_closed_loop(world), out, applied_lag=0)
     for vid in ("1", "2", "3"):
         counters = summary_of(out)["autopilots"][vid]["counters"]
