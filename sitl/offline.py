@@ -45,7 +45,7 @@ import numpy.typing as npt
 
 from sitl.autopilot.channels import rover_applied
 from sitl.autopilot.params import ParameterTable
-from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL, read_radio_period_s, read_radio_step
+from sitl.autopilot.rcin import read_radio_period_s, read_radio_step
 from sitl.autopilot.streams import LoopClock, autopilot_loop, loop_pattern
 from sitl.autopilot.telemetry import micros
 from sitl.clock import SAME_INSTANT_S
@@ -627,9 +627,9 @@ def rc_read_period_s(world: World) -> float:
     """How often the autopilots read a setpoint's override (``Rover::read_radio`` on their
     main loop, ``sitl.autopilot.rcin``); 0 with ``[sim.autopilot] rc_input = "on_arrival"``,
     where a command acts as it arrives."""
-    if world.autopilot.rc_input == RC_INPUT_ON_ARRIVAL:
-        return 0.0
-    return read_radio_period_s(autopilot_loop(world.autopilot.params).rate_hz)
+    return read_radio_period_s(
+        world.autopilot.rc_input, autopilot_loop(world.autopilot.params).rate_hz
+    )
 
 
 def run_closed_loop(

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from sitl.autopilot.rcin import read_radio_steps
+from sitl.autopilot.rcin import read_radio_step
 from sitl.autopilot.vehicle import OutputSource
 from sitl.offline import NOT_SAMPLED, last_taken, rc_read_period_s
 from sitl.scenario import World
@@ -165,8 +165,12 @@ def read_networked_timing(world: World, run_dir: Path) -> NetworkedTiming:
             output_log_path(run_dir, vessel.id),
             vessel.id,
             # the steps they acted from: the autopilot's next read of its RC input
-            read_radio_steps(
-                ks[inside] + delays[f, ks[inside]], 1.0 / physics_hz, read_period_s, -start_s
+            np.array(
+                [
+                    read_radio_step(int(h), 1.0 / physics_hz, read_period_s, -start_s)
+                    for h in ks[inside] + delays[f, ks[inside]]
+                ],
+                dtype=np.int64,
             ),
             steps,
             k_last,

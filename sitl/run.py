@@ -442,10 +442,11 @@ class FleetSim(Closing):
 
     def _advance_to(self, target_s: float) -> None:
         while self.t_s + 0.5 * self.dt <= target_s:
+            if self._apply_commands():
+                self._next_event = self._next_event_s()  # the read waited for is taken
             to_target = int((target_s - self.t_s) / self.dt + 1e-9)
             to_event = steps_until(self.t_s, self._next_event, self.dt)
             steps = max(1, min(to_target, to_event))
-            self._apply_commands()
             self.x = advance_compiled(self.t_s, self.x, self.dt, steps, self.model)
             self.steps += steps
             if self.lockstep and self.bus is not None:
@@ -454,11 +455,15 @@ class FleetSim(Closing):
                 self.bus.tick(self.t_s, self.x)
             self._emit_and_record()
 
-    def _apply_commands(self) -> None:
+    def _apply_commands(self) -> bool:
+        """Every vessel's actuators from now; whether an autopilot read a new override (its
+        next event moved)."""
+        read = False
         for ep in self.endpoints:
             ap = ep.autopilot
             i = ep.index
-            ap.read_radio(self.t_s)  # first in Rover's tick, then the motors (set_servos)
+            # first in Rover's tick, then the motors (set_servos)
+            read = ap.read_radio(self.t_s) or read
             ap.step_motors(self.t_s)
             ep.note_output(self.t_s)
             self.model.commands[i, 0], self.model.commands[i, 1] = ap.actuator_commands()
@@ -475,6 +480,7 @@ class FleetSim(Closing):
                 self.model.kinds[i] = KIND_SCHEDULE
             else:
                 self.model.kinds[i] = KIND_HULL
+        return read
 
     # ---- inbound --------------------------------------------------------------------------
     def _receive(self, ready: list[int], reschedule: bool = True) -> None:

@@ -23,9 +23,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-import numpy.typing as npt
-
 from sitl.clock import SAME_INSTANT_S
 from usvlink._jit import jitable
 from usvlink.mavlink.ardupilot import READ_RADIO_HZ
@@ -38,10 +35,15 @@ RC_INPUT_ON_ARRIVAL = "on_arrival"
 RC_INPUTS = (RC_INPUT_SCHEDULED, RC_INPUT_ON_ARRIVAL)
 
 
-def read_radio_period_s(loop_rate_hz: int) -> float:
+def read_radio_period_s(rc_input: str, loop_rate_hz: int) -> float:
     """The interval of ``Rover::read_radio`` on a main loop of ``loop_rate_hz``
     (``SCHED_LOOP_RATE``): ``AP_Scheduler`` runs a task every ``loop_rate // task_rate`` ticks,
-    at least every tick, of ``1000000 // loop_rate`` us each."""
+    at least every tick, of ``1000000 // loop_rate`` us each. 0 for ``RC_INPUT_ON_ARRIVAL``,
+    where each override is read as it is handled."""
+    if rc_input not in RC_INPUTS:
+        raise ValueError(f"rc_input: {rc_input!r} is none of {RC_INPUTS}")
+    if rc_input == RC_INPUT_ON_ARRIVAL:
+        return 0.0
     ticks = max(1, int(loop_rate_hz) // READ_RADIO_HZ)
     return ticks * (1_000_000 // int(loop_rate_hz)) * 1e-6
 
@@ -62,14 +64,3 @@ def read_radio_step(handled_step: int, dt_s: float, period_s: float, anchor_s: f
     k = read_radio_index(handled_step * dt_s, period_s, anchor_s) + 1
     read_s = anchor_s + k * period_s
     return math.ceil((read_s - SAME_INSTANT_S) / dt_s)  # as sitl.clock.steps_until
-
-
-def read_radio_steps(
-    handled: npt.NDArray[np.int64], dt_s: float, period_s: float, anchor_s: float
-) -> npt.NDArray[np.int64]:
-    """``read_radio_step`` of every element, in the same floating-point operations."""
-    if period_s <= 0.0:
-        return handled
-    k = np.floor((handled * dt_s - anchor_s + SAME_INSTANT_S) / period_s) + 1.0
-    read_s = anchor_s + k * period_s
-    return np.ceil((read_s - SAME_INSTANT_S) / dt_s).astype(np.int64)

@@ -93,13 +93,7 @@ from sitl.autopilot.params import (
     ParameterTable,
     stream_parameter,
 )
-from sitl.autopilot.rcin import (
-    RC_INPUT_ON_ARRIVAL,
-    RC_INPUT_SCHEDULED,
-    RC_INPUTS,
-    read_radio_index,
-    read_radio_period_s,
-)
+from sitl.autopilot.rcin import RC_INPUT_SCHEDULED, read_radio_index, read_radio_period_s
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, input_expo, skid_steering, sysid_is_gcs
@@ -378,13 +372,9 @@ class Autopilot:
         #: last throttle passed and its tick's time (``ReverseThrottle``)
         self._reverse_state = [(0.0, -math.inf), (0.0, -math.inf)]
         self._loop = LoopClock(int(self.params["SCHED_LOOP_RATE"]))  # read at boot
-        if c.rc_input not in RC_INPUTS:
-            raise ValueError(f"rc_input: {c.rc_input!r} is none of {RC_INPUTS}")
         #: ``Rover::read_radio``'s interval (0: every override read as it is handled), the
         #: last read taken, and whether an override came since (``has_new_overrides``)
-        self._read_period_s = (
-            0.0 if c.rc_input == RC_INPUT_ON_ARRIVAL else read_radio_period_s(self._loop.rate_hz)
-        )
+        self._read_period_s = read_radio_period_s(c.rc_input, self._loop.rate_hz)
         self._read_index = -1
         self._new_overrides = False
 
@@ -631,23 +621,23 @@ class Autopilot:
             self.last_rc_input_s = t_s
 
     # ---- Rover::read_radio (rc_input scheduled) -------------------------------------------
-    def read_radio(self, t_s: float) -> None:
+    def read_radio(self, t_s: float) -> bool:
         """The reads of the RC input due up to ``t_s`` (``Rover::read_radio``,
-        ``sitl.autopilot.rcin``). Only the first after a new override changes anything
-        (``RC_Channels::read_input``): each channel with an override in force reads it
-        (``RC_Channel::update``); a released or expired one keeps its last reading. A read
-        that found one is valid RC input (``failsafe.last_valid_rc_ms``)."""
+        ``sitl.autopilot.rcin``); whether one took a new override. Only the first after a new
+        override changes anything (``RC_Channels::read_input``): each channel with an override
+        in force reads it (``RC_Channel::update``); a released or expired one keeps its last
+        reading. A read that found one is valid RC input (``failsafe.last_valid_rc_ms``)."""
         period = self._read_period_s
         if period <= 0.0:
-            return
+            return False
         anchor = self._loop.anchor_s
         k = read_radio_index(t_s, period, anchor)
         if k <= self._read_index:
-            return
+            return False
         first = self._read_index + 1
         self._read_index = k
         if not self._new_overrides:
-            return
+            return False
         self._new_overrides = False
         read_s = anchor + first * period
         lifetime = self.params["RC_OVERRIDE_TIME"]
@@ -661,6 +651,7 @@ class Autopilot:
             self.radio_by = self.override_by
             self.last_rc_input_s = read_s
             self.counters["rc_reads"] += 1
+        return True
 
     def read_radio_due_s(self) -> float:
         """The next read that will change the channels (an override waits for it), else

@@ -39,7 +39,7 @@ from usvlink.mavlink.codec import MAV, DatagramParser, RoverMode
 SYSID = 2
 #: the simulated fleet's parameter file (GCS ids 245-255 only, no dead zone, GCS failsafe on);
 #: each override read as it is handled, which the tests of the mixing take for granted (when
-#: Rover reads them is tested apart, with ``ROVER_READS``)
+#: Rover reads them is tested apart, with ``rover``)
 CONFIG = AutopilotConfig(
     sysid=SYSID,
     max_surge_force_n=500.0,
@@ -48,8 +48,6 @@ CONFIG = AutopilotConfig(
     params=tuple(FLEET_PARAMETERS.items()),
     rc_input=RC_INPUT_ON_ARRIVAL,
 )
-#: the same, read as Rover reads them (``Rover::read_radio``)
-ROVER_READS = dataclasses.replace(CONFIG, rc_input=RC_INPUT_SCHEDULED)
 
 
 def with_params(**values: float) -> AutopilotConfig:
