@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
 
-from sitl.synthetic import free_port_block, line_fleet_toml  # noqa: E402
+from sitl.synthetic import GCS_ONLY_PARAMS, free_port_block, line_fleet_toml  # noqa: E402
 
 ODOMETRY_ID = mav2.MAVLINK_MSG_ID_ODOMETRY
 HEARTBEAT_ID = mav2.MAVLINK_MSG_ID_HEARTBEAT
@@ -61,7 +61,12 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
     scenario = tmp / f"line{n}.toml"
     scenario.write_text(
         line_fleet_toml(
-            n, base, "", {"ODOMETRY": RATE_HZ}, duration_s=3600.0, params={"FS_GCS_ENABLE": 0}
+            n,
+            base,
+            "",
+            {"ODOMETRY": RATE_HZ},
+            duration_s=3600.0,
+            params={**GCS_ONLY_PARAMS, "FS_GCS_ENABLE": 0},
         )
     )
     out = tmp / f"run{n}"

@@ -249,7 +249,8 @@ def _releases(
 ) -> npt.NDArray[np.bool_]:
     """(k_last + 1,): the steps from which the follower's autopilot stopped acting on its
     companion's setpoints (``acted``: the steps they acted from), as its output record at
-    ``path`` says. No record (a run directory from before it existed) releases nothing."""
+    ``path`` says: from them no force acts until a new setpoint does. No record (a run
+    directory from before it existed) releases nothing."""
     released = np.zeros(k_last + 1, dtype=np.bool_)
     if not path.exists():
         return released
@@ -273,14 +274,18 @@ def _releases(
             "actuators itself (navigation, or another sender's overrides); a replay follows "
             "its companion's setpoints"
         )
+    # the companion's setpoints in force (``taking``): read as some force (COMPANION) or as
+    # none (NEUTRAL: a command of zero, or the neutral ones it feeds while it does not drive)
     driven = source == int(OutputSource.COMPANION)
+    taking = driven | (source == int(OutputSource.NEUTRAL))
     acted = acted[acted <= k_last]
-    if np.any(~driven[acted]):
-        t = acted[np.argmax(~driven[acted])] / physics_hz
+    if np.any(~taking[acted]):
+        t = acted[np.argmax(~taking[acted])] / physics_hz
         raise RunDirectoryError(
             f"{path}: a setpoint of vessel {vessel_id}'s companion at {t:.3f} s after the "
             "start did not act"
         )
+    # a force from the setpoints only from a new one: never from one held
     resumed = np.flatnonzero(driven[1:] & ~driven[:-1]) + 1
     unasked = np.setdiff1d(resumed, acted)
     if unasked.size:
@@ -289,7 +294,7 @@ def _releases(
             f"{path}: at {t:.3f} s after the start vessel {vessel_id}'s autopilot acted on a "
             "setpoint it had held, not on a new one"
         )
-    released[1:] = driven[:-1] & ~driven[1:]
+    released[1:] = taking[:-1] & ~taking[1:]
     return released
 
 

@@ -43,7 +43,7 @@ from sitl.keys import BusPlan, SigningPlan
 from sitl.model import build_fleet_model, initial_fleet_state
 from sitl.recorder import AUTOPILOT_COLUMNS, Recorder
 from sitl.scenario import World
-from sitl.summary import WALL_CLOCK, mark_uncontrolled, summarise
+from sitl.summary import WALL_CLOCK, mark_uncontrolled, summarise, thrust_until_s
 from sitl.supervisor import tree_cpu_s
 from usvlink.bus.access import SIM_USER, load_credentials
 from usvlink.errors import ScenarioError
@@ -603,7 +603,9 @@ class FleetSim(Closing):
         extra: dict[str, object] = {
             "speedup": self.pacer.speedup,
             WALL_CLOCK: wall,
-            "autopilots": {str(ep.vessel_id): ep.stats() for ep in self.endpoints},
+            "autopilots": {
+                str(ep.vessel_id): ep.stats(self.summary_from_s) for ep in self.endpoints
+            },
             "flood_dropped_datagrams": sum(ch.dropped_flood for ch in channels),
             "summary_from_s": self.summary_from_s,
             "actuation_delay_ms": {
@@ -643,6 +645,12 @@ class FleetSim(Closing):
                 "timeout_s": self.lockstep_timeout_s,
             }
         if supervision is not None:
+            # what each vessel without its companion did, from the record
+            index = {ep.vessel_id: ep.index for ep in self.endpoints}
+            for span in supervision.get("uncontrolled", []):
+                k = index.get(span["vessel"])
+                if k is not None and len(t):
+                    span["thrust_until_s"] = thrust_until_s(span, t, applied[:, k])
             extra.update(supervision)
         for ep in self.endpoints:
             ep.save_parameters(self.out_dir / f"vessel-{ep.vessel_id}.parm")

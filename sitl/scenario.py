@@ -51,7 +51,8 @@ MAX_RATE_HZ = 2000.0
 #: The simulated fleet's parameter file over ArduPilot's defaults: what docs/real-rover.md sets
 #: on a real Rover boat driven by its companion. Ground stations from 245 (MAVSDK) to 255
 #: (MAVProxy, QGroundControl, the companion) are GCS ids and nobody else is heard; no RC receiver
-#: is fitted, so the radio failsafe is off and the GCS failsafe (heartbeats and setpoints) on;
+#: is fitted: the companion's setpoints are the RC input, and the radio failsafe stops the thrust
+#: 1 s after they stop (``RC_FS_TIMEOUT``); the GCS failsafe (heartbeats and setpoints) is on;
 #: an override lives 1 s; no dead zone, so small setpoints are not lost; the main loop at 400 Hz,
 #: so that telemetry can stream at 200 Hz; the throttle not slewed. A leader on waypoints
 #: sails at the paper's 0.2 m/s and turns at most 6 deg/s (the paper's leader: 0.1 rad/s).
@@ -59,7 +60,7 @@ FLEET_PARAMETERS: dict[str, float] = {
     "MAV_GCS_SYSID": 245,
     "MAV_GCS_SYSID_HI": 255,
     "MAV_OPTIONS": 1,
-    "FS_THR_ENABLE": 0,
+    "FS_THR_ENABLE": 1,
     "FS_GCS_ENABLE": 1,
     "FS_GCS_TIMEOUT": 2,
     "RC_OVERRIDE_TIME": 1.0,

@@ -6,6 +6,7 @@ control points (x-bar, y-bar) of the paper's transformation, as the paper measur
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -167,6 +168,24 @@ def reproducible(summary: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in summary.items() if k != WALL_CLOCK}
 
 
+def thrust_until_s(
+    span: dict[str, Any], t_s: npt.NDArray[np.float64], applied: npt.NDArray[np.float64]
+) -> float | None:
+    """When a vessel without its companion stopped thrusting, from the simulator's record:
+    the start of the stretch of no surge force and no yaw moment that lasts to the end of
+    ``span`` (its ``from_s`` when it thrust not at all in it); None when it still thrust then.
+    ``applied``: (m, 2), the vessel's surge force and yaw moment at ``t_s``."""
+    end = math.inf if span["to_s"] is None else span["to_s"]
+    inside = np.flatnonzero((t_s >= span["from_s"]) & (t_s < end))
+    if inside.size == 0:
+        return None
+    thrust = np.any(applied[inside] != 0.0, axis=1)
+    if thrust[-1]:
+        return None
+    driven = np.flatnonzero(thrust)
+    return float(t_s[inside[driven[-1] + 1]]) if driven.size else float(span["from_s"])
+
+
 def mark_uncontrolled(summary: dict[str, Any]) -> None:
     """Say in the summary when a vessel was without its companion: ``all_vessels_controlled``
     false, one violation line per span; and when a follower's companion ran but never used its
@@ -177,9 +196,15 @@ def mark_uncontrolled(summary: dict[str, Any]) -> None:
     summary["all_vessels_controlled"] = not spans
     for span in spans:
         to = "the end" if span["to_s"] is None else f"t = {span['to_s']:.2f} s"
+        if "thrust_until_s" not in span:
+            thrust = ""
+        elif span["thrust_until_s"] is None:
+            thrust = "; its thrusters drove on all that time"
+        else:
+            thrust = f"; its thrusters stopped at t = {span['thrust_until_s']:.2f} s"
         summary.setdefault("violations", []).append(
             f"vessel {span['vessel']}: uncontrolled (no companion) from t = {span['from_s']:.2f} s "
-            f"to {to}"
+            f"to {to}{thrust}"
         )
     # a follower whose companion said its last diagnostics without an age: none used
     ages = summary.get("leader_age_used_ms") or {}

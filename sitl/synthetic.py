@@ -75,6 +75,13 @@ yaw_rate = {{ initial = 10.0, final = 0.1, decay_per_s = 0.3 }}
 """
 
 
+#: Autopilot parameters for a fleet driven by ground stations alone, with no companion: no
+#: RC receiver and nothing feeding the RC input, so the radio failsafe (``FS_THR_ENABLE``,
+#: on in the fleet's file) would hold from boot and send any vessel that leaves HOLD back
+#: there at once. A boat driven so is set up the same way.
+GCS_ONLY_PARAMS: dict[str, float] = {"FS_THR_ENABLE": 0}
+
+
 def line_fleet_toml(
     vessels: int,
     port_base: int,

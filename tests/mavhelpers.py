@@ -271,18 +271,26 @@ def kill_companion_in_formation(
 
 
 def fleet_with_a_killed_companion(
-    tmp_path: Path, source: Path, vessel_id: int, seconds: float, *flags: str, more: str = ""
+    tmp_path: Path,
+    source: Path,
+    vessel_id: int,
+    seconds: float,
+    *flags: str,
+    more: str = "",
+    restart: bool = True,
 ) -> tuple[Path, Path, str]:
     """``sitl fleet --headless`` of ``source`` (with the TOML ``more`` after it) for
-    ``seconds`` (and ``flags``), its companions restarted when they exit; vessel
-    ``vessel_id``'s is killed with SIGKILL 3 s into the formation. The fleet must end by itself
-    with 0: (the config run, its run directory, the fleet's stderr)."""
+    ``seconds`` (and ``flags``), its companions restarted when they exit (unless not
+    ``restart``); vessel ``vessel_id``'s is killed with SIGKILL 3 s into the formation. The
+    fleet must end by itself with 0: (the config run, its run directory, the fleet's
+    stderr)."""
     from sitl.synthetic import with_ports
 
     base = free_port_block(7)
     config = tmp_path / source.name
     text = with_ports(source.read_text(), base)
-    text = text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1)
+    if restart:
+        text = text.replace("[sim]\n", "[sim]\nrestart_companions = true\n", 1)
     config.write_text(text + more)
     out = tmp_path / "run"
     fleet = subprocess.Popen(

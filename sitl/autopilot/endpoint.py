@@ -580,8 +580,13 @@ class AutopilotEndpoint(Closing):
             return None
         return {**summary, "count_by_ms": self.actuation_delay.count_by_ms()}
 
-    def stats(self) -> dict[str, object]:
+    def stats(self, shift_s: float = 0.0) -> dict[str, object]:
+        """For summary.json; simulated times less ``shift_s``."""
         ap = self.autopilot
+
+        def at(t: float | None) -> float | None:
+            return None if t is None else t - shift_s
+
         return {
             "sysid": self.sysid,
             "final_mode": ap.mode.name,
@@ -592,6 +597,12 @@ class AutopilotEndpoint(Closing):
             "companion_setpoints": self.companion_setpoints,
             # when the scripted path started (AUTO, armed), simulated s; None: not on it
             "path_start_s": ap.mission_start_s if ap.follows_path else None,
+            # the radio failsafe's conditions (FS_THR_ENABLE): the last setpoint read before
+            # each, and when MANUAL stopped taking the channels until new ones came
+            "radio_failsafe": [
+                {"last_input_s": at(r.last_input_s), "from_s": at(r.from_s), "to_s": at(r.to_s)}
+                for r in ap.radio_losses
+            ],
             "signing": None
             if self.signing_key is None
             else {

@@ -199,6 +199,9 @@ ROVER_PARAMETERS: tuple[ParamSpec, ...] = (
         "RC_OVERRIDE_TIME", 3.0, -1, 120, doc="an override lasts this long; 0 none, -1 forever"
     ),
     ParamSpec("RC_FS_TIMEOUT", 1.0, 0.5, 10, doc="no new RC input this long: radio failsafe"),
+    ParamSpec(
+        "FS_THR_VALUE", 910, 910, 1100, True, doc="throttle channel below this (us): radio failsafe"
+    ),
     ParamSpec("WP_SPEED", 2.0, 0, 100, doc="AUTO: speed along the route (m/s)"),
     ParamSpec("WP_RADIUS", 2.0, 0, 1000, doc="AUTO: a waypoint is reached this close (m)"),
     ParamSpec("ATC_STR_RAT_MAX", 120.0, 0, 1000, doc="the fastest turn (deg/s)"),

@@ -164,6 +164,9 @@ class OutputSource(enum.IntEnum):
     NONE = 0  # nothing: zero, or slewing there (disarmed, HOLD, MANUAL without an override)
     COMPANION = 1  # the companion's setpoints: both channels' overrides, armed in MANUAL
     OTHER = 2  # the autopilot's own navigation or path, or another sender's overrides
+    #: the companion's setpoints read as no throttle and no steering, armed in MANUAL: no
+    #: force (the neutral ones it feeds while it does not drive, or a command of zero)
+    NEUTRAL = 3
 
 
 #: Failsafe event bits (``Rover.h`` FAILSAFE_EVENT_*), and the words Rover's texts use.
@@ -308,6 +311,22 @@ Action = (
 )
 
 
+#: The radio failsafe's conditions an autopilot keeps (the first ones: boot, and every loss
+#: of its companion's setpoints after it); more are counted only.
+RADIO_LOSSES_KEPT = 64
+
+
+@dataclass
+class RadioLoss:
+    """One radio failsafe condition (``Rover::radio_failsafe_check``), simulated s: the last
+    valid RC input before it (None: none since boot), when the condition began (MANUAL takes
+    no input from then), when it ended (None: it lasts)."""
+
+    last_input_s: float | None
+    from_s: float
+    to_s: float | None = None
+
+
 @dataclass
 class Autopilot:
     """Mutable vehicle state; every change goes through ``handle`` or ``update``."""
@@ -331,6 +350,8 @@ class Autopilot:
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
     failsafe_start_s: float = 0.0
+    #: the radio failsafe's conditions, oldest first (``RADIO_LOSSES_KEPT`` at most)
+    radio_losses: list[RadioLoss] = field(default_factory=list)
     #: where the vessel is, as its AHRS would say (set by the endpoint from the truth)
     pose: Pose = AT_ORIGIN
     #: the navigation target in GUIDED, RTL and LOITER
@@ -679,11 +700,18 @@ class Autopilot:
             return OutputSource.OTHER
         if not (self.armed and self.mode == RoverMode.MANUAL):
             return OutputSource.NONE
+        if self.failsafe_bits & FAILSAFE_THROTTLE:
+            return OutputSource.NONE  # MANUAL takes no input (``_motor_input``)
         held = [self._pwm(channel) != 0 for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
         if not any(held):
             return OutputSource.NONE
         by = self.radio_by if self._read_period_s > 0.0 else self.override_by
         if all(held) and by == companion:
+            if (
+                self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH) == 0
+                and self.channel_in(STEERING_CHANNEL, STEERING_HIGH) == 0
+            ):
+                return OutputSource.NEUTRAL
             return OutputSource.COMPANION
         return OutputSource.OTHER
 
@@ -722,15 +750,28 @@ class Autopilot:
                     self.counters["overrides_expired"] += 1
         bits = 0
         if p["FS_THR_ENABLE"] != 0:
+            # no valid RC input for RC_FS_TIMEOUT, or the throttle channel reads below
+            # FS_THR_VALUE (nothing at all: no override read yet)
             last = self.last_rc_input_s
-            if last is None or t_s - last > p["RC_FS_TIMEOUT"]:
+            low = self._pwm(THROTTLE_CHANNEL) < p["FS_THR_VALUE"]
+            if last is None or t_s - last > p["RC_FS_TIMEOUT"] or low:
                 bits |= FAILSAFE_THROTTLE
+        self._note_radio_loss(bool(bits & FAILSAFE_THROTTLE), t_s)
         seen = self.gcs_last_seen_s
         if p["FS_GCS_ENABLE"] != 0 and seen is not None and t_s - seen >= p["FS_GCS_TIMEOUT"]:
             bits |= FAILSAFE_GCS
         out = self._failsafe_trigger(bits, t_s)
         out.extend(MissionSend(send) for send in self.mission.update(t_s))
         return out
+
+    def _note_radio_loss(self, lost: bool, t_s: float) -> None:
+        was = bool(self.failsafe_bits & FAILSAFE_THROTTLE)
+        if lost and not was:
+            self.counters["radio_losses"] += 1
+            if len(self.radio_losses) < RADIO_LOSSES_KEPT:
+                self.radio_losses.append(RadioLoss(self.last_rc_input_s, t_s))
+        elif was and not lost and self.radio_losses and self.radio_losses[-1].to_s is None:
+            self.radio_losses[-1].to_s = t_s
 
     def _failsafe_trigger(self, bits: int, t_s: float) -> list[Action]:
         """``Rover::failsafe_trigger`` over both events at once."""

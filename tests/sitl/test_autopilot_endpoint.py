@@ -27,7 +27,7 @@ from mavhelpers import (
 )
 from pymavlink import mavutil
 
-from sitl.synthetic import line_fleet_toml
+from sitl.synthetic import GCS_ONLY_PARAMS, line_fleet_toml
 
 #: networked runs paced by the wall clock
 pytestmark = pytest.mark.realtime
@@ -43,7 +43,9 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     gcs_port = base + VESSELS
     tmp = tmp_path_factory.mktemp("sitl")
     scenario = tmp / "line.toml"
-    scenario.write_text(line_fleet_toml(VESSELS, base, f"127.0.0.1:{gcs_port}", RATES))
+    scenario.write_text(
+        line_fleet_toml(VESSELS, base, f"127.0.0.1:{gcs_port}", RATES, params=GCS_ONLY_PARAMS)
+    )
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     sim = SitlProcess(scenario, tmp / "run")
     info = {"base": base, "gcs": gcs, "sim": sim, "out": tmp / "run"}
@@ -445,7 +447,7 @@ def test_sigint_stops_fast_and_leaves_complete_logs(tmp_path: Path) -> None:
     vessels = 3
     base = free_port_block(vessels)
     scenario = tmp_path / "line.toml"
-    scenario.write_text(line_fleet_toml(vessels, base, "", RATES))
+    scenario.write_text(line_fleet_toml(vessels, base, "", RATES, params=GCS_ONLY_PARAMS))
     sim = SitlProcess(scenario, tmp_path / "run")
     try:
         gcs = connect(base + 1)

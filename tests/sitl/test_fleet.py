@@ -207,6 +207,44 @@ def test_a_killed_companion_is_reported_and_restarted(tmp_path: Path, case2_path
     assert s["controllers"]["3"]["samples"] > 0
 
 
+def test_a_dead_companions_thrust_stops_at_the_radio_failsafe(
+    tmp_path: Path, case2_path: Path
+) -> None:
+    """kill -9 of vessel 1's companion in lockstep, not restarted. Its setpoints were the
+    boat's RC input (``FS_THR_ENABLE 1``, the fleet's file): the autopilot keeps the last
+    reading until it has read no new one for ``RC_FS_TIMEOUT`` (1 s), then MANUAL takes none
+    (the thrust stops) and ``FS_TIMEOUT`` (1.5 s) later it fails safe to HOLD. The summary
+    says when the thrusters stopped, from the simulator's record."""
+    _, out, _ = fleet_with_a_killed_companion(
+        tmp_path, case2_path, 1, 10, "--lockstep", restart=False
+    )
+    s = json.loads((out / "summary.json").read_text())
+    (span,) = s["uncontrolled"]
+    assert span["vessel"] == 1 and span["to_s"] is None
+    boot, lost = s["autopilots"]["1"]["radio_failsafe"]
+    # from boot until its companion's first (neutral) setpoint was read, before the start
+    assert boot["last_input_s"] is None and boot["to_s"] is not None and boot["to_s"] < 0.0
+    assert lost["to_s"] is None and lost["last_input_s"] <= span["from_s"]
+    assert 1.0 < lost["from_s"] - lost["last_input_s"] <= 1.0 + 0.02  # one 50 Hz read late
+    series = read_timeseries(out / "vessel-1.csv")
+    t = series["t_s"] - s["summary_from_s"]  # the record from boot, the summary from the start
+    force = np.abs(series["tau_u_n"]) + np.abs(series["tau_r_nm"])
+    before = (t >= lost["last_input_s"] - 1.0) & (t < lost["last_input_s"])
+    assert force[before].any()  # its companion was driving it
+    assert span["thrust_until_s"] is not None
+    assert span["thrust_until_s"] <= lost["from_s"] + 0.03  # the record's next row
+    assert not force[t >= lost["from_s"] + 0.03].any()
+    hold = t[(series["mode"] == 4) & (t > 0.0)]
+    assert hold.size and hold[0] == pytest.approx(lost["from_s"] + 1.5, abs=0.03)
+    assert s["autopilots"]["1"]["final_mode"] == "HOLD"
+    assert s["autopilots"]["1"]["counters"]["failsafe"] == 1
+    assert any("its thrusters stopped at" in v for v in s["violations"])
+    # the others' companions fed their autopilots all along: no radio failsafe after boot
+    for vid in ("0", "2", "3"):
+        assert len(s["autopilots"][vid]["radio_failsafe"]) == 1, vid
+    assert s["controllers"]["0"]["neutral_setpoints"] > 10 * 15  # the leader's, at 20 Hz
+
+
 def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
     """configs/realistic_case2.toml networked for 40 s in lockstep: 50 Hz telemetry, the
     leader's state at 10 Hz over 100 ms +- 30 ms with 20 % bursty loss; the radio's counts and

@@ -22,7 +22,7 @@ from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 import usvlink
-from sitl.synthetic import line_fleet_toml
+from sitl.synthetic import GCS_ONLY_PARAMS, line_fleet_toml
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
 
 #: networked runs paced by the wall clock
@@ -59,7 +59,7 @@ def mavsdk_fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str,
             VESSELS,
             base,
             f"127.0.0.1:{gcs_port}",
-            params={"WP_SPEED": SPEED_MPS, "ATC_STR_RAT_MAX": 60.0},
+            params={**GCS_ONLY_PARAMS, "WP_SPEED": SPEED_MPS, "ATC_STR_RAT_MAX": 60.0},
         )
     )
     sim = SitlProcess(scenario, tmp / "run")

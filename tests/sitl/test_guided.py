@@ -36,6 +36,7 @@ from sitl.autopilot.vehicle import (
     StreamRequest,
 )
 from sitl.scenario import FLEET_PARAMETERS
+from sitl.synthetic import GCS_ONLY_PARAMS
 from usvlink.geodesy import Datum, ned_to_geodetic
 from usvlink.mavlink.codec import MAV, DatagramParser, RoverMode, deg_e7
 
@@ -57,7 +58,9 @@ CONFIG = AutopilotConfig(
     max_surge_force_n=500.0,
     max_yaw_moment_nm=100.0,
     has_path=False,
-    params=tuple({**FLEET_PARAMETERS, "WP_SPEED": 0.5, "ATC_STR_RAT_MAX": 20.0}.items()),
+    params=tuple(
+        {**FLEET_PARAMETERS, **GCS_ONLY_PARAMS, "WP_SPEED": 0.5, "ATC_STR_RAT_MAX": 20.0}.items()
+    ),
     home=_home(),
     rc_input=RC_INPUT_ON_ARRIVAL,  # the setpoints' reading is tested in test_vehicle.py
     datum=DATUM,

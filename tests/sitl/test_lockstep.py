@@ -201,7 +201,10 @@ def test_lockstep_with_rover_reading_its_setpoints_at_50_hz_is_the_offline_loop(
         setpoints = counters["setpoints"]
         assert setpoints > 0.9 * SECONDS * 200
         assert counters["setpoints_unread"] / setpoints == pytest.approx(0.75, abs=0.01)
-        assert counters["rc_reads"] == pytest.approx(setpoints / 4, abs=2)
+        # and every neutral setpoint of the companion's feed before it drove (20 Hz)
+        fed = counters["setpoints_not_manual"]
+        assert 0 < fed < 40
+        assert counters["rc_reads"] == pytest.approx(setpoints / 4 + fed, abs=2)
 
 
 def test_every_lockstep_step_is_a_sample(two_runs: list[Path], case2_path: Path) -> None:

@@ -10,7 +10,7 @@ import pytest
 from mavhelpers import SitlProcess, free_port_block, mavproxy_tool, spawn_mavproxy, until
 
 from sitl.autopilot.params import parse_parm
-from sitl.synthetic import line_fleet_toml
+from sitl.synthetic import GCS_ONLY_PARAMS, line_fleet_toml
 from usvlink.rundir import read_timeseries
 
 #: networked runs paced by the wall clock
@@ -22,7 +22,7 @@ def test_mavproxy_parameters_and_rc_override(tmp_path: Path) -> None:
     base = free_port_block(2)
     scenario = tmp_path / "line.toml"
     # MAVProxy's rc command repeats its override once a second: the firmware's 3 s lifetime
-    params = {"FS_GCS_ENABLE": 0, "RC_OVERRIDE_TIME": 3.0}
+    params = {**GCS_ONLY_PARAMS, "FS_GCS_ENABLE": 0, "RC_OVERRIDE_TIME": 3.0}
     scenario.write_text(line_fleet_toml(2, base, "", {"ODOMETRY": 10.0}, params=params))
     home = tmp_path / "home"
     home.mkdir()

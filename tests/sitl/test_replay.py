@@ -193,6 +193,25 @@ def test_the_autopilot_letting_go_of_the_setpoints_is_a_release(
     assert not timing.releases[1:].any()
 
 
+def test_neutral_setpoints_act_as_no_force(tmp_path: Path, case2_path: Path) -> None:
+    """Vessel 1's companion fed neutral setpoints until its autopilot entered MANUAL at
+    0.9 s, which read them as no throttle and no steering until the first formation setpoint
+    acted at 1.005 s; a command of zero acted at 1.6 s, another command at 1.7 s, and at 1.8 s
+    a failsafe's HOLD. Neither neutral stretch is a setpoint held or a release: only HOLD
+    is."""
+    world = small_world(case2_path)
+    samples = {1: [(1.005, 1.0, 0.005), (1.6, 1.595, 0.005), (1.7, 1.695, 0.005)], 2: [], 3: []}
+    write_run(tmp_path, world, samples, {1: [(1005, 1005), (1600, 1600), (1700, 1700)]})
+    none, companion, neutral = OutputSource.NONE, OutputSource.COMPANION, OutputSource.NEUTRAL
+    outputs = [
+        (0, none), (900, neutral), (1005, companion), (1600, neutral), (1700, companion),
+        (1800, none),
+    ]  # fmt: skip
+    write_outputs(tmp_path, 1, outputs)
+    timing = read_networked_timing(world, tmp_path)
+    assert np.flatnonzero(timing.releases[0]).tolist() == [800]
+
+
 @pytest.mark.parametrize(
     ("outputs", "refused"),
     [

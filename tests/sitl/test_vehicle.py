@@ -382,7 +382,7 @@ def test_gcs_sysid_range() -> None:
 
 
 def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
-    ap = Autopilot(with_params(RC_OVERRIDE_TIME=3.0))
+    ap = Autopilot(with_params(RC_OVERRIDE_TIME=3.0, FS_THR_ENABLE=0))
     arm_manual(ap)
     ap.handle(rc(1600, 65535, 1700), 0.0)
     ap.handle(rc(65535, 65535, 1800), 1.0)  # throttle only; steering left alone
@@ -393,7 +393,7 @@ def test_rc_override_per_channel_release_leave_alone_and_expiry() -> None:
     assert ap.actuator_commands()[0] == pytest.approx(375.0)
     ap.update(4.01)  # throttle set at 1.0 lives RC_OVERRIDE_TIME
     assert ap.actuator_commands() == (0.0, 0.0) and ap.counters["overrides_expired"] == 1
-    forever = Autopilot(with_params(RC_OVERRIDE_TIME=-1))
+    forever = Autopilot(with_params(RC_OVERRIDE_TIME=-1, FS_THR_ENABLE=0))
     arm_manual(forever)
     forever.handle(rc(65535, 65535, 1900), 0.0)
     forever.update(1000.0)
@@ -465,7 +465,7 @@ def test_an_expired_override_keeps_driving_until_the_radio_failsafe_zeroes_the_i
     last reading: the last setpoint still drives. With ``FS_THR_ENABLE`` the radio failsafe's
     condition, no valid RC input for ``RC_FS_TIMEOUT``, zeroes MANUAL's input at once
     (``Mode::get_pilot_input``), and ``FS_ACTION`` follows ``FS_TIMEOUT`` later."""
-    ap = rover(RC_OVERRIDE_TIME=1.0, FS_GCS_ENABLE=0)
+    ap = rover(RC_OVERRIDE_TIME=1.0, FS_GCS_ENABLE=0, FS_THR_ENABLE=0)
     arm_manual(ap)
     ap.handle(manual(800, 0), 0.0)
     ap.read_radio(0.02)
@@ -525,7 +525,7 @@ def test_setpoints_outside_manual_are_kept_and_act_in_manual() -> None:
 
 
 def test_gcs_failsafe_after_its_timeout_and_fs_timeout() -> None:
-    ap = Autopilot(with_params(FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5))
+    ap = Autopilot(with_params(FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5, FS_THR_ENABLE=0))
     arm_manual(ap, 10.0)
     assert ap.update(30.0) == []  # never seen a GCS: never fails safe for it
     ap.handle(heartbeat(sysid=255, compid=190), 30.0)
@@ -573,18 +573,20 @@ def test_radio_failsafe_without_rc_input_and_not_in_hold() -> None:
 
 
 def test_failsafe_actions_nothing_disarm_and_continue_auto() -> None:
-    nothing = Autopilot(with_params(FS_ACTION=0, FS_GCS_TIMEOUT=2.0))
+    nothing = Autopilot(with_params(FS_ACTION=0, FS_GCS_TIMEOUT=2.0, FS_THR_ENABLE=0))
     arm_manual(nothing)
     nothing.handle(heartbeat(sysid=255), 0.0)
     nothing.update(2.0)
     assert texts(nothing.update(3.6)) == ["GCS Failsafe"] and nothing.mode == RoverMode.MANUAL
-    disarm = Autopilot(with_params(FS_ACTION=5, FS_GCS_TIMEOUT=2.0))
+    disarm = Autopilot(with_params(FS_ACTION=5, FS_GCS_TIMEOUT=2.0, FS_THR_ENABLE=0))
     arm_manual(disarm)
     disarm.handle(heartbeat(sysid=255), 0.0)
     disarm.update(2.0)
     disarm.update(3.6)
     assert not disarm.armed
-    leader = Autopilot(dataclasses.replace(with_params(FS_GCS_ENABLE=2), has_path=True))
+    leader = Autopilot(
+        dataclasses.replace(with_params(FS_GCS_ENABLE=2, FS_THR_ENABLE=0), has_path=True)
+    )
     leader.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
     leader.handle(command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10), 0)
     leader.handle(heartbeat(sysid=255), 0.0)

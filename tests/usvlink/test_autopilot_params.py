@@ -26,7 +26,7 @@ def test_the_firmware_defaults_are_named_one_by_one() -> None:
     found = parameter_findings(firmware(), COMPANION)
     named = [f.split()[0] for f in found]
     # a boat with a steering servo at the default steer type: its steering is as sent
-    assert named == ["RC_OVERRIDE_TIME", "RC1_DZ", "RC3_DZ", "MOT_SLEWRATE", "FS_THR_ENABLE"]
+    assert named == ["RC_OVERRIDE_TIME", "RC1_DZ", "RC3_DZ", "MOT_SLEWRATE"]
     assert "RC_OVERRIDE_TIME 3 s" in found[0] and found[0].endswith("set 1")
     skid = parameter_findings(firmware(SERVO1_FUNCTION=73, SERVO3_FUNCTION=74), COMPANION)
     (steer,) = [f for f in skid if f.startswith("PILOT_STEER_TYPE")]
@@ -62,6 +62,10 @@ def test_the_firmware_defaults_are_named_one_by_one() -> None:
         ({"MOT_REV_DELAY": 0.5}, "MOT_REV_DELAY 0.5 s"),
         ({"MANUAL_STR_EXPO": 0.35}, "10 % of full scale leaves as 6.74 %"),
         ({"MANUAL_STR_EXPO": 0.95}, None),  # input_expo leaves the steering as it is
+        ({"FS_THR_ENABLE": 0}, "its last setpoint keeps driving the boat until the GCS"),
+        ({"FS_THR_ENABLE": 2}, None),  # as 1 outside AUTO
+        ({"RC_FS_TIMEOUT": 5}, "RC_FS_TIMEOUT 5 s: a dead companion's last setpoint"),
+        ({"RC_FS_TIMEOUT": 5, "FS_THR_ENABLE": 0}, "FS_THR_ENABLE 0"),
     ],
 )
 def test_each_setting_that_changes_the_setpoints_is_found(

@@ -42,6 +42,7 @@ AUDITED = (
     "MOT_REV_DELAY",
     "MANUAL_STR_EXPO",
     "FS_THR_ENABLE",
+    "RC_FS_TIMEOUT",
 )
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
 OVERRIDE_TIME_MAX_S = 1.0
@@ -108,12 +109,31 @@ def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> lis
             "the controller assumes; set 100, or lower the vessel's max_surge_force_n"
         )
     found += _output_stage_findings(v, frame)
-    if v.get("FS_THR_ENABLE", 0.0) != 0.0:
-        found.append(
-            f"FS_THR_ENABLE {v['FS_THR_ENABLE']:g}: without an RC receiver the radio failsafe "
-            "sends the boat to HOLD (Rover::radio_failsafe_check); set 0 if none is fitted"
-        )
+    found += _dead_companion_findings(v)
     return found
+
+
+def _dead_companion_findings(v: Mapping[str, float]) -> list[str]:
+    """How long a dead companion's last setpoint drives. With no RC receiver fitted the
+    companion's setpoints are the boat's RC input, and a channel whose override expired keeps
+    its last reading (``RC_Channel::update``): only the radio failsafe stops the thrust
+    (``Rover::radio_failsafe_check``, ``Mode::get_pilot_input``), ``RC_FS_TIMEOUT`` after the
+    setpoints stop. The companion keeps it clear by feeding setpoints at every sample
+    (``usvlink.companion.rcfeed``)."""
+    enable = v.get("FS_THR_ENABLE")
+    if enable == 0.0:
+        return [
+            "FS_THR_ENABLE 0: if this companion dies, its last setpoint keeps driving the boat "
+            "until the GCS failsafe acts, and for ever while a ground station heartbeats as a "
+            "GCS (an expired override keeps its reading, RC_Channel::update); set 1"
+        ]
+    timeout = v.get("RC_FS_TIMEOUT", 0.0)
+    if enable is not None and timeout > OVERRIDE_TIME_MAX_S:
+        return [
+            f"RC_FS_TIMEOUT {timeout:g} s: a dead companion's last setpoint keeps driving the "
+            f"boat this long before the radio failsafe stops it; set {OVERRIDE_TIME_MAX_S:g}"
+        ]
+    return []
 
 
 def _output_stage_findings(v: Mapping[str, float], frame: str | None) -> list[str]:

@@ -3,8 +3,10 @@
 Telemetry in over MAVLink (ODOMETRY at the control rate: pose and body velocities on the
 autopilot's clock), neighbour state and obstacle detections in over Zenoh
 (``usvlink.companion.inputs``), the paper's controller on every fresh telemetry sample,
-MANUAL_CONTROL setpoints out. The global leader's companion only publishes its state; its
-autopilot runs the path in AUTO. What to do without fresh data, and when the autopilot's clock
+MANUAL_CONTROL setpoints out. The global leader's companion publishes its state, and its
+autopilot runs the path in AUTO. Every companion feeds its autopilot setpoints at every sample,
+neutral ones while it does not drive, as Rover's radio failsafe needs
+(``usvlink.companion.rcfeed``). What to do without fresh data, and when the autopilot's clock
 restarted, is the pure ``usvlink.companion.policy``.
 
 ``Companion`` is a context manager: it declares its publishers, liveliness token and
@@ -62,6 +64,7 @@ from usvlink.companion.policy import (
     decide,
     judge_sample,
 )
+from usvlink.companion.rcfeed import SetpointFeed
 from usvlink.companion.samplelog import SampleLog
 from usvlink.control.build import follower_params
 from usvlink.control.formation import (
@@ -191,6 +194,10 @@ class Companion(Closing):
         self.samples_skipped = 0
         self._jump_run = 0
         self.started = False
+        #: the setpoints' unbroken run, which Rover's radio failsafe judges
+        #: (usvlink.companion.rcfeed): neutral ones whenever the formation's are not sent
+        self.feed = SetpointFeed()
+        self.neutral_setpoints = 0
         self._stamps = StampWindow()  # the newest ODOMETRY stamps: rate and hold
         self._hold_said_s = 1.0 / scenario.controller.control_rate_hz  # the hold last logged
         #: what the measured rate means for the tuning (usvlink.control.sampling), and how
@@ -363,11 +370,26 @@ class Companion(Closing):
                 if name not in self.autopilot_params and self._param_asks[name] < PARAM_ASKS_MAX:
                     self._param_asks[name] += 1
                     self.link.request_parameter(name)
-        if self.started and not self._engaged():
-            # both at once: the autopilot takes them in order
+        fed = self.last_sample_s is not None and self.feed.ready(self.last_sample_s)
+        if self.started and not self._engaged() and fed:
+            # both at once: the autopilot takes them in order. Only once it has read our
+            # setpoints a while: Rover's radio failsafe holds from boot (rcfeed)
             if not self.link.armed:
                 self.link.arm(True)
             self.link.set_mode(self._wanted_mode())
+
+    def _not_driving(self) -> bool:
+        """The autopilot is not known (from its HEARTBEAT) to be armed in MANUAL, where it
+        drives by its channels. Only then do neutral setpoints go: one driven there (by an
+        operator, or before this companion's first command) is left alone."""
+        return not (self.link.armed and self.link.mode == int(RoverMode.MANUAL))
+
+    def _feed_neutral(self, t: float) -> None:
+        """No thrust and no yaw moment: keeps the autopilot's RC input fresh while the
+        formation's setpoints are not sent (the leader's always; a follower's until engaged)."""
+        self.link.manual_control(0.0, 0.0)
+        self.feed.sent(t)
+        self.neutral_setpoints += 1
 
     def _wanted_mode(self) -> RoverMode:
         return RoverMode.AUTO if self.is_leader else RoverMode.MANUAL
@@ -489,6 +511,7 @@ class Companion(Closing):
         if self.params is not None:  # the restarted autopilot's stream is judged afresh
             self.params = follower_params(self.scenario, self.vessel.id)
         self._stamps.clear()
+        self.feed.clear()  # the rebooted autopilot has had no RC input
         self.actuation.clear()
         self._acting.clear()
         # the parameters read again: the autopilot may have been set up anew before it booted
@@ -560,6 +583,8 @@ class Companion(Closing):
         if self.started and self.params is not None and self._engaged():
             self._control(own, t)
             self._latency_ms.append((time.monotonic() - wall_s) * 1e3)
+        elif self.feed.neutral_due(t) and self._not_driving():
+            self._feed_neutral(t)
         if not self.lockstep:
             self._diag_when_due(t)
         return own
@@ -645,6 +670,7 @@ class Companion(Closing):
                 ahead,
             )
         self.link.manual_control(command[0], command[1], latency_tag(t))
+        self.feed.sent(t)
         if predicting:
             # this sample's own time from the estimate to the send, for the next estimate
             spent = time.monotonic() - begun
@@ -712,6 +738,8 @@ class Companion(Closing):
             "bad_payloads": inputs.undecodable if inputs is not None else 0,
             "leader_messages": inputs.leader.received if inputs is not None else 0,
             "samples": self.samples,
+            # setpoints of no thrust that kept Rover's RC input fresh (usvlink.companion.rcfeed)
+            "neutral_setpoints": self.neutral_setpoints,
             "states_published": self.seq,
             "obstacle_messages": inputs.obstacles.received if inputs is not None else 0,
             "final": final,
