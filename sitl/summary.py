@@ -199,7 +199,7 @@ def mark_uncontrolled(summary: dict[str, Any]) -> None:
         if "thrust_until_s" not in span:
             thrust = ""
         elif span["thrust_until_s"] is None:
-            thrust = "; its thrusters drove on all that time"
+            thrust = "; its thrusters still drove at its end"
         else:
             thrust = f"; its thrusters stopped at t = {span['thrust_until_s']:.2f} s"
         summary.setdefault("violations", []).append(

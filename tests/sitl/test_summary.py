@@ -123,3 +123,31 @@ def test_a_follower_that_never_used_its_leader_is_named_in_the_verdict() -> None
     s = {"constraints_held": False, "leader_age_used_ms": {"2": None}}
     mark_uncontrolled(s)
     assert s["verdict"] == "VIOLATED"
+
+
+def test_when_a_vessel_without_its_companion_stopped_thrusting() -> None:
+    """From the record: the start of the stretch of no force that lasts to the span's end."""
+    from sitl.summary import mark_uncontrolled, thrust_until_s
+
+    t = np.arange(0.0, 5.0, 0.5)  # 0, 0.5, ... 4.5
+    applied = np.zeros((t.size, 2))
+    applied[:6, 0] = 40.0  # the last setpoint drives to 2.5 s, then nothing
+    span = {"vessel": 1, "from_s": 1.0, "to_s": None}
+    assert thrust_until_s(span, t, applied) == 3.0
+    assert thrust_until_s({**span, "from_s": 3.2}, t, applied) == 3.2  # stopped already
+    assert thrust_until_s({**span, "to_s": 2.6}, t, applied) is None  # still thrusting then
+    assert thrust_until_s({**span, "from_s": 9.0}, t, applied) is None  # nothing recorded
+    applied[:, :] = 0.0
+    applied[4, 1] = -3.0  # a yaw moment alone is thrust too
+    assert thrust_until_s(span, t, applied) == 2.5
+    s: dict[str, Any] = {
+        "constraints_held": True,
+        "uncontrolled": [{**span, "thrust_until_s": 2.5}, {**span, "thrust_until_s": None}],
+    }
+    mark_uncontrolled(s)
+    assert s["violations"] == [
+        "vessel 1: uncontrolled (no companion) from t = 1.00 s to the end; its thrusters "
+        "stopped at t = 2.50 s",
+        "vessel 1: uncontrolled (no companion) from t = 1.00 s to the end; its thrusters still "
+        "drove at its end",
+    ]
