@@ -19,7 +19,12 @@ from sitl.autopilot.streams import autopilot_loop, loop_pattern
 from sitl.scenario import World, load_world
 from usvlink._cli import run
 from usvlink.control.conditions import check_funnel_conditions
-from usvlink.control.sampling import sampling_warnings, scaling_notes, setpoint_rate_warning
+from usvlink.control.sampling import (
+    radio_failsafe_warning,
+    sampling_warnings,
+    scaling_notes,
+    setpoint_rate_warning,
+)
 
 
 @contextmanager
@@ -179,6 +184,9 @@ def warn_sampling(world: World) -> None:
     loop = loop_rate_warning(world)
     if loop is not None:
         print(f"warning: sim.autopilot.params.SCHED_LOOP_RATE: {loop}", file=sys.stderr)
+    too_slow = radio_failsafe_warning(world.fleet)
+    if too_slow is not None:
+        print("warning: {}: {}".format(*too_slow), file=sys.stderr)
     too_fast = setpoint_rate_warning(world.fleet)
     if too_fast is not None:
         key, why = too_fast

@@ -17,6 +17,7 @@ from usvlink.control.sampling import (
     measured_rate_findings,
     outer_gain_scale,
     outer_gains_per_sample,
+    radio_failsafe_warning,
     sampling_warnings,
     scaling_notes,
     setpoint_rate_warning,
@@ -142,6 +143,25 @@ def test_setpoints_faster_than_rover_reads_them_are_warned_of(
     assert "warning" not in err
     warn_sampling(paper.variant({"sim.autopilot.rc_input": "scheduled"}))
     assert "warning: controller.control_rate_hz: setpoints at 200 Hz" in capsys.readouterr().err
+
+
+def test_setpoints_too_seldom_for_rovers_radio_failsafe_are_warned_of(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """One setpoint per sample below 2 Hz: Rover's radio failsafe (``RC_FS_TIMEOUT``, 1 s by
+    default) would find its RC input lost between them."""
+    from sitl.cli import warn_sampling
+    from sitl.scenario import load_world
+
+    assert radio_failsafe_warning(at_rate("realistic_case2.toml", 2.0)) is None
+    key, why = radio_failsafe_warning(at_rate("realistic_case2.toml", 1.0)) or ("", "")
+    assert key == "controller.control_rate_hz"
+    assert why.startswith("setpoints at 1 Hz, 1 s apart, but ArduPilot Rover's radio failsafe")
+    slow = load_world(CONFIGS / "realistic_case2.toml").variant(
+        {"controller.control_rate_hz": 1.0, "sim.log_rate_hz": 1.0}
+    )
+    warn_sampling(slow)
+    assert "warning: controller.control_rate_hz: setpoints at 1 Hz" in capsys.readouterr().err
 
 
 def test_the_cap_scales_the_three_outer_gains_by_one_factor() -> None:

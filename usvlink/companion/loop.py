@@ -64,7 +64,7 @@ from usvlink.companion.policy import (
     decide,
     judge_sample,
 )
-from usvlink.companion.rcfeed import SetpointFeed
+from usvlink.companion.rcfeed import SetpointFeed, feed_gap_s
 from usvlink.companion.samplelog import SampleLog
 from usvlink.control.build import follower_params
 from usvlink.control.formation import (
@@ -86,6 +86,7 @@ from usvlink.control.sampling import (
     RATE_JUDGED_FROM,
     StampWindow,
     measured_rate_findings,
+    radio_failsafe_warning,
     sampling_warnings,
     scaling_notes,
     setpoint_rate_warning,
@@ -162,6 +163,9 @@ class Companion(Closing):
         too_fast = setpoint_rate_warning(scenario) if follower is not None else None
         if too_fast is not None:
             log.warning("vessel %d: %s: %s", vessel_id, *too_fast)
+        too_slow = radio_failsafe_warning(scenario)
+        if too_slow is not None:
+            log.warning("vessel %d: %s: %s", vessel_id, *too_slow)
         # arrivals were judged against the receiver's clock already (50 ms); at the sample, a
         # state may lead by as much as it may lag, when this companion is the one behind
         self.policy = LinkPolicy(
@@ -196,7 +200,7 @@ class Companion(Closing):
         self.started = False
         #: the setpoints' unbroken run, which Rover's radio failsafe judges
         #: (usvlink.companion.rcfeed): neutral ones whenever the formation's are not sent
-        self.feed = SetpointFeed()
+        self.feed = SetpointFeed(feed_gap_s(scenario.controller.control_rate_hz))
         self.neutral_setpoints = 0
         self._stamps = StampWindow()  # the newest ODOMETRY stamps: rate and hold
         self._hold_said_s = 1.0 / scenario.controller.control_rate_hz  # the hold last logged

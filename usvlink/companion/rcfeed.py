@@ -26,20 +26,28 @@ from dataclasses import dataclass
 NEUTRAL_PERIOD_S = 0.05
 #: The feed has run this long (s) before the companion asks for the driving mode.
 ENGAGE_AFTER_S = 0.1
-#: A gap this long (s) between setpoints breaks the feed: Rover's shortest ``RC_FS_TIMEOUT``.
+#: A gap this long (s) between setpoints breaks the feed: Rover's shortest ``RC_FS_TIMEOUT``
+#: (or two sample periods, where samples come slower than 4 Hz: a feed that slow is warned of,
+#: ``usvlink.control.sampling.radio_failsafe_warning``, and still counted as one).
 FEED_GAP_S = 0.5
+
+
+def feed_gap_s(sample_rate_hz: float) -> float:
+    """The gap that breaks a feed of setpoints sent once per sample at ``sample_rate_hz``."""
+    return max(FEED_GAP_S, 2.0 / sample_rate_hz)
 
 
 @dataclass
 class SetpointFeed:
     """When the unbroken run of setpoints to the autopilot began, and when the last went."""
 
+    gap_s: float = FEED_GAP_S
     since_s: float | None = None
     last_s: float | None = None
 
     def sent(self, t_s: float) -> None:
         """A setpoint went at telemetry time ``t_s``."""
-        if self.last_s is None or not 0.0 <= t_s - self.last_s < FEED_GAP_S:
+        if self.last_s is None or not 0.0 <= t_s - self.last_s < self.gap_s:
             self.since_s = t_s
         self.last_s = t_s
 
@@ -49,7 +57,7 @@ class SetpointFeed:
 
     def fed_s(self, t_s: float) -> float:
         """How long the feed has run unbroken at ``t_s``; 0 when it is not running."""
-        if self.since_s is None or self.last_s is None or not 0.0 <= t_s - self.last_s < FEED_GAP_S:
+        if self.since_s is None or self.last_s is None or not 0.0 <= t_s - self.last_s < self.gap_s:
             return 0.0
         return self.last_s - self.since_s
 

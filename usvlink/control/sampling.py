@@ -146,6 +146,28 @@ def setpoint_rate_warning(scenario: Scenario) -> tuple[str, str] | None:
     )
 
 
+#: Below this rate (Hz) the setpoints a companion sends once per sample come further apart
+#: than half of Rover's default ``RC_FS_TIMEOUT`` (1 s).
+RADIO_FAILSAFE_MIN_HZ = 2.0
+
+
+def radio_failsafe_warning(scenario: Scenario) -> tuple[str, str] | None:
+    """(key, reason) when the companions' setpoints, one per sample, come too seldom for
+    ArduPilot Rover's radio failsafe (``FS_THR_ENABLE``, ``Rover::radio_failsafe_check``):
+    without an RC receiver they are its RC input, and no new one for ``RC_FS_TIMEOUT`` is a
+    lost radio. None at or above ``RADIO_FAILSAFE_MIN_HZ``."""
+    rate = scenario.controller.control_rate_hz
+    if rate >= RADIO_FAILSAFE_MIN_HZ * (1.0 - 1e-9):
+        return None
+    return (
+        "controller.control_rate_hz",
+        f"setpoints at {rate:g} Hz, {1.0 / rate:.3g} s apart, but ArduPilot Rover's radio "
+        "failsafe (FS_THR_ENABLE) finds its RC input lost when no new setpoint came for "
+        "RC_FS_TIMEOUT (1 s by default, 0.5 s at the least; Rover::radio_failsafe_check); "
+        f"control at {RADIO_FAILSAFE_MIN_HZ:g} Hz or more",
+    )
+
+
 #: A measured telemetry rate below this fraction of the one asked for is reported.
 RATE_SHORT_OF_ASKED = 0.9
 
