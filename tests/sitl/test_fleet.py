@@ -214,10 +214,14 @@ def test_a_dead_companions_thrust_stops_at_the_radio_failsafe(
     boat's RC input (``FS_THR_ENABLE 1``, the fleet's file): the autopilot keeps the last
     reading until it has read no new one for ``RC_FS_TIMEOUT`` (1 s), then MANUAL takes none
     (the thrust stops) and ``FS_TIMEOUT`` (1.5 s) later it fails safe to HOLD. The summary
-    says when the thrusters stopped, from the simulator's record."""
-    _, out, _ = fleet_with_a_killed_companion(
-        tmp_path, case2_path, 1, 10, "--lockstep", restart=False
+    says when the thrusters stopped, from the simulator's record. The autopilots read as
+    Rover reads (``rc_input = "scheduled"``): without the radio failsafe the last setpoint
+    would drive on until the GCS failsafe's HOLD, 3.5 s after it."""
+    source = tmp_path / "rover_reads.toml"
+    source.write_text(
+        case2_path.read_text().replace('rc_input = "on_arrival"', 'rc_input = "scheduled"', 1)
     )
+    _, out, _ = fleet_with_a_killed_companion(tmp_path, source, 1, 10, "--lockstep", restart=False)
     s = json.loads((out / "summary.json").read_text())
     (span,) = s["uncontrolled"]
     assert span["vessel"] == 1 and span["to_s"] is None
