@@ -228,7 +228,9 @@ def test_a_dead_companions_thrust_stops_at_the_radio_failsafe(
     boot, lost = s["autopilots"]["1"]["radio_failsafe"]
     # from boot until its companion's first (neutral) setpoint was read, before the start
     assert boot["last_input_s"] is None and boot["to_s"] is not None and boot["to_s"] < 0.0
-    assert lost["to_s"] is None and lost["last_input_s"] <= span["from_s"]
+    # the last setpoint came before the launcher saw the exit, and was read at most one
+    # 50 Hz read later
+    assert lost["to_s"] is None and lost["last_input_s"] <= span["from_s"] + 0.02
     assert 1.0 < lost["from_s"] - lost["last_input_s"] <= 1.0 + 0.02  # one 50 Hz read late
     series = read_timeseries(out / "vessel-1.csv")
     t = series["t_s"] - s["summary_from_s"]  # the record from boot, the summary from the start
