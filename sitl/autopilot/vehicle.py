@@ -381,6 +381,7 @@ class Autopilot:
         )
         #: channel -> (the table, its version, its RC range), as _rc_range read them
         self._rc_ranges: dict[int, tuple[ParameterTable, int, tuple[int, int, int, int]]] = {}
+        self._neutral_read: tuple[ParameterTable, int, tuple[int, int], bool] | None = None
         #: (the table, its version, MANUAL's mixing), as _mixing read it
         self._mixing_read: tuple[ParameterTable, int, Mixing] | None = None
         #: MOT_SLEWRATE's state: the last main-loop tick taken, and the (throttle %, steering
@@ -702,18 +703,28 @@ class Autopilot:
             return OutputSource.NONE
         if self.failsafe_bits & FAILSAFE_THROTTLE:
             return OutputSource.NONE  # MANUAL takes no input (``_motor_input``)
-        held = [self._pwm(channel) != 0 for channel in (THROTTLE_CHANNEL, STEERING_CHANNEL)]
-        if not any(held):
+        pwms = (self._pwm(THROTTLE_CHANNEL), self._pwm(STEERING_CHANNEL))
+        if pwms[0] == 0 and pwms[1] == 0:
             return OutputSource.NONE
         by = self.radio_by if self._read_period_s > 0.0 else self.override_by
-        if all(held) and by == companion:
-            if (
-                self.channel_in(THROTTLE_CHANNEL, THROTTLE_HIGH) == 0
-                and self.channel_in(STEERING_CHANNEL, STEERING_HIGH) == 0
-            ):
-                return OutputSource.NEUTRAL
-            return OutputSource.COMPANION
+        if pwms[0] != 0 and pwms[1] != 0 and by == companion:
+            return OutputSource.NEUTRAL if self._reads_neutral(pwms) else OutputSource.COMPANION
         return OutputSource.OTHER
+
+    def _reads_neutral(self, pwms: tuple[int, int]) -> bool:
+        """Whether the throttle and steering PWMs read as no input on their channels; the last
+        answer is kept until the PWMs or a parameter change (``output_source`` asks at every
+        event; the channels change only when a setpoint is taken)."""
+        p = self.params
+        kept = self._neutral_read
+        if kept is not None and kept[0] is p and kept[1] == p.version and kept[2] == pwms:
+            return kept[3]
+        neutral = (
+            rc_control_in(pwms[0], *self._rc_range(THROTTLE_CHANNEL), THROTTLE_HIGH) == 0
+            and rc_control_in(pwms[1], *self._rc_range(STEERING_CHANNEL), STEERING_HIGH) == 0
+        )
+        self._neutral_read = (p, p.version, pwms, neutral)
+        return neutral
 
     @property
     def follows_route(self) -> bool:

@@ -339,6 +339,27 @@ def test_the_firmware_dead_zone_swallows_small_setpoints() -> None:
     assert ap.actuator_commands()[0] == pytest.approx(10.0)
 
 
+def test_who_drives_the_outputs_and_setpoints_that_read_as_none() -> None:
+    """``output_source``: nothing disarmed or before any setpoint; the companion's setpoints,
+    or NEUTRAL where they read as no throttle and no steering, also through a dead zone set
+    after they came (the answer kept between calls follows the parameters)."""
+    ap = Autopilot(with_params())
+    companion = (255, 190)
+    assert ap.output_source(companion) == OutputSource.NONE
+    arm_manual(ap)
+    assert ap.output_source(companion) == OutputSource.NONE
+    ap.handle(manual(z=70, y=70), 0.1)  # 1535 us: 7 %, and 315 cd
+    assert ap.output_source(companion) == OutputSource.COMPANION
+    assert ap.output_source((245, 191)) == OutputSource.OTHER
+    ap.params.set("RC3_DZ", 40.0)
+    ap.params.set("RC1_DZ", 40.0)
+    assert ap.output_source(companion) == OutputSource.NEUTRAL
+    ap.params.set("RC1_DZ", 0.0)
+    assert ap.output_source(companion) == OutputSource.COMPANION
+    ap.handle(manual(z=0, y=0), 0.2)
+    assert ap.output_source(companion) == OutputSource.NEUTRAL
+
+
 @pytest.mark.parametrize(
     ("msg", "counter"),
     [

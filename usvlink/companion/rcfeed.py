@@ -45,9 +45,13 @@ class SetpointFeed:
     since_s: float | None = None
     last_s: float | None = None
 
+    def _unbroken(self, t_s: float) -> bool:
+        """Whether the last setpoint went less than ``gap_s`` before ``t_s``."""
+        return self.last_s is not None and 0.0 <= t_s - self.last_s < self.gap_s
+
     def sent(self, t_s: float) -> None:
         """A setpoint went at telemetry time ``t_s``."""
-        if self.last_s is None or not 0.0 <= t_s - self.last_s < self.gap_s:
+        if not self._unbroken(t_s):
             self.since_s = t_s
         self.last_s = t_s
 
@@ -57,7 +61,7 @@ class SetpointFeed:
 
     def fed_s(self, t_s: float) -> float:
         """How long the feed has run unbroken at ``t_s``; 0 when it is not running."""
-        if self.since_s is None or self.last_s is None or not 0.0 <= t_s - self.last_s < self.gap_s:
+        if self.since_s is None or self.last_s is None or not self._unbroken(t_s):
             return 0.0
         return self.last_s - self.since_s
 
