@@ -470,6 +470,7 @@ class AutopilotEndpoint(Closing):
         return min(
             ap.read_radio_due_s(),
             ap.motors_due_s(),
+            ap.failsafe_due_s(),
             *(link.rates.next_due_s() for link in self.links),
         )
 

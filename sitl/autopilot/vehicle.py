@@ -350,6 +350,8 @@ class Autopilot:
     failsafe_bits: int = 0
     failsafe_triggered: int = 0
     failsafe_start_s: float = 0.0
+    #: the last ``update``'s time (the failsafes were judged up to it)
+    failsafe_checked_s: float = -math.inf
     #: the radio failsafe's conditions, oldest first (``RADIO_LOSSES_KEPT`` at most)
     radio_losses: list[RadioLoss] = field(default_factory=list)
     #: where the vessel is, as its AHRS would say (set by the endpoint from the truth)
@@ -673,6 +675,12 @@ class Autopilot:
             self.radio_by = self.override_by
             self.last_rc_input_s = read_s
             self.counters["rc_reads"] += 1
+            if (
+                self.failsafe_bits & FAILSAFE_THROTTLE
+                and self._pwm(THROTTLE_CHANNEL) >= self.params["FS_THR_VALUE"]
+            ):
+                # Rover::radio_failsafe_check right after the read: valid input again
+                self._radio_regained(read_s)
         return True
 
     def read_radio_due_s(self) -> float:
@@ -760,49 +768,126 @@ class Autopilot:
                     del self.overrides[channel]
                     self.counters["overrides_expired"] += 1
         bits = 0
+        since_s = t_s
         if p["FS_THR_ENABLE"] != 0:
-            # no valid RC input for RC_FS_TIMEOUT, or the throttle channel reads below
-            # FS_THR_VALUE (nothing at all: no override read yet)
-            last = self.last_rc_input_s
-            low = self._pwm(THROTTLE_CHANNEL) < p["FS_THR_VALUE"]
-            if last is None or t_s - last > p["RC_FS_TIMEOUT"] or low:
+            lost, since_s = self._radio_lost(t_s)
+            if lost:
                 bits |= FAILSAFE_THROTTLE
-        self._note_radio_loss(bool(bits & FAILSAFE_THROTTLE), t_s)
+        self._note_radio_loss(bool(bits & FAILSAFE_THROTTLE), since_s, t_s)
         seen = self.gcs_last_seen_s
         if p["FS_GCS_ENABLE"] != 0 and seen is not None and t_s - seen >= p["FS_GCS_TIMEOUT"]:
             bits |= FAILSAFE_GCS
-        out = self._failsafe_trigger(bits, t_s)
+        out = self._failsafe_trigger(bits, t_s, since_s)
+        self.failsafe_checked_s = max(self.failsafe_checked_s, t_s)
         out.extend(MissionSend(send) for send in self.mission.update(t_s))
         return out
 
-    def _note_radio_loss(self, lost: bool, t_s: float) -> None:
+    def _radio_lost(self, t_s: float) -> tuple[bool, float]:
+        """``Rover::radio_failsafe_check`` as of ``t_s``: whether the radio counts as lost,
+        and from when a condition that begins now began. Lost: no valid RC input for more
+        than ``RC_FS_TIMEOUT`` (``millis() - failsafe.last_valid_rc_ms``), or the throttle
+        channel reading below ``FS_THR_VALUE`` (0 before any override was read). Reading as
+        Rover reads (``rc_input`` scheduled) the check runs after each 50 Hz read
+        (``Rover::read_radio``), so a condition begins on a read: the first more than the
+        timeout after the last valid input, unless a new override is read by then. On
+        arrival it is judged at ``t_s``."""
+        p = self.params
+        last = self.last_rc_input_s
+        low = self._pwm(THROTTLE_CHANNEL) < p["FS_THR_VALUE"]
+        period = self._read_period_s
+        if period <= 0.0:
+            return last is None or t_s - last > p["RC_FS_TIMEOUT"] or low, t_s
+        anchor = self._loop.anchor_s
+        k_now = read_radio_index(t_s, period, anchor)
+        if k_now < 0:  # before the first read: nothing judged yet
+            return bool(self.failsafe_bits & FAILSAFE_THROTTLE), t_s
+        if last is None or low:
+            return True, anchor + k_now * period
+        onset = self._radio_onset_s(last)
+        if onset > t_s + SAME_INSTANT_S or self.read_radio_due_s() <= onset + SAME_INSTANT_S:
+            return False, t_s
+        return True, onset
+
+    def _radio_onset_s(self, last_input_s: float) -> float:
+        """The first read more than ``RC_FS_TIMEOUT`` after valid input at ``last_input_s``."""
+        period = self._read_period_s
+        anchor = self._loop.anchor_s
+        timeout = self.params["RC_FS_TIMEOUT"]
+        return anchor + (read_radio_index(last_input_s + timeout, period, anchor) + 1) * period
+
+    def failsafe_due_s(self) -> float:
+        """Reading as Rover reads: the next read at which a failsafe can change without a
+        message coming (the radio failsafe's condition begins, or ``FS_TIMEOUT`` has passed
+        over a condition: ``Rover::failsafe_trigger`` runs after every read); else never."""
+        period = self._read_period_s
+        if period <= 0.0:
+            return math.inf
+        p = self.params
+        anchor = self._loop.anchor_s
+        last = self.last_rc_input_s
+        due = math.inf
+        if self.failsafe_bits == 0:
+            if p["FS_THR_ENABLE"] != 0 and last is not None:
+                due = self._radio_onset_s(last)
+        elif self.failsafe_triggered == 0 and self._may_trigger():
+            start = self.failsafe_start_s + p["FS_TIMEOUT"]
+            due = anchor + (read_radio_index(start, period, anchor) + 1) * period
+        if due <= self.failsafe_checked_s + SAME_INSTANT_S:
+            # judged there already and nothing changed: the next read judges again
+            due = anchor + (read_radio_index(self.failsafe_checked_s, period, anchor) + 1) * period
+        return due
+
+    def _may_trigger(self) -> bool:
+        """``Rover::failsafe_trigger`` acts outside RTL, and outside HOLD unless ``FS_OPTIONS``
+        bit 0 says so."""
+        in_hold = self.mode == RoverMode.HOLD and not int(self.params["FS_OPTIONS"]) & 1
+        return self.mode != RoverMode.RTL and not in_hold
+
+    def _judged_s(self, t_s: float) -> float:
+        """When the failsafes were last judged by ``t_s``: Rover's last read at or before it
+        (``rc_input`` scheduled), else ``t_s``."""
+        period = self._read_period_s
+        if period <= 0.0:
+            return t_s
+        anchor = self._loop.anchor_s
+        return anchor + read_radio_index(t_s, period, anchor) * period
+
+    def _note_radio_loss(self, lost: bool, since_s: float, t_s: float) -> None:
+        """A condition that begins (at ``since_s``) or ends (at ``t_s``; reading as Rover
+        reads, the read that took new input ends it, ``read_radio``)."""
         was = bool(self.failsafe_bits & FAILSAFE_THROTTLE)
         if lost and not was:
             self.counters["radio_losses"] += 1
             if len(self.radio_losses) < RADIO_LOSSES_KEPT:
-                self.radio_losses.append(RadioLoss(self.last_rc_input_s, t_s))
-        elif was and not lost and self.radio_losses and self.radio_losses[-1].to_s is None:
+                self.radio_losses.append(RadioLoss(self.last_rc_input_s, since_s))
+        elif was and not lost:
+            self._radio_regained(t_s)
+
+    def _radio_regained(self, t_s: float) -> None:
+        """The radio failsafe's condition ends at ``t_s``."""
+        self.failsafe_bits &= ~FAILSAFE_THROTTLE
+        if self.radio_losses and self.radio_losses[-1].to_s is None:
             self.radio_losses[-1].to_s = t_s
 
-    def _failsafe_trigger(self, bits: int, t_s: float) -> list[Action]:
-        """``Rover::failsafe_trigger`` over both events at once."""
+    def _failsafe_trigger(self, bits: int, t_s: float, since_s: float) -> list[Action]:
+        """``Rover::failsafe_trigger`` over both events at once; a condition that begins now
+        began at ``since_s``. Reading as Rover reads, ``FS_TIMEOUT`` is judged at the last
+        read by ``t_s``."""
         out: list[Action] = []
         old = self.failsafe_bits
         self.failsafe_bits = bits
         if old == 0 and bits != 0:
-            self.failsafe_start_s = t_s
+            self.failsafe_start_s = since_s
         if self.failsafe_triggered != 0 and bits == 0:
             names = _names(self.failsafe_triggered)
             out.append(StatusText(MAV.MAV_SEVERITY_INFO, f"{names} Failsafe Cleared"))
         self.failsafe_triggered &= bits
         p = self.params
-        in_hold = self.mode == RoverMode.HOLD and not int(p["FS_OPTIONS"]) & 1
         if (
             self.failsafe_triggered == 0
             and bits != 0
-            and t_s - self.failsafe_start_s > p["FS_TIMEOUT"]
-            and self.mode != RoverMode.RTL
-            and not in_hold
+            and self._judged_s(t_s) - self.failsafe_start_s > p["FS_TIMEOUT"] + SAME_INSTANT_S
+            and self._may_trigger()
         ):
             self.failsafe_triggered = bits
             self.counters["failsafe"] += 1

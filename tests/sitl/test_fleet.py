@@ -231,7 +231,8 @@ def test_a_dead_companions_thrust_stops_at_the_radio_failsafe(
     # the last setpoint came before the launcher saw the exit, and was read at most one
     # 50 Hz read later
     assert lost["to_s"] is None and lost["last_input_s"] <= span["from_s"] + 0.02
-    assert 1.0 < lost["from_s"] - lost["last_input_s"] <= 1.0 + 0.02  # one 50 Hz read late
+    # on the first 50 Hz read more than RC_FS_TIMEOUT after it (Rover::radio_failsafe_check)
+    assert lost["from_s"] - lost["last_input_s"] == pytest.approx(1.02, abs=1e-6)
     series = read_timeseries(out / "vessel-1.csv")
     t = series["t_s"] - s["summary_from_s"]  # the record from boot, the summary from the start
     force = np.abs(series["tau_u_n"]) + np.abs(series["tau_r_nm"])
@@ -241,7 +242,8 @@ def test_a_dead_companions_thrust_stops_at_the_radio_failsafe(
     assert span["thrust_until_s"] <= lost["from_s"] + 0.03  # the record's next row
     assert not force[t >= lost["from_s"] + 0.03].any()
     hold = t[(series["mode"] == 4) & (t > 0.0)]
-    assert hold.size and hold[0] == pytest.approx(lost["from_s"] + 1.5, abs=0.03)
+    # on the first read more than FS_TIMEOUT after the condition began: the next row shows it
+    assert hold.size and lost["from_s"] + 1.52 - 1e-6 <= hold[0] <= lost["from_s"] + 1.52 + 0.03
     assert s["autopilots"]["1"]["final_mode"] == "HOLD"
     assert s["autopilots"]["1"]["counters"]["failsafe"] == 1
     assert any("its thrusters stopped at" in v for v in s["violations"])

@@ -502,12 +502,49 @@ def test_an_expired_override_keeps_driving_until_the_radio_failsafe_zeroes_the_i
     arm_manual(guarded)
     guarded.handle(manual(800, 0), 0.0)
     guarded.read_radio(0.02)
-    guarded.update(0.5)
+    guarded.update(0.53)
     assert guarded.actuator_commands()[0] == pytest.approx(400.0)
-    guarded.update(0.53)  # 0.5 s since the read at 0.02
+    guarded.update(0.54)  # the first read more than 0.5 s after the read at 0.02
     assert guarded.actuator_commands() == (0.0, 0.0) and guarded.mode == RoverMode.MANUAL
     guarded.update(2.1)  # and FS_TIMEOUT (1.5 s) later, FS_ACTION: HOLD
     assert guarded.mode == RoverMode.HOLD
+
+
+def test_rover_judges_its_radio_failsafe_after_each_read() -> None:
+    """``Rover::read_radio`` runs ``radio_failsafe_check`` after each 50 Hz read, so the
+    condition begins on a read, the first more than ``RC_FS_TIMEOUT`` after the last valid
+    input (``millis() - last_valid_rc_ms > timeout``), however late the simulator looks; it
+    ends on the read that takes a new override; ``FS_ACTION`` comes on the first read more
+    than ``FS_TIMEOUT`` after it began (``Rover::failsafe_trigger``). ``failsafe_due_s``
+    names each of those reads, so the simulator stops there."""
+    ap = rover(FS_GCS_ENABLE=0, FS_THR_ENABLE=1, RC_FS_TIMEOUT=1.0, FS_TIMEOUT=1.5)
+    arm_manual(ap)
+    ap.handle(manual(800, 0), 0.105)
+    ap.read_radio(0.12)  # the last valid input
+    ap.update(0.12)
+    assert ap.failsafe_due_s() == pytest.approx(1.14)  # 1.12 is not more than 1 s after it
+    ap.update(1.13)
+    assert not ap.failsafe_bits and ap.actuator_commands()[0] == pytest.approx(400.0)
+    ap.update(1.15)  # looked at late: it began on the read at 1.14
+    assert ap.failsafe_bits and ap.actuator_commands() == (0.0, 0.0)
+    assert ap.radio_losses[-1].from_s == pytest.approx(1.14)
+    assert ap.failsafe_start_s == pytest.approx(1.14)
+    assert ap.failsafe_due_s() == pytest.approx(2.66)  # 2.64 is 1.5 s on, not more
+    ap.handle(manual(400, 0), 1.5)  # back before FS_ACTION: valid from the next read
+    assert ap.read_radio_due_s() == pytest.approx(1.52)
+    ap.read_radio(1.52)
+    assert not ap.failsafe_bits and ap.actuator_commands()[0] == pytest.approx(200.0)
+    assert ap.radio_losses[-1].to_s == pytest.approx(1.52)
+    assert ap.update(1.53) == [] and ap.counters["failsafe"] == 0
+    assert ap.failsafe_due_s() == pytest.approx(2.54)
+    assert ap.update(2.54) == [] and ap.failsafe_bits  # lost again: nothing since 1.52
+    assert ap.update(4.04) == [] and ap.mode == RoverMode.MANUAL  # 1.5 s on the read at 4.04
+    assert texts(ap.update(4.065)) == ["Radio Failsafe", "Mode HOLD"]  # judged at 4.06
+    assert ap.failsafe_due_s() == math.inf
+    assert [(r.from_s, r.to_s) for r in ap.radio_losses][-2:] == [
+        (pytest.approx(1.14), pytest.approx(1.52)),
+        (pytest.approx(2.54), None),
+    ]
 
 
 def test_who_sets_the_actuators() -> None:
