@@ -1,8 +1,9 @@
 """How ArduPilot Rover reads a setpoint through its RC channels: pure, and compiled into the
 offline kernel, so the offline loop can apply exactly what the networked autopilot applies.
 
-- ``axis_to_pwm``: a MANUAL_CONTROL axis onto a channel's PWM range
-  (``GCS_MAVLINK::manual_override``, offset 1000, scaler 2000; INT16_MAX releases the channel).
+- ``axis_to_pwm`` (``usvlink.mavlink.ardupilot``, which the companion shares): a
+  MANUAL_CONTROL axis onto a channel's PWM range (``GCS_MAVLINK::manual_override``, offset
+  1000, scaler 2000; INT16_MAX releases the channel).
 - ``rc_control_in``: the channel's input (``RC_Channel::pwm_to_angle_dz_trim``): constrained to
   its range, zero in the dead zone around trim, scaled with C's integer division.
 - ``rc_norm_input_dz``: the channel's input in [-1, 1] (``RC_Channel::norm_input_dz``), which
@@ -42,8 +43,9 @@ from usvlink.mavlink.ardupilot import (
     STEER_DEFAULT,
     STEER_DIR_REVERSED_WHEN_REVERSING,
     STEER_TWO_PADDLES,
+    axis_to_pwm,
 )
-from usvlink.mavlink.codec import INT16_MAX, axis_from_unit
+from usvlink.mavlink.codec import axis_from_unit
 
 #: What ``get_control_in`` returns at full deflection: centidegrees (SERVO_MAX), percent.
 STEERING_HIGH = 4500
@@ -230,14 +232,6 @@ def reverse_delayed(
     if throttle * last_throttle < 0.0 and now_s - last_output_s < delay_s:
         return 0.0, last_throttle, last_output_s
     return throttle, throttle, now_s
-
-
-@jitable
-def axis_to_pwm(value: int, low: int, high: int) -> int:
-    """A MANUAL_CONTROL axis onto a channel's range; INT16_MAX releases the channel (0)."""
-    if value == INT16_MAX:
-        return 0
-    return int(low + (high - low) * (value + 1000) / 2000.0)
 
 
 @jitable

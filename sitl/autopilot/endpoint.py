@@ -530,6 +530,7 @@ class AutopilotEndpoint(Closing):
             ap.mission.count,
             self._mission_state(),
             self.booted_us,
+            ap.rc_pwms(),
         )
 
     def _mission_state(self) -> int:

@@ -61,6 +61,7 @@ def _rc(n: int, role: str) -> tuple[ParamSpec, ...]:
 #: ArduPilot's SRn_ stream-rate groups that mean something here -> MAV_DATA_STREAM ids.
 STREAM_GROUPS = {
     "EXT_STAT": 2,  # MAV_DATA_STREAM_EXTENDED_STATUS
+    "RC_CHAN": 3,  # MAV_DATA_STREAM_RC_CHANNELS
     "POSITION": 6,
     "EXTRA1": 10,
     "EXTRA2": 11,

@@ -25,18 +25,21 @@ TELEMETRY_MESSAGES = (
     "GPS_GLOBAL_ORIGIN",
     "SYSTEM_TIME",
     "MISSION_CURRENT",
+    "RC_CHANNELS",
 )
 #: ArduPilot-like defaults on a vessel's own link, and on the fleet GCS stream.
 DEFAULT_RATES_HZ = dict(
-    zip(TELEMETRY_MESSAGES, (1, 1, 10, 10, 10, 0, 4, 0.2, 0.2, 1, 1), strict=True)
+    zip(TELEMETRY_MESSAGES, (1, 1, 10, 10, 10, 0, 4, 0.2, 0.2, 1, 1, 0), strict=True)
 )
 DEFAULT_GCS_RATES_HZ = dict(
-    zip(TELEMETRY_MESSAGES, (1, 1, 5, 0, 5, 0, 2, 0.2, 0.2, 0.5, 1), strict=True)
+    zip(TELEMETRY_MESSAGES, (1, 1, 5, 0, 5, 0, 2, 0.2, 0.2, 0.5, 1, 0), strict=True)
 )
 #: ArduPilot's REQUEST_DATA_STREAM groups, restricted to what we stream.
 DATA_STREAMS: dict[int, tuple[str, ...]] = {
     int(MAV.MAV_DATA_STREAM_EXTENDED_STATUS): ("SYS_STATUS", "MISSION_CURRENT"),
     int(MAV.MAV_DATA_STREAM_POSITION): ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    # Rover's STREAM_RC_CHANNELS also has SERVO_OUTPUT_RAW, not simulated
+    int(MAV.MAV_DATA_STREAM_RC_CHANNELS): ("RC_CHANNELS",),
     int(MAV.MAV_DATA_STREAM_EXTRA1): ("ATTITUDE",),
     int(MAV.MAV_DATA_STREAM_EXTRA2): ("VFR_HUD",),
     int(MAV.MAV_DATA_STREAM_EXTRA3): ("SYSTEM_TIME",),

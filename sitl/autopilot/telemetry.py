@@ -34,6 +34,8 @@ SENSORS = int(
 # so that ground stations do not announce a breach.
 HEALTH = SENSORS | int(MAV.MAV_SYS_STATUS_GEOFENCE)
 NAN21 = [math.nan] + [0.0] * 20
+#: RC_CHANNELS' rssi when no RSSI source is set up (``GCS_MAVLINK::receiver_rssi``)
+RSSI_UNKNOWN = 255
 
 
 class VehicleSnapshot(NamedTuple):
@@ -60,6 +62,8 @@ class VehicleSnapshot(NamedTuple):
     #: how long the autopilot had been up at simulated t = 0, in microseconds: its telemetry
     #: clock reads that much more than simulated time (``[vessel.sim] booted_before_s``)
     booted_us: int = 0
+    #: what RC channels 1-8 read, PWM us (0: nothing read yet), as RC_CHANNELS reports them
+    rc_pwm: tuple[int, ...] = ()
 
 
 def ground_velocity(psi: float, u: float, v: float) -> tuple[float, float]:
@@ -191,6 +195,12 @@ def encode(
             MAV.MAV_ESTIMATOR_TYPE_AUTOPILOT,
             100,
         )
+    if name == "RC_CHANNELS":
+        # GCS_MAVLINK::send_rc_channels: each channel's radio_in (RC_Channels::get_radio_in),
+        # the overrides as the last read took them; no receiver is fitted, so no valid
+        # channels (get_valid_channel_count) and an unknown RSSI
+        pwm = [*snap.rc_pwm[:18], *([0] * (18 - min(len(snap.rc_pwm), 18)))]
+        return mav.rc_channels_encode(boot_ms, 0, *pwm, RSSI_UNKNOWN)
     if name == "VFR_HUD":
         speed = math.hypot(vn, ve)
         return mav.vfr_hud_encode(

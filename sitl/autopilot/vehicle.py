@@ -60,7 +60,6 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 from sitl.autopilot.channels import (
     STEERING_HIGH,
     THROTTLE_HIGH,
-    axis_to_pwm,
     full_scale_sum,
     manual_pilot,
     motor_steering,
@@ -96,7 +95,13 @@ from sitl.autopilot.params import (
 from sitl.autopilot.rcin import RC_INPUT_SCHEDULED, read_radio_index, read_radio_period_s
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
-from usvlink.mavlink.ardupilot import STEER_TWO_PADDLES, input_expo, skid_steering, sysid_is_gcs
+from usvlink.mavlink.ardupilot import (
+    STEER_TWO_PADDLES,
+    axis_to_pwm,
+    input_expo,
+    skid_steering,
+    sysid_is_gcs,
+)
 from usvlink.mavlink.codec import (
     INT16_MAX,
     MAV,
@@ -171,6 +176,8 @@ class OutputSource(enum.IntEnum):
 
 #: Failsafe event bits (``Rover.h`` FAILSAFE_EVENT_*), and the words Rover's texts use.
 FAILSAFE_THROTTLE = 1
+#: the channels RC_CHANNELS_OVERRIDE can set, and RC_CHANNELS reports here
+RC_CHANNELS_REPORTED = 8
 FAILSAFE_GCS = 2
 FAILSAFE_NAMES = {FAILSAFE_THROTTLE: "Radio", FAILSAFE_GCS: "GCS"}
 #: MAV_PROTOCOL_CAPABILITY bits this autopilot honestly has.
@@ -435,6 +442,11 @@ class Autopilot:
             return self.radio_in.get(channel, 0)
         held = self.overrides.get(channel)
         return 0 if held is None else held[0]
+
+    def rc_pwms(self) -> tuple[int, ...]:
+        """What channels 1-``RC_CHANNELS_REPORTED`` read now, PWM us (0: nothing read), as
+        RC_CHANNELS reports them."""
+        return tuple(self._pwm(channel) for channel in range(1, RC_CHANNELS_REPORTED + 1))
 
     def channel_in(self, channel: int, full: int, stored: bool = False) -> int:
         """The channel's control input now: its reading, or neutral (no receiver);

@@ -27,7 +27,9 @@ from mavhelpers import (
 )
 from pymavlink import mavutil
 
+from sitl.autopilot.params import SPECS
 from sitl.synthetic import GCS_ONLY_PARAMS, line_fleet_toml
+from usvlink.mavlink.ardupilot import axis_to_pwm
 
 #: networked runs paced by the wall clock
 pytestmark = pytest.mark.realtime
@@ -302,6 +304,42 @@ def test_set_message_interval_and_request_message(fleet: dict[str, Any]) -> None
     conn.mav.request_data_stream_send(sysid, 1, MAV.MAV_DATA_STREAM_POSITION, 4, 1)
     time.sleep(0.3)
     assert _measure_rates(conn, sysid, 2.5)["GLOBAL_POSITION_INT"] == pytest.approx(4.0, rel=0.1)
+
+
+def test_rc_channels_report_what_the_channels_read(fleet: dict[str, Any]) -> None:
+    """RC_CHANNELS, asked for by SET_MESSAGE_INTERVAL, reports each channel's reading
+    (``GCS_MAVLINK::send_rc_channels``): nothing (0) before any setpoint, then the PWMs a
+    MANUAL_CONTROL lands on (``GCS_MAVLINK::manual_override`` onto RC1 and RC3's ranges); no
+    receiver is fitted, so no valid channels and an unknown RSSI."""
+    conn = connect(port(fleet, 0))
+    sysid = 1
+    heartbeat_from(conn, sysid)
+    ack = command(
+        conn, sysid, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_RC_CHANNELS, 50_000
+    )
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+
+    def report(m: Any) -> bool:
+        return bool(m.get_type() == "RC_CHANNELS" and m.get_srcSystem() == sysid)
+
+    first = wait_for(conn, report, 2.0)
+    assert (first.chan1_raw, first.chan3_raw) == (0, 0)
+    assert first.chancount == 0 and first.rssi == 255
+    arm_manual(conn, sysid)
+    rc = {name: SPECS[name].default for name in ("RC1_MIN", "RC1_MAX", "RC3_MIN", "RC3_MAX")}
+    expected = (
+        axis_to_pwm(500, int(rc["RC1_MIN"]), int(rc["RC1_MAX"])),
+        axis_to_pwm(600, int(rc["RC3_MIN"]), int(rc["RC3_MAX"])),
+    )
+    assert expected == (1700, 1740)
+    seen = None
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline and seen != expected:
+        conn.mav.manual_control_send(sysid, 0, 500, 600, 0, 0)
+        msg = conn.recv_match(blocking=True, timeout=0.02)
+        if msg is not None and report(msg):
+            seen = (msg.chan1_raw, msg.chan3_raw)
+    assert seen == expected
 
 
 def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, Any]) -> None:

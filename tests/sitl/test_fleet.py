@@ -22,6 +22,7 @@ from sitl.replay import read_networked_timing, replay_world
 from sitl.scenario import load_world
 from sitl.synthetic import with_ports
 from usvlink.companion.judge import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS
+from usvlink.companion.readback import READBACK_RATE_HZ
 from usvlink.report.figures import FIGURE_NAMES, build_figures, write_report
 from usvlink.rundir import read_timeseries
 
@@ -277,6 +278,33 @@ def test_a_realistic_fleet_over_a_lossy_delayed_radio(tmp_path: Path) -> None:
         delay = s["actuation_delay_ms"][vid]
         assert sum(delay["count_by_ms"].values()) > 0.9 * 40 * 50
         assert 0.0 <= delay["p50"] <= 10.0 and delay["p50"] <= delay["p99"] <= delay["max"]
+    for vid in ("0", "1", "2", "3"):
+        # Rover read the setpoints: every RC_CHANNELS judged showed one of them
+        rb = s["controllers"][vid]["rc_readback"]
+        assert rb["matched"] > 0.8 * 40 * READBACK_RATE_HZ, (vid, rb)
+        assert rb["foreign"] == 0 and rb["warnings"] == 0, (vid, rb)
+
+
+def test_a_companion_whose_setpoints_the_autopilot_drops_says_so(tmp_path: Path) -> None:
+    """The autopilots take setpoints from system id 250 only (``MAV_GCS_SYSID``), and hear
+    everyone else (``MAV_OPTIONS 0``): each companion (255) arms its boat and asks for MANUAL,
+    which are taken, but its setpoints are dropped. Its RC_CHANNELS read back shows channels
+    that read nothing: the parameter finding names the cause, and, from the channels, the
+    followers warn that their setpoints are not read."""
+    base = free_port_block(7)
+    config = tmp_path / "realistic.toml"
+    text = with_ports((ROOT / "configs" / "realistic_case2.toml").read_text(), base)
+    params = "MAV_GCS_SYSID = 250, MAV_GCS_SYSID_HI = 0, MAV_OPTIONS = 0, FS_THR_ENABLE = 0"
+    config.write_text(text + f"\n[sim.autopilot]\nparams = {{ {params} }}\n")
+    s = headless_fleet(config, tmp_path / "run", "--duration", "4", "--lockstep")
+    for vid in ("1", "2", "3"):
+        c = s["controllers"][vid]
+        rb = c["rc_readback"]
+        assert rb["matched"] == 0 and rb["foreign"] > 10, (vid, rb)
+        assert rb["last_foreign_pwm"] == [0, 0] and rb["warnings"] == 1, (vid, rb)
+        assert any(f.startswith("MAV_GCS_SYSID 250") for f in c["autopilot_param_findings"])
+        assert s["autopilots"][vid]["counters"]["dropped_not_gcs_setpoint"] > 0
+    assert s["controllers"]["0"]["rc_readback"]["warnings"] == 0  # the leader drives in AUTO
 
 
 def test_a_rover_left_at_its_default_loop_rate_streams_slower_and_the_companion_says_so(

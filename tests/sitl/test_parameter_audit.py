@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from mavhelpers import pair_fleet_run
 
-from usvlink.companion.autopilot_params import AUDITED
+from usvlink.companion.autopilot_params import AUDITED, CHANNEL_RANGES
 
 #: the follower of the paper's pair (``sitl.synthetic.pair_toml``)
 FOLLOWER = "1"
@@ -19,7 +19,8 @@ def test_the_fleet_file_passes_and_firmware_defaults_are_named(tmp_path: Path) -
     for name in ("shipped", "left"):
         (tmp_path / name).mkdir()
     shipped = pair_fleet_run(tmp_path / "shipped", seconds=4.0)["controllers"][FOLLOWER]
-    assert sorted(shipped["autopilot_params"]) == sorted(AUDITED)  # every one read
+    # every one read, and the channels' ranges for the read-back
+    assert sorted(shipped["autopilot_params"]) == sorted((*AUDITED, *CHANNEL_RANGES))
     assert shipped["autopilot_param_findings"] == []
     parm = tmp_path / "defaults.parm"
     # a skid-steering boat at the firmware's steer type, slew and override time, with a

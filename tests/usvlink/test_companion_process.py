@@ -31,7 +31,7 @@ from usvlink.bus.codec import (
     encode_state,
 )
 from usvlink.bus.session import BusConfig, open_session
-from usvlink.companion.autopilot_params import AUDITED
+from usvlink.companion.autopilot_params import AUDITED, CHANNEL_RANGES
 from usvlink.rundir import read_timeseries
 
 #: networked runs paced by the wall clock
@@ -238,7 +238,7 @@ def test_autopilot_reboot_is_detected_and_the_pair_reforms(pair: dict[str, Any])
     )
     before = w.latest(1)
     assert before is not None and before["clock_restarts"] == 0
-    assert sorted(before["autopilot_params"]) == sorted(AUDITED)
+    assert sorted(before["autopilot_params"]) == sorted((*AUDITED, *CHANNEL_RANGES))
     rc, *_ = pair["sim"].stop()
     assert rc == 0
     pair["sim"] = SitlProcess(pair["config"], pair["tmp"] / "run2")
@@ -259,7 +259,7 @@ def test_autopilot_reboot_is_detected_and_the_pair_reforms(pair: dict[str, Any])
             and d["autopilot"]["mode"] == 0
             and d["autopilot"]["armed"]
             # forgotten at the restart and read again from the new autopilot
-            and sorted(d["autopilot_params"]) == sorted(AUDITED)
+            and sorted(d["autopilot_params"]) == sorted((*AUDITED, *CHANNEL_RANGES))
         )
 
     w.until(reformed, 90.0, "both companions resynchronised, the follower in formation again")

@@ -44,6 +44,9 @@ AUDITED = (
     "FS_THR_ENABLE",
     "RC_FS_TIMEOUT",
 )
+#: the channels' ranges, which say where each setpoint lands (``axis_to_pwm``) when the
+#: autopilot's RC_CHANNELS is read back (``usvlink.companion.readback``)
+CHANNEL_RANGES = ("RC3_MIN", "RC3_MAX", "RC1_MIN", "RC1_MAX")
 #: the longest an override should outlive its companion (s): the fleet's file sets 1
 OVERRIDE_TIME_MAX_S = 1.0
 

@@ -50,7 +50,7 @@ from usvlink.bus.codec import (
 )
 from usvlink.bus.lockstep import LockstepClock
 from usvlink.companion.actuation import ActuationDelay
-from usvlink.companion.autopilot_params import AUDITED, parameter_findings
+from usvlink.companion.autopilot_params import AUDITED, CHANNEL_RANGES, parameter_findings
 from usvlink.companion.fleettime import FleetTime
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
@@ -65,6 +65,7 @@ from usvlink.companion.policy import (
     judge_sample,
 )
 from usvlink.companion.rcfeed import SetpointFeed, feed_gap_s
+from usvlink.companion.readback import READBACK_RATE_HZ, ReadBack, Report
 from usvlink.companion.samplelog import SampleLog
 from usvlink.control.build import follower_params
 from usvlink.control.formation import (
@@ -92,7 +93,16 @@ from usvlink.control.sampling import (
     setpoint_rate_warning,
 )
 from usvlink.geodesy import Datum, geodetic_to_ned, ned_to_geodetic
-from usvlink.mavlink.codec import MAV, RoverMode, from_deg_e7, latency_tag, quaternion_yaw
+from usvlink.mavlink.ardupilot import axis_to_pwm
+from usvlink.mavlink.codec import (
+    MAV,
+    UINT16_MAX,
+    RoverMode,
+    axis_from_unit,
+    from_deg_e7,
+    latency_tag,
+    quaternion_yaw,
+)
 from usvlink.mavlink.link import AutopilotLink
 from usvlink.numeric import AgeHistogram
 from usvlink.resources import Closing
@@ -109,6 +119,8 @@ PARAM_ASKS_MAX = 25
 HEARTBEAT_PERIOD_S = 1.0
 #: SYSTEM_TIME's rate: the UTC offset followed as the autopilot's RTC is set or moves.
 SYSTEM_TIME_RATE_HZ = 1.0
+#: RC_CHANNELS is asked for again when none has come for this long (wall s)
+READBACK_SILENT_S = 2.0
 #: A change of the assumed hold is logged at INFO when it moves this fraction from the last
 #: one logged so (at DEBUG otherwise).
 HOLD_SAID_CHANGE = 0.25
@@ -202,6 +214,11 @@ class Companion(Closing):
         #: (usvlink.companion.rcfeed): neutral ones whenever the formation's are not sent
         self.feed = SetpointFeed(feed_gap_s(scenario.controller.control_rate_hz))
         self.neutral_setpoints = 0
+        #: the autopilot's RC_CHANNELS against the setpoints sent (usvlink.companion.readback)
+        self.readback = ReadBack()
+        self.readback_reports = 0  # RC_CHANNELS taken, judged or not
+        self.readback_warnings = 0
+        self._readback_wall: float | None = None  # the last RC_CHANNELS arrived
         self._stamps = StampWindow()  # the newest ODOMETRY stamps: rate and hold
         self._hold_said_s = 1.0 / scenario.controller.control_rate_hz  # the hold last logged
         #: what the measured rate means for the tuning (usvlink.control.sampling), and how
@@ -363,17 +380,22 @@ class Companion(Closing):
         if self.fleet_time.offset_us is None:
             self.link.request_message(MAV.MAVLINK_MSG_ID_SYSTEM_TIME)
         want = self._want_rate_hz()
-        if silent or self._sample_rate_hz() < RATE_SHORTFALL * want:
+        restream = silent or self._sample_rate_hz() < RATE_SHORTFALL * want
+        if restream:
             # the port's default streams are bandwidth on a serial link and wake-ups here:
             # off, and ODOMETRY alone at the control rate, with the UTC offset once a second
             self.link.stop_streams()
             self.link.request_rate(MAV.MAVLINK_MSG_ID_ODOMETRY, want)
             self.link.request_rate(MAV.MAVLINK_MSG_ID_SYSTEM_TIME, SYSTEM_TIME_RATE_HZ)
-        if not self.is_leader:
-            for name in AUDITED:
-                if name not in self.autopilot_params and self._param_asks[name] < PARAM_ASKS_MAX:
-                    self._param_asks[name] += 1
-                    self.link.request_parameter(name)
+        heard = self._readback_wall
+        if restream or heard is None or time.monotonic() - heard > READBACK_SILENT_S:
+            # the channels' readings (the stop above ends RC_CHANNELS' stream group too)
+            self.link.request_rate(MAV.MAVLINK_MSG_ID_RC_CHANNELS, READBACK_RATE_HZ)
+        asked = CHANNEL_RANGES if self.is_leader else (*AUDITED, *CHANNEL_RANGES)
+        for name in asked:
+            if name not in self.autopilot_params and self._param_asks[name] < PARAM_ASKS_MAX:
+                self._param_asks[name] += 1
+                self.link.request_parameter(name)
         fed = self.last_sample_s is not None and self.feed.ready(self.last_sample_s)
         if self.started and not self._engaged() and fed:
             # both at once: the autopilot takes them in order. Only once it has read our
@@ -392,8 +414,71 @@ class Companion(Closing):
         """No thrust and no yaw moment: keeps the autopilot's RC input fresh while the
         formation's setpoints are not sent (the leader's always; a follower's until engaged)."""
         self.link.manual_control(0.0, 0.0)
-        self.feed.sent(t)
+        self._sent(t, 0.0, 0.0)
         self.neutral_setpoints += 1
+
+    def _sent(self, t: float, throttle: float, steering: float) -> None:
+        """A setpoint for the sample at ``t`` went: the feed runs on, and where it lands on
+        the channels is kept to compare with their reports (once their ranges are read)."""
+        self.feed.sent(t)
+        pair = self._channel_pair(throttle, steering)
+        if pair is not None:
+            self.readback.sent(t, pair)
+
+    def _channel_pair(self, throttle: float, steering: float) -> tuple[int, int] | None:
+        """The (throttle RC3, steering RC1) PWMs a setpoint lands on; None before the
+        channels' ranges are read."""
+        v = self.autopilot_params
+        if not all(name in v for name in CHANNEL_RANGES):
+            return None
+        return (
+            axis_to_pwm(axis_from_unit(throttle), int(v["RC3_MIN"]), int(v["RC3_MAX"])),
+            axis_to_pwm(axis_from_unit(steering), int(v["RC1_MIN"]), int(v["RC1_MAX"])),
+        )
+
+    def _on_rc_channels(self, msg: Any) -> None:
+        """RC_CHANNELS from the autopilot: what its throttle and steering channels read,
+        compared with the setpoints sent lately once the feed has run
+        (``rcfeed.ENGAGE_AFTER_S``). A report that cannot be one (fields out of range) is
+        counted and dropped. While the companion drives, reports that are none of its
+        setpoints (0: the channel read nothing) for ``readback.STALE_S`` are warned of, once
+        per run of them."""
+        self._readback_wall = time.monotonic()
+        boot_ms, throttle, steering = msg.time_boot_ms, msg.chan3_raw, msg.chan1_raw
+        if not all(isinstance(x, int) for x in (boot_ms, throttle, steering)) or not (
+            0 <= throttle <= UINT16_MAX and 0 <= steering <= UINT16_MAX
+        ):
+            self.telemetry_rejected["rc_channels"] += 1
+            return
+        self.readback_reports += 1
+        t = boot_ms * 1e-3
+        last = self.feed.last_s
+        # judged once the feed has run long enough to be read (a report may be stamped a
+        # little before the newest setpoint's sample); 0 is a channel that read nothing
+        if last is None or not self.feed.ready(max(t, last)) or not self.readback.sent_pairs:
+            return  # not fed, or the channels' ranges not read yet
+        if self.readback.seen(t, (throttle, steering)) == Report.STALE and self._driving():
+            self.readback_warnings += 1
+            why = (
+                "it drops them (MAV_GCS_SYSID?)"
+                if throttle == 0 and steering == 0
+                else "another ground station, a joystick or a receiver drives, or the RC1/RC3 "
+                "ranges differ from those read"
+            )
+            log.warning(
+                "vessel %d: for %.1f s the autopilot's channels have read throttle %d us and "
+                "steering %d us, none of this companion's setpoints: %s",
+                self.vessel.id,
+                self.readback.unmatched_s(t),
+                throttle,
+                steering,
+                why,
+            )
+
+    def _driving(self) -> bool:
+        """Known armed in the mode this companion drives by its setpoints (MANUAL, a
+        follower's)."""
+        return not self.is_leader and self.link.armed and self.link.mode == int(RoverMode.MANUAL)
 
     def _wanted_mode(self) -> RoverMode:
         return RoverMode.AUTO if self.is_leader else RoverMode.MANUAL
@@ -457,7 +542,7 @@ class Companion(Closing):
         ground station set): one of ours is kept when a finite number, and the findings judged
         again; a finding new to this companion is logged once. Others are not ours to judge."""
         name = msg.param_id if isinstance(msg.param_id, str) else ""
-        if name not in AUDITED:
+        if name not in AUDITED and name not in CHANNEL_RANGES:
             return
         value = msg.param_value
         if not isinstance(value, float) or not math.isfinite(value):
@@ -516,6 +601,8 @@ class Companion(Closing):
             self.params = follower_params(self.scenario, self.vessel.id)
         self._stamps.clear()
         self.feed.clear()  # the rebooted autopilot has had no RC input
+        self.readback.clear()  # nor read any of the setpoints sent before
+        self._readback_wall = None  # and streams no RC_CHANNELS until asked again
         self.actuation.clear()
         self._acting.clear()
         # the parameters read again: the autopilot may have been set up anew before it booted
@@ -674,7 +761,7 @@ class Companion(Closing):
                 ahead,
             )
         self.link.manual_control(command[0], command[1], latency_tag(t))
-        self.feed.sent(t)
+        self._sent(t, command[0], command[1])
         if predicting:
             # this sample's own time from the estimate to the send, for the next estimate
             spent = time.monotonic() - begun
@@ -744,6 +831,16 @@ class Companion(Closing):
             "samples": self.samples,
             # setpoints of no thrust that kept Rover's RC input fresh (usvlink.companion.rcfeed)
             "neutral_setpoints": self.neutral_setpoints,
+            # the autopilot's RC_CHANNELS against the setpoints sent (readback)
+            "rc_readback": {
+                "reports": self.readback_reports,
+                "matched": self.readback.matched,
+                "foreign": self.readback.foreign,
+                "last_foreign_pwm": None
+                if self.readback.last_foreign is None
+                else list(self.readback.last_foreign),
+                "warnings": self.readback_warnings,
+            },
             "states_published": self.seq,
             "obstacle_messages": inputs.obstacles.received if inputs is not None else 0,
             "final": final,
@@ -808,6 +905,8 @@ class Companion(Closing):
                         self._on_system_time(msg)
                     elif kind == "PARAM_VALUE":
                         self._on_parameter(msg)
+                    elif kind == "RC_CHANNELS":
+                        self._on_rc_channels(msg)
                 if newest is not None:
                     # a backlog is not replayed: control acts on the freshest sample
                     if self.lockstep:

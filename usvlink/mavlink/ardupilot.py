@@ -1,12 +1,14 @@
 """ArduPilot Rover's rules that the companion and the simulated autopilot both apply: who counts
 as a ground station, what frame the servo functions make, the steer types, MANUAL's steering
-expo and how often the RC input, where a companion's setpoints land, is read (pure)."""
+expo, how a setpoint lands on an RC channel's PWM and how often the RC input, where a
+companion's setpoints land, is read (pure)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
 from usvlink._jit import jitable
+from usvlink.mavlink.codec import INT16_MAX
 
 #: ``PILOT_STEER_TYPE`` (``Rover::PilotSteerType``)
 STEER_DEFAULT = 0  # the steering reversed when the throttle is negative
@@ -36,6 +38,16 @@ def skid_steering(servo_functions: Iterable[int]) -> bool:
     """``AP_MotorsUGV::have_skid_steering``: the left and right throttles both assigned."""
     functions = set(servo_functions)
     return SERVO_THROTTLE_LEFT in functions and SERVO_THROTTLE_RIGHT in functions
+
+
+@jitable
+def axis_to_pwm(value: int, low: int, high: int) -> int:
+    """``GCS_MAVLINK::manual_override``: a MANUAL_CONTROL axis (+-1000) onto a channel's PWM
+    range ``RCn_MIN``..``RCn_MAX`` (offset 1000, scaler 2000, truncated as C converts to
+    ``int16_t``); INT16_MAX releases the channel (0)."""
+    if value == INT16_MAX:
+        return 0
+    return int(low + (high - low) * (value + 1000) / 2000.0)
 
 
 @jitable
