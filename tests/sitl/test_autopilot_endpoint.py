@@ -287,14 +287,19 @@ def test_a_setpoint_from_the_vessels_own_sysid_is_dropped_and_the_companion_stil
         assert odometry(gcs, sysid).vx > 0.2
 
 
-def test_set_message_interval_and_request_message(fleet: dict[str, Any]) -> None:
-    conn = connect(port(fleet, 9))
-    sysid = 10
-    heartbeat_from(conn, sysid)
-    ack = command(
-        conn, sysid, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ATTITUDE, 100_000
-    )
+def _streaming(fleet: dict[str, Any], vessel: int, message_id: int, interval_us: int) -> Any:
+    """A ground station's connection to ``vessel`` (system id ``vessel + 1``) that has asked
+    for ``message_id`` every ``interval_us`` (SET_MESSAGE_INTERVAL, accepted)."""
+    conn = connect(port(fleet, vessel))
+    heartbeat_from(conn, vessel + 1)
+    ack = command(conn, vessel + 1, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, interval_us)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    return conn
+
+
+def test_set_message_interval_and_request_message(fleet: dict[str, Any]) -> None:
+    sysid = 10
+    conn = _streaming(fleet, 9, MAV.MAVLINK_MSG_ID_ATTITUDE, 100_000)
     time.sleep(0.3)
     assert _measure_rates(conn, sysid, 2.0)["ATTITUDE"] == pytest.approx(10.0, rel=0.1)
     ack = command(conn, sysid, MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_HOME_POSITION)
@@ -311,13 +316,8 @@ def test_rc_channels_report_what_the_channels_read(fleet: dict[str, Any]) -> Non
     (``GCS_MAVLINK::send_rc_channels``): nothing (0) before any setpoint, then the PWMs a
     MANUAL_CONTROL lands on (``GCS_MAVLINK::manual_override`` onto RC1 and RC3's ranges); no
     receiver is fitted, so no valid channels and an unknown RSSI."""
-    conn = connect(port(fleet, 0))
     sysid = 1
-    heartbeat_from(conn, sysid)
-    ack = command(
-        conn, sysid, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_RC_CHANNELS, 50_000
-    )
-    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    conn = _streaming(fleet, 0, MAV.MAVLINK_MSG_ID_RC_CHANNELS, 50_000)
 
     def report(m: Any) -> bool:
         return bool(m.get_type() == "RC_CHANNELS" and m.get_srcSystem() == sysid)
