@@ -36,7 +36,7 @@ pytestmark = pytest.mark.realtime
 
 MAV = mavutil.mavlink
 RATES = FAST_RATES
-VESSELS = 11
+VESSELS = 12  # each test drives a vessel of its own (a test may run first or last)
 
 
 @pytest.fixture(scope="module")
@@ -316,8 +316,8 @@ def test_rc_channels_report_what_the_channels_read(fleet: dict[str, Any]) -> Non
     (``GCS_MAVLINK::send_rc_channels``): nothing (0) before any setpoint, then the PWMs a
     MANUAL_CONTROL lands on (``GCS_MAVLINK::manual_override`` onto RC1 and RC3's ranges); no
     receiver is fitted, so no valid channels and an unknown RSSI."""
-    sysid = 1
-    conn = _streaming(fleet, 0, MAV.MAVLINK_MSG_ID_RC_CHANNELS, 50_000)
+    sysid = 12
+    conn = _streaming(fleet, 11, MAV.MAVLINK_MSG_ID_RC_CHANNELS, 50_000)
 
     def report(m: Any) -> bool:
         return bool(m.get_type() == "RC_CHANNELS" and m.get_srcSystem() == sysid)
@@ -353,7 +353,7 @@ def test_fleet_gcs_stream_sees_every_vessel_and_commands_back(fleet: dict[str, A
     assert seen == set(range(1, VESSELS + 1))
     # commands sent back on the GCS link reach the addressed vessel only
     gcs.mav.srcSystem = 255
-    # this one socket reads 11 vessels' fast streams: resend as a ground station does
+    # this one socket reads every vessel's fast streams: resend as a ground station does
     ack = command(gcs, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout_s=6.0, attempts=3)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED
     ack = command(gcs, 1, MAV.MAV_CMD_DO_SET_MODE, 1, 10, timeout_s=6.0, attempts=3)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from usvlink.companion.readback import KEPT_S, STALE_S, ReadBack, Report
+from usvlink.companion.readback import KEPT_S, SENT_KEPT, STALE_S, ReadBack, Report
 from usvlink.mavlink.ardupilot import axis_to_pwm
 from usvlink.mavlink.codec import INT16_MAX
 
@@ -43,6 +43,9 @@ def test_old_setpoints_are_dropped_but_the_last_is_kept() -> None:
     rb.sent(5.0, C)  # long after: the only one kept is the newest
     assert [p for _, p in rb.sent_pairs] == [C]
     assert rb.seen(5.1, C) == Report.MATCHED
+    for _ in range(2 * SENT_KEPT):  # stamps that do not move keep no more than SENT_KEPT
+        rb.sent(6.0, A)
+    assert len(rb.sent_pairs) == SENT_KEPT
 
 
 def test_a_run_of_foreign_reports_turns_stale_once() -> None:

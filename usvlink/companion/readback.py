@@ -36,6 +36,8 @@ KEPT_S = 0.5
 STALE_S = 1.0
 #: RC_CHANNELS is asked for at this rate (Hz): 54 bytes a report
 READBACK_RATE_HZ = 10.0
+#: the most setpoints kept
+SENT_KEPT = 500
 
 
 class Report(Enum):
@@ -53,8 +55,11 @@ class ReadBack:
 
     kept_s: float = KEPT_S
     stale_s: float = STALE_S
-    #: (sample time s, (throttle PWM, steering PWM)), oldest first
-    sent_pairs: deque[tuple[float, tuple[int, int]]] = field(default_factory=deque)
+    #: (sample time s, (throttle PWM, steering PWM)), oldest first; at most ``SENT_KEPT``
+    #: (half a second at 1 kHz), whatever the stamps do
+    sent_pairs: deque[tuple[float, tuple[int, int]]] = field(
+        default_factory=lambda: deque(maxlen=SENT_KEPT)
+    )
     matched: int = 0
     foreign: int = 0
     #: the last report that matched (its time, s), and the last that did not (its pair)
