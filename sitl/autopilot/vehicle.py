@@ -822,10 +822,13 @@ class Autopilot:
 
     def _radio_onset_s(self, last_input_s: float) -> float:
         """The first read more than ``RC_FS_TIMEOUT`` after valid input at ``last_input_s``."""
+        return self._read_after_s(last_input_s + self.params["RC_FS_TIMEOUT"])
+
+    def _read_after_s(self, t_s: float) -> float:
+        """The first read of the RC input after ``t_s`` (``rc_input`` scheduled)."""
         period = self._read_period_s
         anchor = self._loop.anchor_s
-        timeout = self.params["RC_FS_TIMEOUT"]
-        return anchor + (read_radio_index(last_input_s + timeout, period, anchor) + 1) * period
+        return anchor + (read_radio_index(t_s, period, anchor) + 1) * period
 
     def failsafe_due_s(self) -> float:
         """Reading as Rover reads: the next read at which a failsafe can change without a
@@ -835,18 +838,16 @@ class Autopilot:
         if period <= 0.0:
             return math.inf
         p = self.params
-        anchor = self._loop.anchor_s
         last = self.last_rc_input_s
         due = math.inf
         if self.failsafe_bits == 0:
             if p["FS_THR_ENABLE"] != 0 and last is not None:
                 due = self._radio_onset_s(last)
         elif self.failsafe_triggered == 0 and self._may_trigger():
-            start = self.failsafe_start_s + p["FS_TIMEOUT"]
-            due = anchor + (read_radio_index(start, period, anchor) + 1) * period
+            due = self._read_after_s(self.failsafe_start_s + p["FS_TIMEOUT"])
         if due <= self.failsafe_checked_s + SAME_INSTANT_S:
             # judged there already and nothing changed: the next read judges again
-            due = anchor + (read_radio_index(self.failsafe_checked_s, period, anchor) + 1) * period
+            due = self._read_after_s(self.failsafe_checked_s)
         return due
 
     def _may_trigger(self) -> bool:

@@ -476,9 +476,8 @@ class Companion(Closing):
             )
 
     def _driving(self) -> bool:
-        """Known armed in the mode this companion drives by its setpoints (MANUAL, a
-        follower's)."""
-        return not self.is_leader and self.link.armed and self.link.mode == int(RoverMode.MANUAL)
+        """A follower's autopilot known armed in MANUAL, where it drives by the setpoints."""
+        return not self.is_leader and not self._not_driving()
 
     def _wanted_mode(self) -> RoverMode:
         return RoverMode.AUTO if self.is_leader else RoverMode.MANUAL
