@@ -93,10 +93,13 @@ def run_one(n: int, seconds: float, tmp: Path) -> dict[str, float]:
         # wait for every autopilot to answer (the first start may compile the physics kernel)
         heard = [False] * n
         deadline = time.monotonic() + 120.0
+        next_beat = 0.0
         while not all(heard) and time.monotonic() < deadline and proc.poll() is None:
-            for k, s in enumerate(socks):
-                with contextlib.suppress(ConnectionRefusedError):  # not bound yet
-                    s.send(packers[k].heartbeat_encode(18, 8, 0, 0, 0).pack(packers[k]))
+            if time.monotonic() >= next_beat:  # 5 Hz: the streams already up wake select()
+                next_beat = time.monotonic() + 0.2
+                for k, s in enumerate(socks):
+                    with contextlib.suppress(ConnectionRefusedError):  # not bound yet
+                        s.send(packers[k].heartbeat_encode(18, 8, 0, 0, 0).pack(packers[k]))
             for key, _ in sel.select(0.2):
                 try:
                     while True:

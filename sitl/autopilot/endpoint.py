@@ -24,7 +24,13 @@ from sitl.autopilot.link import UdpChannel
 from sitl.autopilot.mission import MissionItem, Send
 from sitl.autopilot.params import STREAM_GROUPS, STREAM_PORTS, format_parm, stream_parameter
 from sitl.autopilot.streams import DATA_STREAMS, RateTable, autopilot_loop
-from sitl.autopilot.telemetry import VehicleSnapshot, encode, encode_frame, micros
+from sitl.autopilot.telemetry import (
+    VehicleSnapshot,
+    encode,
+    encode_frame,
+    micros,
+    odometry_frame_at,
+)
 from sitl.autopilot.tlog import TlogWriter
 from sitl.autopilot.vehicle import (
     FTP_ERROR_UNKNOWN_COMMAND,
@@ -484,17 +490,25 @@ class AutopilotEndpoint(Closing):
     ) -> VehicleSnapshot | None:
         """Every telemetry message due at ``t_s`` on the fleet GCS stream's links (``gcs``) or
         on the vessel's own port's; ``snap``: the snapshot of this instant, if one was taken.
-        The snapshot used, if any message was due."""
+        The snapshot used, if one was needed. Unsigned ODOMETRY, most of what goes out, needs
+        none: it is framed from the truth alone (a snapshot reads the autopilot's status)."""
         for link in self.links:
             if link.gcs != gcs:
                 continue
             names = link.rates.due(t_s)
             if not names:
                 continue
-            if snap is None:
-                snap = self.snapshot(t_s, truth, load_permille)
             for name in names:
-                data = encode_frame(name, link.mav, snap, self.datum, self.utc_epoch_us)
+                if name == "ODOMETRY" and not link.mav.signing.sign_outgoing:
+                    row = truth[self.index]
+                    usec = micros(t_s) + self.booted_us
+                    data = odometry_frame_at(
+                        link.mav, usec, row[0], row[1], row[2], row[3], row[4], row[5]
+                    )
+                else:
+                    if snap is None:
+                        snap = self.snapshot(t_s, truth, load_permille)
+                    data = encode_frame(name, link.mav, snap, self.datum, self.utc_epoch_us)
                 self._send_frame(link, data)
                 if name == "ODOMETRY" and not link.gcs:
                     self.last_odometry_s = t_s

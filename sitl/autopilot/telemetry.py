@@ -84,28 +84,53 @@ def micros(t_s: float) -> int:
 
 
 def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
-    """ODOMETRY, the controller's high-rate message, framed without a message object.
+    """ODOMETRY, the controller's high-rate message, framed without a message object."""
+    return odometry_frame_at(
+        mav,
+        micros(snap.t_s) + snap.booted_us,
+        snap.north_m,
+        snap.east_m,
+        snap.psi_rad,
+        snap.u_mps,
+        snap.v_mps,
+        snap.r_radps,
+    )
+
+
+def odometry_frame_at(
+    mav: MAVLink,
+    usec: int,
+    north_m: float,
+    east_m: float,
+    psi_rad: float,
+    u_mps: float,
+    v_mps: float,
+    r_radps: float,
+) -> bytes:
+    """ODOMETRY of a pose at ``usec`` on the autopilot's clock, framed without a message
+    object or a snapshot (``sitl.autopilot.endpoint`` sends it so: it needs nothing of the
+    autopilot's status).
 
     The same fields as ``encode("ODOMETRY", ...)`` in wire order, spelled out because this runs
     200 times a second per vessel (a generic walk over the fields costs twice as much); a
     property test checks that the two give the same bytes.
     """
-    qw, qx, qy, qz = yaw_quaternion(snap.psi_rad)
+    qw, qx, qy, qz = yaw_quaternion(psi_rad)
     payload = _ODOMETRY.unpacker.pack(
-        micros(snap.t_s) + snap.booted_us,
-        snap.north_m,
-        snap.east_m,
+        usec,
+        north_m,
+        east_m,
         0.0,
         qw,
         qx,
         qy,
         qz,
-        snap.u_mps,
-        snap.v_mps,
+        u_mps,
+        v_mps,
         0.0,
         0.0,
         0.0,
-        snap.r_radps,
+        r_radps,
         *NAN21,
         *NAN21,
         MAV.MAV_FRAME_LOCAL_NED,

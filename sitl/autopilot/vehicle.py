@@ -391,6 +391,10 @@ class Autopilot:
         #: channel -> (the table, its version, its RC range), as _rc_range read them
         self._rc_ranges: dict[int, tuple[ParameterTable, int, tuple[int, int, int, int]]] = {}
         self._neutral_read: tuple[ParameterTable, int, tuple[int, int], bool] | None = None
+        #: (the table, what applied_fractions came from, its answer) without main-loop ticks
+        self._applied_read: (
+            tuple[ParameterTable, tuple[int, int, int, int, int], tuple[float, float]] | None
+        ) = None
         #: (the table, its version, MANUAL's mixing), as _mixing read it
         self._mixing_read: tuple[ParameterTable, int, Mixing] | None = None
         #: MOT_SLEWRATE's state: the last main-loop tick taken, and the (throttle %, steering
@@ -484,8 +488,22 @@ class Autopilot:
         m = self._mixing()
         if m.ticks:
             return self._hull_out
+        # kept per what they come from: asked for at every event and in every snapshot
+        p = self.params
+        key = (
+            p.version,
+            self.mode,
+            self.failsafe_bits & FAILSAFE_THROTTLE,
+            self._pwm(THROTTLE_CHANNEL),
+            self._pwm(STEERING_CHANNEL),
+        )
+        kept = self._applied_read
+        if kept is not None and kept[0] is p and kept[1] == key:
+            return kept[2]
         throttle, steering = self._mode_input(m)
-        return self._outputs(m, throttle, steering, None)
+        out = self._outputs(m, throttle, steering, None)
+        self._applied_read = (p, key, out)
+        return out
 
     def _outputs(
         self, m: Mixing, throttle_pct: float, steering_cd: float, now_s: float | None
