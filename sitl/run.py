@@ -533,6 +533,11 @@ class FleetSim(Closing):
         if t + SAME_INSTANT_S < self._next_event:
             return
         load = self._load_permille()
+        for ep in self.endpoints:
+            # Rover's tick reads the RC input and moves the motors before its GCS task sends:
+            # telemetry of a read's instant (RC_CHANNELS, VFR_HUD's throttle) reports that read
+            ep.autopilot.read_radio(t)
+            ep.autopilot.step_motors(t)
         # every vessel's own port first (its companion's ODOMETRY), then the fleet GCS stream,
         # from the same snapshot
         snaps = [ep.emit(t, self.x, load, gcs=False) for ep in self.endpoints]

@@ -1,16 +1,30 @@
-"""Telemetry frames: the hot-path ODOMETRY framer against pymavlink, scalings, sequence numbers."""
+"""Telemetry frames: the hot-path ODOMETRY framer against pymavlink, scalings, sequence numbers,
+and what a report sent at the instant of a read of the RC input shows."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from pymavlink import mavutil
 
 from sitl.autopilot.telemetry import VehicleSnapshot, encode, odometry_frame
+from sitl.run import FleetSim
+from sitl.scenario import load_world
+from sitl.synthetic import GCS_ONLY_PARAMS, free_port_block, line_fleet_toml
 from usvlink.geodesy import Datum, ned_to_geodetic
-from usvlink.mavlink.codec import MAV, DatagramParser, frame, heading_cdeg, quaternion_yaw
+from usvlink.mavlink.codec import (
+    MAV,
+    DatagramParser,
+    ManualControl,
+    RoverMode,
+    frame,
+    heading_cdeg,
+    quaternion_yaw,
+)
 
 DATUM = Datum(63.4305, 10.3951, 0.0)
 
@@ -116,3 +130,35 @@ def test_the_origin_decodes_to_the_datum_it_was_sent_from() -> None:
     lat, lon = from_deg_e7(deg_e7(DATUM.lat_deg)), from_deg_e7(deg_e7(DATUM.lon_deg))
     assert (lat, lon) == (DATUM.lat_deg, DATUM.lon_deg)
     assert geodetic_to_ned(lat, lon, DATUM) == (0.0, 0.0)
+
+
+def test_telemetry_at_a_read_reports_that_read(tmp_path: Path) -> None:
+    """Rover's main-loop tick runs ``read_radio`` first and the GCS task's sends after it, so
+    an RC_CHANNELS sent at the instant of a read shows what that read took. A setpoint handled
+    between two reads shows from the next read's report on, never in one sent before it."""
+    scenario = tmp_path / "line.toml"
+    rates = {"ODOMETRY": 50.0, "RC_CHANNELS": 50.0}  # both on the reads' 20 ms grid
+    scenario.write_text(
+        line_fleet_toml(2, free_port_block(2), "", rates, params=dict(GCS_ONLY_PARAMS))
+    )
+    with FleetSim(load_world(scenario), tmp_path / "run", bus=False) as sim:
+        ap = sim.endpoints[1].autopilot
+        ap._arm(True, 0.0)
+        ap._set_mode(RoverMode.MANUAL, 0.0)
+        period = ap._read_period_s
+        assert period == pytest.approx(0.02)
+        sim._advance_to(0.2)
+        handled_s = 0.2 + period / 2  # between the reads at 0.20 and 0.22 s
+        sim._advance_to(handled_s)
+        ap.handle_manual_control(
+            ManualControl(255, 190, ap.config.sysid, 0, 500, 600, 0), handled_s
+        )
+        sim._advance_to(0.3)
+    reports = []
+    log = mavutil.mavlink_connection(str(tmp_path / "run" / "vessel-1.tlog"))
+    while (m := log.recv_match(type="RC_CHANNELS")) is not None:
+        reports.append((m.time_boot_ms, m.chan1_raw, m.chan3_raw))
+    by_ms = {ms: (c1, c3) for ms, c1, c3 in reports}
+    assert by_ms[200] == (0, 0)  # the read at 0.20 s found nothing
+    assert by_ms[220] == (1700, 1740)  # the read at 0.22 s took it, and its report says so
+    assert all(by_ms[ms] == (1700, 1740) for ms in by_ms if ms >= 220)
