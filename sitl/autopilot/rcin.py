@@ -44,7 +44,14 @@ def read_radio_period_s(rc_input: str, loop_rate_hz: int) -> float:
         raise ValueError(f"rc_input: {rc_input!r} is none of {RC_INPUTS}")
     if rc_input == RC_INPUT_ON_ARRIVAL:
         return 0.0
-    ticks = max(1, int(loop_rate_hz) // READ_RADIO_HZ)
+    return scheduler_task_period_s(READ_RADIO_HZ, loop_rate_hz)
+
+
+def scheduler_task_period_s(task_hz: int, loop_rate_hz: int) -> float:
+    """The interval of a task of ``Rover::scheduler_tasks`` at ``task_hz`` on a main loop of
+    ``loop_rate_hz``: ``AP_Scheduler`` runs it every ``loop_rate // task_hz`` ticks, at least
+    every tick, of ``1000000 // loop_rate`` us each."""
+    ticks = max(1, int(loop_rate_hz) // int(task_hz))
     return ticks * (1_000_000 // int(loop_rate_hz)) * 1e-6
 
 

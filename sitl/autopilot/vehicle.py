@@ -35,10 +35,11 @@ texts). Behaviour follows ArduPilot Rover, named where it comes from:
 - **Failsafes** (``Rover::radio_failsafe_check``, ``Rover::gcs_failsafe_check``,
   ``Rover::failsafe_trigger``): the radio failsafe (``FS_THR_ENABLE``) when no RC input or new
   override came for ``RC_FS_TIMEOUT``; the GCS failsafe (``FS_GCS_ENABLE``) when a GCS id once
-  seen (HEARTBEAT, MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) was silent for ``FS_GCS_TIMEOUT``. A
-  condition that lasts ``FS_TIMEOUT`` outside HOLD and RTL triggers ``FS_ACTION`` and clears
-  the overrides; SmartRTL, not simulated, falls through to RTL or HOLD as in Rover when a mode
-  cannot be entered.
+  seen (HEARTBEAT, MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) was silent for ``FS_GCS_TIMEOUT``.
+  Reading as Rover reads, the radio's is judged at the 50 Hz reads, the GCS's at the 10 Hz
+  checks. A condition that lasts ``FS_TIMEOUT`` outside HOLD and RTL triggers ``FS_ACTION``
+  and clears the overrides; SmartRTL, not simulated, falls through to RTL or HOLD as in Rover
+  when a mode cannot be entered.
 - **Navigation** (``sitl.autopilot.guided``): GUIDED takes DO_REPOSITION, position, velocity,
   heading and turn-rate targets (SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT with Rover's
   type_mask rules, SET_ATTITUDE_TARGET, a MISSION_ITEM with current = 2) and loiters when a
@@ -92,7 +93,12 @@ from sitl.autopilot.params import (
     ParameterTable,
     stream_parameter,
 )
-from sitl.autopilot.rcin import RC_INPUT_SCHEDULED, read_radio_index, read_radio_period_s
+from sitl.autopilot.rcin import (
+    RC_INPUT_SCHEDULED,
+    read_radio_index,
+    read_radio_period_s,
+    scheduler_task_period_s,
+)
 from sitl.autopilot.streams import SAME_INSTANT_S, TELEMETRY_MESSAGES, LoopClock
 from usvlink.geodesy import Datum, geodetic_to_ned
 from usvlink.mavlink.ardupilot import (
@@ -179,6 +185,8 @@ FAILSAFE_THROTTLE = 1
 #: the channels RC_CHANNELS_OVERRIDE can set, and RC_CHANNELS reports here
 RC_CHANNELS_REPORTED = 8
 FAILSAFE_GCS = 2
+#: ``Rover::gcs_failsafe_check``'s rate in ``Rover::scheduler_tasks``
+GCS_FAILSAFE_CHECK_HZ = 10
 FAILSAFE_NAMES = {FAILSAFE_THROTTLE: "Radio", FAILSAFE_GCS: "GCS"}
 #: MAV_PROTOCOL_CAPABILITY bits this autopilot honestly has.
 CAPABILITIES = (
@@ -412,6 +420,15 @@ class Autopilot:
         self._read_period_s = read_radio_period_s(c.rc_input, self._loop.rate_hz)
         self._read_index = -1
         self._new_overrides = False
+        #: reading as Rover reads, ``Rover::gcs_failsafe_check``'s interval (else 0: the GCS
+        #: failsafe judged as messages come), and the last GCS message heard at or before the
+        #: check before the last one heard (what that check saw)
+        self._check_period_s = (
+            scheduler_task_period_s(GCS_FAILSAFE_CHECK_HZ, self._loop.rate_hz)
+            if self._read_period_s > 0.0
+            else 0.0
+        )
+        self._gcs_checked_seen_s: float | None = None
 
     @property
     def failsafe(self) -> bool:
@@ -804,9 +821,11 @@ class Autopilot:
             if lost:
                 bits |= FAILSAFE_THROTTLE
         self._note_radio_loss(bool(bits & FAILSAFE_THROTTLE), since_s, t_s)
-        seen = self.gcs_last_seen_s
-        if p["FS_GCS_ENABLE"] != 0 and seen is not None and t_s - seen >= p["FS_GCS_TIMEOUT"]:
-            bits |= FAILSAFE_GCS
+        if p["FS_GCS_ENABLE"] != 0:
+            lost, gcs_since_s = self._gcs_lost(t_s)
+            if lost:
+                since_s = min(since_s, gcs_since_s) if bits else gcs_since_s
+                bits |= FAILSAFE_GCS
         out = self._failsafe_trigger(bits, t_s, since_s)
         self.failsafe_checked_s = max(self.failsafe_checked_s, t_s)
         out.extend(MissionSend(send) for send in self.mission.update(t_s))
@@ -842,6 +861,55 @@ class Autopilot:
         """The first read more than ``RC_FS_TIMEOUT`` after valid input at ``last_input_s``."""
         return self._read_after_s(last_input_s + self.params["RC_FS_TIMEOUT"])
 
+    def _heard_gcs(self, t_s: float) -> None:
+        """A ground station's HEARTBEAT or setpoint at ``t_s``
+        (``GCS::sysid_mygcs_last_seen_time_ms``). Reading as Rover reads, what the last check
+        saw is kept while the message is newer than that check."""
+        seen = self.gcs_last_seen_s
+        if (
+            seen is not None
+            and self._check_period_s > 0.0
+            and seen <= self._last_check_s(t_s) + SAME_INSTANT_S
+        ):
+            self._gcs_checked_seen_s = seen
+        self.gcs_last_seen_s = t_s
+
+    def _gcs_lost(self, t_s: float) -> tuple[bool, float]:
+        """``Rover::gcs_failsafe_check`` as of ``t_s``: whether a GCS once heard has been
+        silent for ``FS_GCS_TIMEOUT`` (never heard: never lost), and from when a condition
+        that begins now began. Reading as Rover reads the check runs at 10 Hz, after the GCS
+        task of its tick has handled what came: the condition begins at the first check at
+        least the timeout after the last message, and ends at the first check after a new
+        one. On arrival it is judged at ``t_s``."""
+        timeout = self.params["FS_GCS_TIMEOUT"]
+        seen = self.gcs_last_seen_s
+        period = self._check_period_s
+        if period <= 0.0:
+            return seen is not None and t_s - seen >= timeout, t_s
+        anchor = self._loop.anchor_s
+        k = read_radio_index(t_s, period, anchor)
+        if k < 0:  # before the first check
+            return bool(self.failsafe_bits & FAILSAFE_GCS), t_s
+        check_s = anchor + k * period
+        if seen is not None and seen > check_s + SAME_INSTANT_S:
+            seen = self._gcs_checked_seen_s  # heard since the last check: not judged yet
+        if seen is None:
+            return False, t_s
+        onset = self._check_at_or_after_s(seen + timeout)
+        return onset <= check_s + SAME_INSTANT_S, onset
+
+    def _last_check_s(self, t_s: float) -> float:
+        """The last ``gcs_failsafe_check`` at or before ``t_s`` (reading as Rover reads)."""
+        period = self._check_period_s
+        anchor = self._loop.anchor_s
+        return anchor + read_radio_index(t_s, period, anchor) * period
+
+    def _check_at_or_after_s(self, t_s: float) -> float:
+        """The first ``gcs_failsafe_check`` at or after ``t_s`` (reading as Rover reads)."""
+        period = self._check_period_s
+        anchor = self._loop.anchor_s
+        return anchor + math.ceil((t_s - anchor - SAME_INSTANT_S) / period) * period
+
     def _read_after_s(self, t_s: float) -> float:
         """The first read of the RC input after ``t_s`` (``rc_input`` scheduled)."""
         period = self._read_period_s
@@ -849,9 +917,10 @@ class Autopilot:
         return anchor + (read_radio_index(t_s, period, anchor) + 1) * period
 
     def failsafe_due_s(self) -> float:
-        """Reading as Rover reads: the next read at which a failsafe can change without a
-        message coming (the radio failsafe's condition begins, or ``FS_TIMEOUT`` has passed
-        over a condition: ``Rover::failsafe_trigger`` runs after every read); else never."""
+        """Reading as Rover reads: the next read or GCS check at which a failsafe can change
+        without a message coming (the radio failsafe's condition begins, the GCS failsafe's
+        begins or ends, or ``FS_TIMEOUT`` has passed over a condition:
+        ``Rover::failsafe_trigger`` runs after every read and every check); else never."""
         period = self._read_period_s
         if period <= 0.0:
             return math.inf
@@ -862,11 +931,36 @@ class Autopilot:
             if p["FS_THR_ENABLE"] != 0 and last is not None:
                 due = self._radio_onset_s(last)
         elif self.failsafe_triggered == 0 and self._may_trigger():
-            due = self._read_after_s(self.failsafe_start_s + p["FS_TIMEOUT"])
+            due = self._judge_after_s(self.failsafe_start_s + p["FS_TIMEOUT"])
         if due <= self.failsafe_checked_s + SAME_INSTANT_S:
-            # judged there already and nothing changed: the next read judges again
-            due = self._read_after_s(self.failsafe_checked_s)
-        return due
+            # judged there already and nothing changed: the next judgement judges again
+            due = self._judge_after_s(self.failsafe_checked_s)
+        return min(due, self._gcs_change_due_s())
+
+    def _gcs_change_due_s(self) -> float:
+        """The next GCS check that begins the GCS failsafe's condition (the first one the
+        timeout after the last message) or ends it (the first after a new message), if it
+        is still to be judged; else never."""
+        seen = self.gcs_last_seen_s
+        if self.params["FS_GCS_ENABLE"] == 0 or seen is None:
+            return math.inf
+        if self.failsafe_bits & FAILSAFE_GCS:
+            due = self._check_at_or_after_s(seen)
+        else:
+            due = self._check_at_or_after_s(seen + self.params["FS_GCS_TIMEOUT"])
+        return due if due > self.failsafe_checked_s + SAME_INSTANT_S else math.inf
+
+    def _judge_after_s(self, t_s: float) -> float:
+        """The first instant after ``t_s`` at which ``Rover::failsafe_trigger`` runs: a read
+        (``radio_failsafe_check``, with ``FS_THR_ENABLE``) or a GCS check (with
+        ``FS_GCS_ENABLE``), whichever comes first."""
+        p = self.params
+        due = math.inf
+        if p["FS_THR_ENABLE"] != 0:
+            due = self._read_after_s(t_s)
+        if p["FS_GCS_ENABLE"] != 0:
+            due = min(due, self._check_at_or_after_s(t_s + 2.0 * SAME_INSTANT_S))
+        return due if due < math.inf else self._read_after_s(t_s)
 
     def _may_trigger(self) -> bool:
         """``Rover::failsafe_trigger`` acts outside RTL, and outside HOLD unless ``FS_OPTIONS``
@@ -875,13 +969,19 @@ class Autopilot:
         return self.mode != RoverMode.RTL and not in_hold
 
     def _judged_s(self, t_s: float) -> float:
-        """When the failsafes were last judged by ``t_s``: Rover's last read at or before it
-        (``rc_input`` scheduled), else ``t_s``."""
+        """When the failsafes were last judged by ``t_s``, reading as Rover reads: the last
+        read (with ``FS_THR_ENABLE``) or GCS check (with ``FS_GCS_ENABLE``) at or before it,
+        whichever came last; else ``t_s``."""
         period = self._read_period_s
         if period <= 0.0:
             return t_s
+        p = self.params
         anchor = self._loop.anchor_s
-        return anchor + read_radio_index(t_s, period, anchor) * period
+        last_read = anchor + read_radio_index(t_s, period, anchor) * period
+        if p["FS_GCS_ENABLE"] == 0:
+            return last_read
+        last_check = self._last_check_s(t_s)
+        return last_check if p["FS_THR_ENABLE"] == 0 else max(last_read, last_check)
 
     def _note_radio_loss(self, lost: bool, since_s: float, t_s: float) -> None:
         """A condition that begins (at ``since_s``) or ends (at ``t_s``; reading as Rover
@@ -903,7 +1003,7 @@ class Autopilot:
     def _failsafe_trigger(self, bits: int, t_s: float, since_s: float) -> list[Action]:
         """``Rover::failsafe_trigger`` over both events at once; a condition that begins now
         began at ``since_s``. Reading as Rover reads, ``FS_TIMEOUT`` is judged at the last
-        read by ``t_s``."""
+        read or GCS check by ``t_s``, and only when one came since the last update."""
         out: list[Action] = []
         old = self.failsafe_bits
         self.failsafe_bits = bits
@@ -914,11 +1014,15 @@ class Autopilot:
             out.append(StatusText(MAV.MAV_SEVERITY_INFO, f"{names} Failsafe Cleared"))
         self.failsafe_triggered &= bits
         p = self.params
+        judged_s = self._judged_s(t_s)
         if (
             self.failsafe_triggered == 0
             and bits != 0
-            and self._judged_s(t_s) - self.failsafe_start_s > p["FS_TIMEOUT"] + SAME_INSTANT_S
+            and judged_s - self.failsafe_start_s > p["FS_TIMEOUT"] + SAME_INSTANT_S
             and self._may_trigger()
+            # reading as Rover reads, only a read or check since the last update can act: a
+            # mode entered after one is judged at the next (a GCS heard meanwhile may end it)
+            and (self._read_period_s <= 0.0 or judged_s > self.failsafe_checked_s + SAME_INSTANT_S)
         ):
             self.failsafe_triggered = bits
             self.counters["failsafe"] += 1
@@ -973,7 +1077,7 @@ class Autopilot:
             return self._drop("not_gcs")
         if kind == "HEARTBEAT":
             if self.sysid_is_gcs(src_sys):
-                self.gcs_last_seen_s = t_s
+                self._heard_gcs(t_s)
             return []
         if kind == "REQUEST_DATA_STREAM":
             if msg.target_system not in (0, self.config.sysid):
@@ -1048,7 +1152,7 @@ class Autopilot:
             high = int(self.params[f"RC{channel}_MAX"])
             self._set_override(channel, axis_to_pwm(axis, low, high), t_s)
         self.override_by = source
-        self.gcs_last_seen_s = t_s
+        self._heard_gcs(t_s)
         self._count_setpoint()
         return []
 
@@ -1064,7 +1168,7 @@ class Autopilot:
             if pwm != UINT16_MAX:
                 self._set_override(channel, int(pwm), t_s)
         self.override_by = source
-        self.gcs_last_seen_s = t_s
+        self._heard_gcs(t_s)
         self._count_setpoint()
         return []
 

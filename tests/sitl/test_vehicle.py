@@ -22,6 +22,7 @@ from sitl.autopilot.channels import (
 )
 from sitl.autopilot.rcin import RC_INPUT_ON_ARRIVAL, RC_INPUT_SCHEDULED, read_radio_step
 from sitl.autopilot.vehicle import (
+    FAILSAFE_GCS,
     Ack,
     Autopilot,
     AutopilotConfig,
@@ -600,6 +601,70 @@ def test_gcs_failsafe_after_its_timeout_and_fs_timeout() -> None:
     ap.handle(heartbeat(sysid=250, compid=1), 41.0)
     assert texts(ap.update(41.0)) == ["GCS Failsafe Cleared"]
     assert not ap.failsafe and ap.mode == RoverMode.HOLD  # Rover stays in HOLD
+
+
+def test_rover_judges_its_gcs_failsafe_at_its_10_hz_check() -> None:
+    """``Rover::gcs_failsafe_check`` runs at 10 Hz, every 40th tick of the fleet's 400 Hz loop:
+    the condition begins at the first check at least ``FS_GCS_TIMEOUT`` after the last
+    message, ``FS_TIMEOUT`` is judged at the checks when the radio failsafe is off (the reads
+    call ``failsafe_trigger`` only with it on), and a message ends it at the next check."""
+    ap = rover(FS_THR_ENABLE=0, FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5)
+    arm_manual(ap, 10.0)
+    ap.handle(heartbeat(sysid=255, compid=190), 30.03)  # between the checks at 30.0 and 30.1
+    assert ap.failsafe_due_s() == pytest.approx(32.1)  # the first check 2 s after it
+    assert ap.update(32.09) == [] and ap.failsafe_bits == 0
+    assert ap.update(32.1) == [] and ap.failsafe_bits == FAILSAFE_GCS
+    assert ap.failsafe_start_s == pytest.approx(32.1)
+    # 32.1 + 1.5 = 33.6 is not more than FS_TIMEOUT: the check after it acts
+    assert ap.failsafe_due_s() == pytest.approx(33.7)
+    assert ap.update(33.69) == []
+    assert texts(ap.update(33.7)) == ["GCS Failsafe", "Mode HOLD"]
+    ap.handle(heartbeat(sysid=255, compid=190), 40.05)
+    assert ap.update(40.05) == [] and ap.failsafe  # the check at 40.0 did not hear it
+    assert ap.failsafe_due_s() == pytest.approx(40.1)
+    assert texts(ap.update(40.1)) == ["GCS Failsafe Cleared"]
+
+
+def test_a_gcs_failsafe_check_is_judged_on_what_it_heard_when_updated_late() -> None:
+    """Between two updates a check may pass and a message follow it: the check saw the
+    silence before the message, so the condition began there and lasts to the next check."""
+    ap = rover(FS_THR_ENABLE=0, FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5)
+    arm_manual(ap, 10.0)
+    ap.handle(heartbeat(sysid=255, compid=190), 30.03)
+    ap.handle(manual(500, 0), 32.15)  # after the check at 32.1, with no update between
+    assert ap.update(32.15) == [] and ap.failsafe_bits == FAILSAFE_GCS
+    assert ap.failsafe_start_s == pytest.approx(32.1)
+    assert ap.update(32.2) == [] and ap.failsafe_bits == 0
+    late = rover(FS_THR_ENABLE=0, FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5)
+    arm_manual(late, 10.0)
+    late.handle(heartbeat(sysid=255, compid=190), 30.03)
+    assert texts(late.update(33.75)) == ["GCS Failsafe", "Mode HOLD"]  # as if at 33.7
+    assert late.failsafe_start_s == pytest.approx(32.1)
+
+
+def test_a_mode_entered_between_gcs_checks_is_judged_at_the_next() -> None:
+    """``failsafe_trigger`` runs at the reads and checks only. A boat armed in HOLD under a
+    lasting GCS condition and put in MANUAL between two checks fails safe at the next check;
+    if a ground station was heard before that check, the check ends the condition instead
+    (seen in the fleet: a ground station's heartbeat, then its mode command)."""
+    for heard in (False, True):
+        ap = rover(FS_THR_ENABLE=0, FS_GCS_TIMEOUT=2.0, FS_TIMEOUT=1.5)
+        ap.handle(heartbeat(sysid=255, compid=190), 0.0)
+        ap.handle(command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+        for k in range(1, 1001):
+            assert ap.update(k * 0.01) == []  # in HOLD: no action
+        assert ap.failsafe_bits == FAILSAFE_GCS and ap.mode == RoverMode.HOLD
+        if heard:
+            ap.handle(heartbeat(sysid=255, compid=190), 10.005)
+        ap.handle(
+            command(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0), 10.006
+        )
+        assert ap.update(10.006) == [] and ap.update(10.099) == []
+        out = texts(ap.update(10.1))
+        if heard:
+            assert out == [] and ap.failsafe_bits == 0 and ap.mode == RoverMode.MANUAL
+        else:
+            assert out == ["GCS Failsafe", "Mode HOLD"]
 
 
 def test_a_heartbeat_from_a_non_gcs_id_does_not_keep_the_failsafe_away() -> None:

@@ -51,9 +51,15 @@ def test_the_wait_ends_on_the_tick_that_says_t(
     zenoh_peers: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
     with matched_clock(zenoh_peers) as (clock, pub):
-        threading.Timer(0.05, lambda: pub.put(_tick(0.02))).start()
-        # the tick comes while the wait is blocked in Zenoh's ring buffer
-        assert clock.wait_until(0.02, timeout_s=10.0)
+        sender = threading.Timer(0.05, lambda: pub.put(_tick(0.02)))
+        sender.start()
+        try:
+            # the tick comes while the wait is blocked in Zenoh's ring buffer
+            assert clock.wait_until(0.02, timeout_s=10.0)
+        finally:
+            # the put may still be returning when the tick is read: the publisher is not
+            # undeclared under it (zenoh-python: "RuntimeError: Already borrowed", CI on 4504aeb)
+            sender.join(timeout=10.0)
         assert clock.t_s == pytest.approx(0.02)
         assert clock.wait_until(0.01, timeout_s=0.0)  # already past: no wait at all
 
