@@ -499,9 +499,9 @@ class AutopilotEndpoint(Closing):
             if not names:
                 continue
             for name in names:
+                usec = micros(t_s) + self.booted_us  # the autopilot's clock
                 if name == "ODOMETRY" and not link.mav.signing.sign_outgoing:
                     row = truth[self.index]
-                    usec = micros(t_s) + self.booted_us
                     data = odometry_frame_at(
                         link.mav, usec, row[0], row[1], row[2], row[3], row[4], row[5]
                     )
@@ -513,7 +513,7 @@ class AutopilotEndpoint(Closing):
                 if name == "ODOMETRY" and not link.gcs:
                     self.last_odometry_s = t_s
                     sent = self._odom_sent
-                    sent[latency_tag((micros(t_s) + self.booted_us) * 1e-6)] = time.monotonic()
+                    sent[latency_tag(usec * 1e-6)] = time.monotonic()
                     if len(sent) > MAX_PENDING_TAGS:
                         del sent[next(iter(sent))]
         return snap

@@ -83,20 +83,6 @@ def micros(t_s: float) -> int:
     return round(t_s * 1e6)
 
 
-def odometry_frame(mav: MAVLink, snap: VehicleSnapshot) -> bytes:
-    """ODOMETRY, the controller's high-rate message, framed without a message object."""
-    return odometry_frame_at(
-        mav,
-        micros(snap.t_s) + snap.booted_us,
-        snap.north_m,
-        snap.east_m,
-        snap.psi_rad,
-        snap.u_mps,
-        snap.v_mps,
-        snap.r_radps,
-    )
-
-
 def odometry_frame_at(
     mav: MAVLink,
     usec: int,
@@ -107,9 +93,9 @@ def odometry_frame_at(
     v_mps: float,
     r_radps: float,
 ) -> bytes:
-    """ODOMETRY of a pose at ``usec`` on the autopilot's clock, framed without a message
-    object or a snapshot (``sitl.autopilot.endpoint`` sends it so: it needs nothing of the
-    autopilot's status).
+    """ODOMETRY, the controller's high-rate message: a pose at ``usec`` on the autopilot's
+    clock, framed without a message object or a snapshot (``sitl.autopilot.endpoint`` sends
+    it so unsigned: it needs nothing of the autopilot's status).
 
     The same fields as ``encode("ODOMETRY", ...)`` in wire order, spelled out because this runs
     200 times a second per vessel (a generic walk over the fields costs twice as much); a
@@ -145,9 +131,8 @@ def odometry_frame_at(
 def encode_frame(
     name: str, mav: MAVLink, snap: VehicleSnapshot, datum: Datum, utc_epoch_us: int
 ) -> bytes:
-    """The telemetry message ``name`` for this snapshot, as a frame with the next sequence."""
-    if name == "ODOMETRY" and not mav.signing.sign_outgoing:
-        return odometry_frame(mav, snap)
+    """The telemetry message ``name`` for this snapshot, as a frame with the next sequence
+    (unsigned ODOMETRY is framed without a snapshot, ``odometry_frame_at``)."""
     return frame(mav, encode(name, mav, snap, datum, utc_epoch_us))
 
 

@@ -953,14 +953,14 @@ class Autopilot:
     def _judge_after_s(self, t_s: float) -> float:
         """The first instant after ``t_s`` at which ``Rover::failsafe_trigger`` runs: a read
         (``radio_failsafe_check``, with ``FS_THR_ENABLE``) or a GCS check (with
-        ``FS_GCS_ENABLE``), whichever comes first."""
+        ``FS_GCS_ENABLE``), whichever comes first; never with both off."""
         p = self.params
         due = math.inf
         if p["FS_THR_ENABLE"] != 0:
             due = self._read_after_s(t_s)
         if p["FS_GCS_ENABLE"] != 0:
             due = min(due, self._check_at_or_after_s(t_s + 2.0 * SAME_INSTANT_S))
-        return due if due < math.inf else self._read_after_s(t_s)
+        return due
 
     def _may_trigger(self) -> bool:
         """``Rover::failsafe_trigger`` acts outside RTL, and outside HOLD unless ``FS_OPTIONS``

@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink import mavutil
 
-from sitl.autopilot.telemetry import VehicleSnapshot, encode, odometry_frame
+from sitl.autopilot.telemetry import VehicleSnapshot, encode, micros, odometry_frame_at
 from sitl.run import FleetSim
 from sitl.scenario import load_world
 from sitl.synthetic import GCS_ONLY_PARAMS, free_port_block, line_fleet_toml
@@ -51,6 +51,20 @@ def snapshot(**kw: float) -> VehicleSnapshot:
     return VehicleSnapshot(**base)  # type: ignore[arg-type]
 
 
+def _odometry_frame(mav: MAV.MAVLink, snap: VehicleSnapshot) -> bytes:
+    """The hot-path framer, on a snapshot's pose."""
+    return odometry_frame_at(
+        mav,
+        micros(snap.t_s) + snap.booted_us,
+        snap.north_m,
+        snap.east_m,
+        snap.psi_rad,
+        snap.u_mps,
+        snap.v_mps,
+        snap.r_radps,
+    )
+
+
 @given(
     t=st.floats(0, 1e5),
     x=st.floats(-1e4, 1e4),
@@ -67,7 +81,7 @@ def test_fast_odometry_frame_equals_pymavlink(
     fast.seq = slow.seq = 254
     snap = snapshot(t_s=t, north_m=x, east_m=y, psi_rad=psi, u_mps=u, r_radps=r)
     for _ in range(3):  # and the sequence number wraps the same way
-        assert odometry_frame(fast, snap) == frame(slow, encode("ODOMETRY", slow, snap, DATUM, 0))
+        assert _odometry_frame(fast, snap) == frame(slow, encode("ODOMETRY", slow, snap, DATUM, 0))
     assert fast.seq == slow.seq == 1
 
 
@@ -79,14 +93,14 @@ def test_frames_parse_back_with_sequence_numbers() -> None:
         data = (
             frame(mav, encode(name, mav, snapshot(), DATUM, 1_700_000_000_000_000))
             if name != "ODOMETRY"
-            else odometry_frame(mav, snapshot())
+            else _odometry_frame(mav, snapshot())
         )
         (msg,) = parser.parse(data)
         assert msg.get_type() == name
         assert msg.get_srcSystem() == 3
         seqs.append(msg.get_seq())
     assert seqs == [0, 1, 2, 3, 4]
-    odom = next(iter(parser.parse(odometry_frame(mav, snapshot()))))
+    odom = next(iter(parser.parse(_odometry_frame(mav, snapshot()))))
     assert odom.time_usec == 12345678
     assert quaternion_yaw(odom.q) == pytest.approx(2.9, abs=1e-6)
     assert (odom.vx, odom.yawspeed) == pytest.approx((0.4, 0.12))
@@ -113,7 +127,7 @@ def test_stamps_are_the_step_times_in_whole_microseconds() -> None:
     for steps in range(10_000, 40_000, 5):
         snap = snapshot(t_s=steps * 0.001)
         short += int(snap.t_s * 1e6) != steps * 1000
-        (odo,) = parser.parse(odometry_frame(mav, snap))
+        (odo,) = parser.parse(_odometry_frame(mav, snap))
         assert odo.time_usec == steps * 1000
         (att,) = parser.parse(frame(mav, encode("ATTITUDE", mav, snap, DATUM, 0)))
         assert att.time_boot_ms == steps
