@@ -27,8 +27,9 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
+
+from _revision import checked_out
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -100,21 +101,11 @@ def main() -> int:
         f"machine {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()};"
         f" {args.vessels} vessels, {args.seconds:g} simulated s a round, {args.rounds} rounds"
     )
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(base), args.against],
-            check=True,
-        )
-        try:
-            runs: dict[str, list[float]] = {"this checkout": [], args.against: []}
-            for _ in range(args.rounds):
-                runs[args.against].append(one_round(base, args.vessels, args.seconds))
-                runs["this checkout"].append(one_round(ROOT, args.vessels, args.seconds))
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False
-            )
+    with checked_out(ROOT, args.against) as base:
+        runs: dict[str, list[float]] = {"this checkout": [], args.against: []}
+        for _ in range(args.rounds):
+            runs[args.against].append(one_round(base, args.vessels, args.seconds))
+            runs["this checkout"].append(one_round(ROOT, args.vessels, args.seconds))
     print("CPU s per simulated s, each round, and the best:")
     for name, cpu in runs.items():
         print(f"  {name:>14}: " + " ".join(f"{c:.3f}" for c in cpu) + f"   best {min(cpu):.3f}")

@@ -64,7 +64,8 @@ from usvlink.scenario import Endpoint
 
 log = logging.getLogger(__name__)
 
-#: Recorded samples are written out about once a second of simulated time.
+#: Recorded samples, and the autopilots' setpoint and output rows, are written out about once
+#: a second of simulated time (the tlogs each step).
 FLUSH_EVERY_S = 1.0
 #: The progress callback runs about four times a second.
 PROGRESS_PERIOD_S = 0.25
@@ -562,6 +563,10 @@ class FleetSim(Closing):
         self._next_event = self._next_event_s()
 
     def _flush_records(self) -> None:
+        """The time series since the last call to the recorder, the autopilots' setpoint and
+        output rows to their files."""
+        for ep in self.endpoints:
+            ep.flush_records()
         if not self._records or self.recorder is None:
             return
         t = np.array([r[0] for r in self._records])

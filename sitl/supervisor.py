@@ -41,16 +41,17 @@ class Exit:
     until_s: float | None = None  # when a new companion was up again (None: never)
 
 
-def tree_cpu_s(pid: int) -> float:
-    """CPU seconds (user and system, with its reaped children's) process ``pid`` and every
-    living descendant of it have spent, from /proc; 0 where there is no /proc."""
+def tree_cpu_by_pid(pid: int) -> dict[int, float]:
+    """CPU seconds (user and system, with its reaped children's) each living process of the
+    tree rooted at ``pid`` has spent, by process id, from /proc; empty where there is no
+    /proc or no such process."""
     ticks = os.sysconf("SC_CLK_TCK")
     children: dict[int, list[int]] = {}
     stats: dict[int, list[str]] = {}
     try:
         entries = [e for e in Path("/proc").iterdir() if e.name.isdigit()]
     except OSError:
-        return 0.0
+        return {}
     for entry in entries:
         try:
             fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
@@ -58,15 +59,22 @@ def tree_cpu_s(pid: int) -> float:
             continue  # gone meanwhile
         stats[int(entry.name)] = fields
         children.setdefault(int(fields[1]), []).append(int(entry.name))
-    total, todo = 0.0, [pid]
+    out: dict[int, float] = {}
+    todo = [pid]
     while todo:
         p = todo.pop()
         row = stats.get(p)
         if row is None:
             continue
-        total += sum(int(x) for x in row[11:15]) / ticks  # utime stime cutime cstime
+        out[p] = sum(int(x) for x in row[11:15]) / ticks  # utime stime cutime cstime
         todo += children.get(p, [])
-    return total
+    return out
+
+
+def tree_cpu_s(pid: int) -> float:
+    """CPU seconds process ``pid`` and every living descendant of it have spent (with their
+    reaped children's), from /proc; 0 where there is no /proc."""
+    return sum(tree_cpu_by_pid(pid).values())
 
 
 @dataclass

@@ -205,7 +205,7 @@ class AutopilotEndpoint(Closing):
         self.actuation_delay = AgeHistogram()
         #: each of the companion's setpoints since the last flush: the ms of the sample it
         #: answers, the ms it was taken (what ``sitl offline --timing-from`` replays), written
-        #: out with the tlogs to ``setpoint_log`` (opened at the first)
+        #: out with the time series to ``setpoint_log`` (``flush_records``; opened at the first)
         self._setpoints = RowLog(setpoint_log, SETPOINT_LOG_COLUMNS)
         #: who set the actuators from which ms (``note_output``), written out the same way
         self._outputs = RowLog(output_log, OUTPUT_LOG_COLUMNS)
@@ -571,9 +571,15 @@ class AutopilotEndpoint(Closing):
             link.tlog.add(data)
 
     def flush(self) -> None:
+        """The tlogs' frames since the last flush to their files: one write each."""
         for link in self.links:
             if link.tlog is not None:
                 link.tlog.flush()
+
+    def flush_records(self) -> None:
+        """The setpoint and output rows since the last call to their files (a block each,
+        when there are rows: the simulator calls this with its time series', about once a
+        simulated second, where the tlogs go each step)."""
         self._setpoints.flush()
         self._outputs.flush()
 

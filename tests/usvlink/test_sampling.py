@@ -4,6 +4,7 @@ broke at, named per follower and gain."""
 from __future__ import annotations
 
 import copy
+import random
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -294,3 +295,27 @@ def test_the_hold_judge_keeps_its_window_as_interval_counts() -> None:
     assert len(judge) == 200
     judge.clear()
     assert len(judge) == 0 and judge.hold_s(0.02) == 0.02
+
+
+def test_the_hold_judge_answers_as_a_fresh_window_over_a_jittery_stream_with_gaps() -> None:
+    """The judge keeps its last answer while the intervals' multiset stays (a regular stream's
+    new interval is the one leaving the window); over a stream of regular runs, jitter and
+    silences its rate and hold at every stamp are a fresh window's of the same stamps."""
+    rng = random.Random(7)
+    stamps, t = [], 0
+    for k in range(900):
+        if k % 150 < 60:
+            t += 20_000  # a regular run: the multiset unchanged once the window is full
+        elif k % 97 == 0:
+            t += 1_500_000  # a silence: a gap, left out
+        else:
+            t += rng.choice((20_000, 40_000, 19_000, 21_000))
+        stamps.append(t)
+    judge = StampWindow(50)
+    for n, stamp in enumerate(stamps):
+        judge.add(stamp)
+        fresh = StampWindow(50)
+        for s in stamps[max(0, n - 49) : n + 1]:
+            fresh.add(s)
+        assert judge.hold_s(0.02) == fresh.hold_s(0.02)
+        assert judge.rate_hz() == fresh.rate_hz()

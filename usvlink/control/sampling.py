@@ -236,6 +236,9 @@ class StampWindow:
         self._stamps: deque[int] = deque()
         self._window = window
         self._counts: Counter[int] = Counter()
+        #: ``_regular``'s answer while the intervals' multiset stays as it was (None: to be
+        #: worked out): a regular stream's new interval is the one that leaves the window
+        self._kept: tuple[list[int], int] | None = None
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -243,23 +246,33 @@ class StampWindow:
     def add(self, stamp_us: int) -> None:
         """The stream's next stamp."""
         stamps, counts = self._stamps, self._counts
+        left = came = None
         if len(stamps) == self._window:
             first = stamps.popleft()
-            step = stamps[0] - first
-            counts[step] -= 1
-            if not counts[step]:
-                del counts[step]
+            left = stamps[0] - first
+            counts[left] -= 1
+            if not counts[left]:
+                del counts[left]
         if stamps:
-            counts[stamp_us - stamps[-1]] += 1
+            came = stamp_us - stamps[-1]
+            counts[came] += 1
         stamps.append(stamp_us)
+        if came != left:
+            self._kept = None
 
     def clear(self) -> None:
         self._stamps.clear()
         self._counts.clear()
+        self._kept = None
 
     def _regular(self) -> tuple[list[int], int]:
         """The increasing intervals that are no gap, sorted and distinct, and how many there
         are with their multiplicities; ([], 0) without two increasing stamps."""
+        if self._kept is None:
+            self._kept = self._worked_out()
+        return self._kept
+
+    def _worked_out(self) -> tuple[list[int], int]:
         counts = self._counts
         total = sum(counts.values())
         if not total:
