@@ -157,17 +157,27 @@ def pair_toml(
     gcs_output: str = "",
     duration_s: float = 600.0,
     params: dict[str, float] | None = None,
+    control_rate_hz: float = 200.0,
+    outer_gain_per_sample_max: float | None = None,
 ) -> str:
     """The paper's pair 1-0 (leader and follower 1 of Case 2) on chosen ports, no obstacle;
-    ``params``: autopilot parameters over the fleet's file."""
+    ``params``: autopilot parameters over the fleet's file; the controller at
+    ``control_rate_hz`` (the paper's 200 Hz), its outer gains capped per sample at
+    ``outer_gain_per_sample_max`` if given (``[controller]``)."""
     extra = ["[sim.autopilot.params]", *(f"{k} = {v}" for k, v in params.items())] if params else []
+    cap = (
+        []
+        if outer_gain_per_sample_max is None
+        else [f"outer_gain_per_sample_max = {outer_gain_per_sample_max}"]
+    )
     return "\n".join(
         [
             "[scenario]",
             'name = "pair"',
             f"duration_s = {duration_s}",
             "[controller]",
-            "control_rate_hz = 200.0",
+            f"control_rate_hz = {control_rate_hz}",
+            *cap,
             "[mavlink]",
             f"port_base = {port_base}",
             f'gcs_output = "{gcs_output}"',

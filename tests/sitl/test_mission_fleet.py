@@ -54,7 +54,19 @@ def test_a_route_loaded_during_a_run_is_sailed_and_the_formation_kept(tmp_path: 
     mavproxy = mavproxy_tool()
     base = free_port_block(3)
     config = tmp_path / "pair.toml"
-    config.write_text(pair_toml(base, base + 2, params={"WP_SPEED": 0.4}))
+    # sampled as the realistic scenario is (50 Hz, its outer-gain cap), the tuning that holds
+    # through Rover's 50 Hz reads of its setpoints. The paper's 200 Hz tuning, of which Rover
+    # acts on one setpoint in four, kept the pair 1.79-2.48 m apart through this route in three
+    # runs of four on 2026-12-18 and came to 1.44 m (R 1.5 m) in the fourth, as the route's
+    # start, which the wall clock decides, fell; this tuning kept 2.50-3.21 m in four
+    pair = pair_toml(
+        base,
+        base + 2,
+        params={"WP_SPEED": 0.4},
+        control_rate_hz=50.0,
+        outer_gain_per_sample_max=1.25,
+    )
+    config.write_text(pair)
     (tmp_path / "route.txt").write_text(qgc_wpl(ROUTE))
     run = tmp_path / "run"
     fleet = subprocess.Popen(

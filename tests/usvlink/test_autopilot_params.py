@@ -6,7 +6,7 @@ import pytest
 
 from sitl.autopilot.params import SPECS
 from sitl.scenario import FLEET_PARAMETERS
-from usvlink.companion.autopilot_params import AUDITED, parameter_findings
+from usvlink.companion.autopilot_params import AUDITED, channel_ranges, parameter_findings
 from usvlink.mavlink.ardupilot import input_expo, sysid_is_gcs
 
 COMPANION = 255
@@ -105,3 +105,14 @@ def test_the_steering_expo_is_ardupilots_input_expo() -> None:
         assert (input_expo(0.3, e) < 0.3) == (e > 0)
     assert input_expo(0.3, 0.0) == 0.3 and input_expo(0.3, 0.95) == 0.3
     assert input_expo(1.7, 0.35) == pytest.approx(1.0)  # constrained first
+
+
+def test_the_channel_ranges_are_known_once_all_four_are_read() -> None:
+    """Where a setpoint lands on RC3 and RC1 (``axis_to_pwm``) needs both channels' ranges:
+    none until the last of the four is read, then as integers in RC3's, RC1's order."""
+    read: dict[str, float] = {"RC3_MIN": 1100.0, "RC3_MAX": 1900.0, "RC1_MIN": 1000.0}
+    assert channel_ranges(read) is None
+    read["RC1_MAX"] = 2000.0
+    ranges = channel_ranges(read)
+    assert ranges == (1100, 1900, 1000, 2000)
+    assert ranges is not None and all(isinstance(x, int) for x in ranges)

@@ -51,6 +51,15 @@ CHANNEL_RANGES = ("RC3_MIN", "RC3_MAX", "RC1_MIN", "RC1_MAX")
 OVERRIDE_TIME_MAX_S = 1.0
 
 
+def channel_ranges(values: Mapping[str, float]) -> tuple[int, int, int, int] | None:
+    """``CHANNEL_RANGES`` as the integers ``axis_to_pwm`` takes, once all four are read;
+    else None."""
+    if not all(name in values for name in CHANNEL_RANGES):
+        return None
+    low3, high3, low1, high1 = (int(values[name]) for name in CHANNEL_RANGES)
+    return low3, high3, low1, high1
+
+
 def parameter_findings(values: Mapping[str, float], companion_sysid: int) -> list[str]:
     """What the parameters read so far do to a follower's setpoints; [] when nothing. A
     parameter not (yet) read, or not a finite number, is not judged."""

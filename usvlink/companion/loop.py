@@ -50,7 +50,12 @@ from usvlink.bus.codec import (
 )
 from usvlink.bus.lockstep import LockstepClock
 from usvlink.companion.actuation import ActuationDelay
-from usvlink.companion.autopilot_params import AUDITED, CHANNEL_RANGES, parameter_findings
+from usvlink.companion.autopilot_params import (
+    AUDITED,
+    CHANNEL_RANGES,
+    channel_ranges,
+    parameter_findings,
+)
 from usvlink.companion.fleettime import FleetTime
 from usvlink.companion.inputs import NeighbourInputs
 from usvlink.companion.judge import Limits, Verdict, judge_own_pose
@@ -98,7 +103,6 @@ from usvlink.mavlink.codec import (
     MAV,
     UINT16_MAX,
     RoverMode,
-    axis_from_unit,
     from_deg_e7,
     latency_tag,
     quaternion_yaw,
@@ -228,6 +232,8 @@ class Companion(Closing):
         #: the autopilot's parameters a follower's setpoints depend on, as read, what they do
         #: to them (usvlink.companion.autopilot_params), and how often each was asked for
         self.autopilot_params: dict[str, float] = {}
+        #: the throttle's and steering's PWM ranges in them, once read (``channel_ranges``)
+        self._channel_ranges: tuple[int, int, int, int] | None = None
         self.param_findings: list[str] = []
         self._param_asks: Counter[str] = Counter()
         self._next_rate_judged_s = 0.0
@@ -413,28 +419,20 @@ class Companion(Closing):
     def _feed_neutral(self, t: float) -> None:
         """No thrust and no yaw moment: keeps the autopilot's RC input fresh while the
         formation's setpoints are not sent (the leader's always; a follower's until engaged)."""
-        self.link.manual_control(0.0, 0.0)
-        self._sent(t, 0.0, 0.0)
+        self._sent(t, self.link.manual_control(0.0, 0.0))
         self.neutral_setpoints += 1
 
-    def _sent(self, t: float, throttle: float, steering: float) -> None:
-        """A setpoint for the sample at ``t`` went: the feed runs on, and where it lands on
-        the channels is kept to compare with their reports (once their ranges are read)."""
+    def _sent(self, t: float, axes: tuple[int, int]) -> None:
+        """A setpoint for the sample at ``t`` went, its (throttle, steering) ``axes`` as sent:
+        the feed runs on, and where it lands on the channels is kept to compare with their
+        reports (once their ranges are read)."""
         self.feed.sent(t)
-        pair = self._channel_pair(throttle, steering)
-        if pair is not None:
-            self.readback.sent(t, pair)
-
-    def _channel_pair(self, throttle: float, steering: float) -> tuple[int, int] | None:
-        """The (throttle RC3, steering RC1) PWMs a setpoint lands on; None before the
-        channels' ranges are read."""
-        v = self.autopilot_params
-        if not all(name in v for name in CHANNEL_RANGES):
-            return None
-        return (
-            axis_to_pwm(axis_from_unit(throttle), int(v["RC3_MIN"]), int(v["RC3_MAX"])),
-            axis_to_pwm(axis_from_unit(steering), int(v["RC1_MIN"]), int(v["RC1_MAX"])),
-        )
+        ranges = self._channel_ranges
+        if ranges is not None:
+            low3, high3, low1, high1 = ranges
+            self.readback.sent(
+                t, (axis_to_pwm(axes[0], low3, high3), axis_to_pwm(axes[1], low1, high1))
+            )
 
     def _on_rc_channels(self, msg: Any) -> None:
         """RC_CHANNELS from the autopilot: what its throttle and steering channels read,
@@ -550,6 +548,7 @@ class Companion(Closing):
         if self.autopilot_params.get(name) == value:
             return
         self.autopilot_params[name] = value
+        self._channel_ranges = channel_ranges(self.autopilot_params)
         found = parameter_findings(self.autopilot_params, self.scenario.mavlink.companion_sysid)
         for finding in found:
             if finding not in self.param_findings:
@@ -606,6 +605,7 @@ class Companion(Closing):
         self._acting.clear()
         # the parameters read again: the autopilot may have been set up anew before it booted
         self.autopilot_params.clear()
+        self._channel_ranges = None
         self._param_asks.clear()
         self._hold_said_s = 1.0 / self.scenario.controller.control_rate_hz
         self._next_rate_judged_s = 0.0
@@ -759,8 +759,7 @@ class Companion(Closing):
                 len(report.detections) if report is not None and decision.use_obstacles else -1,
                 ahead,
             )
-        self.link.manual_control(command[0], command[1], latency_tag(t))
-        self._sent(t, command[0], command[1])
+        self._sent(t, self.link.manual_control(command[0], command[1], latency_tag(t)))
         if predicting:
             # this sample's own time from the estimate to the send, for the next estimate
             spent = time.monotonic() - begun

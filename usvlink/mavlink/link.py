@@ -157,22 +157,14 @@ class AutopilotLink(Closing):
         self._pending_arm = arm
         self.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
 
-    def manual_control(self, throttle: float, steering: float, tag: int = NO_SAMPLE_TAG) -> None:
+    def manual_control(
+        self, throttle: float, steering: float, tag: int = NO_SAMPLE_TAG
+    ) -> tuple[int, int]:
         """Throttle and steering in [-1, 1] (z and y axes); ``tag`` goes in aux1 (ignored by
-        autopilots; ``latency_tag``, or ``NO_SAMPLE_TAG``)."""
-        self.conn.mav.manual_control_send(
-            self.target,
-            0,
-            axis_from_unit(steering),
-            axis_from_unit(throttle),
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-            tag,
-        )
+        autopilots; ``latency_tag``, or ``NO_SAMPLE_TAG``). The (z, y) axes sent."""
+        z, y = axis_from_unit(throttle), axis_from_unit(steering)
+        self.conn.mav.manual_control_send(self.target, 0, y, z, 0, 0, 0, 0, 0, 0, tag)
+        return z, y
 
     def close(self) -> None:
         self.conn.close()
