@@ -108,7 +108,7 @@ def run(checkout: Path, name: str, duration_s: float, tmp: Path) -> Result:
     config = tmp / f"{name}.toml"
     text = (checkout / "configs" / f"{name}.toml").read_text()
     config.write_text(with_ports(text, free_port_block(7)))
-    out = tmp / f"{name}-out"
+    out = Path(tempfile.mkdtemp(prefix=f"{name}-", dir=tmp))  # a run's own: none read stale
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl", "fleet", str(config), "--headless", "--lockstep",
          "--duration", str(duration_s), "--out", str(out)],

@@ -492,6 +492,7 @@ class AutopilotEndpoint(Closing):
         on the vessel's own port's; ``snap``: the snapshot of this instant, if one was taken.
         The snapshot used, if one was needed. Unsigned ODOMETRY, most of what goes out, needs
         none: it is framed from the truth alone (a snapshot reads the autopilot's status)."""
+        usec = micros(t_s) + self.booted_us  # the autopilot's clock
         for link in self.links:
             if link.gcs != gcs:
                 continue
@@ -499,7 +500,6 @@ class AutopilotEndpoint(Closing):
             if not names:
                 continue
             for name in names:
-                usec = micros(t_s) + self.booted_us  # the autopilot's clock
                 if name == "ODOMETRY" and not link.mav.signing.sign_outgoing:
                     row = truth[self.index]
                     data = odometry_frame_at(

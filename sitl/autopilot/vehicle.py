@@ -900,9 +900,13 @@ class Autopilot:
 
     def _last_check_s(self, t_s: float) -> float:
         """The last ``gcs_failsafe_check`` at or before ``t_s`` (reading as Rover reads)."""
-        period = self._check_period_s
+        return self._last_task_s(t_s, self._check_period_s)
+
+    def _last_task_s(self, t_s: float, period_s: float) -> float:
+        """The last run at or before ``t_s`` of a scheduler task every ``period_s`` from
+        boot (a read of the RC input, a GCS check)."""
         anchor = self._loop.anchor_s
-        return anchor + read_radio_index(t_s, period, anchor) * period
+        return anchor + read_radio_index(t_s, period_s, anchor) * period_s
 
     def _check_at_or_after_s(self, t_s: float) -> float:
         """The first ``gcs_failsafe_check`` at or after ``t_s`` (reading as Rover reads)."""
@@ -976,8 +980,7 @@ class Autopilot:
         if period <= 0.0:
             return t_s
         p = self.params
-        anchor = self._loop.anchor_s
-        last_read = anchor + read_radio_index(t_s, period, anchor) * period
+        last_read = self._last_task_s(t_s, period)
         if p["FS_GCS_ENABLE"] == 0:
             return last_read
         last_check = self._last_check_s(t_s)

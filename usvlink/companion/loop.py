@@ -232,8 +232,6 @@ class Companion(Closing):
         #: the autopilot's parameters a follower's setpoints depend on, as read, what they do
         #: to them (usvlink.companion.autopilot_params), and how often each was asked for
         self.autopilot_params: dict[str, float] = {}
-        #: the throttle's and steering's PWM ranges in them, once read (``channel_ranges``)
-        self._channel_ranges: tuple[int, int, int, int] | None = None
         self.param_findings: list[str] = []
         self._param_asks: Counter[str] = Counter()
         self._next_rate_judged_s = 0.0
@@ -427,7 +425,7 @@ class Companion(Closing):
         the feed runs on, and where it lands on the channels is kept to compare with their
         reports (once their ranges are read)."""
         self.feed.sent(t)
-        ranges = self._channel_ranges
+        ranges = channel_ranges(self.autopilot_params)
         if ranges is not None:
             low3, high3, low1, high1 = ranges
             self.readback.sent(
@@ -548,7 +546,6 @@ class Companion(Closing):
         if self.autopilot_params.get(name) == value:
             return
         self.autopilot_params[name] = value
-        self._channel_ranges = channel_ranges(self.autopilot_params)
         found = parameter_findings(self.autopilot_params, self.scenario.mavlink.companion_sysid)
         for finding in found:
             if finding not in self.param_findings:
@@ -605,7 +602,6 @@ class Companion(Closing):
         self._acting.clear()
         # the parameters read again: the autopilot may have been set up anew before it booted
         self.autopilot_params.clear()
-        self._channel_ranges = None
         self._param_asks.clear()
         self._hold_said_s = 1.0 / self.scenario.controller.control_rate_hz
         self._next_rate_judged_s = 0.0
