@@ -2,6 +2,7 @@
 
     python bench/sim_cost.py --against fe9af10               # 16 vessels, 5 s, 5 rounds
     python bench/sim_cost.py --against HEAD --vessels 32 --rounds 7
+    python bench/sim_cost.py --against e5c6d5e --workload radio --vessels 32
 
 A line fleet (sitl.synthetic) with 1 kHz physics and ODOMETRY at 200 Hz on every vessel's port,
 each autopilot armed in MANUAL and handed a MANUAL_CONTROL setpoint every 5 ms (as a 200 Hz
@@ -18,6 +19,12 @@ process of its own, and each round's figure is the process CPU time over the sim
 best round of each is compared (least disturbed by the machine's other work). The workload
 uses ``FleetSim`` internals (``_advance_to``, ``Autopilot._arm``, ``_set_mode``), present from
 2026-12-16 on; an older revision may not run it.
+
+``--workload radio`` measures the simulated radio alone (``sitl.radio.Radio``, which the loop's
+bus calls): every vessel of a line 4 m apart offers a state at 50 Hz, as a companion publishes
+one per sample, and the arrivals are taken each step; lossless, without delay, the range 30 m
+(each vessel in reach of the 14 nearest). That is O(n^2) in the fleet's size: at 32 vessels
+the loop workload above does not see it (no companion publishes there).
 """
 
 from __future__ import annotations
@@ -71,11 +78,36 @@ with FleetSim(load_world(scenario), None, bus=False) as sim:
 print((time.process_time() - cpu0) / seconds, moving)
 """
 
+#: the radio alone (``--workload radio``); the same output: CPU per simulated s, and a check
+RADIO_WORKLOAD = r"""
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from sitl.comms import LinkModel
+from sitl.radio import Radio
 
-def one_round(checkout: Path, vessels: int, seconds: float) -> float:
+vessels, seconds = int(sys.argv[2]), float(sys.argv[3])
+radio = Radio(30.0, LinkModel())
+positions = np.column_stack([np.arange(vessels) * -4.0, np.zeros(vessels)])
+t, steps, heard = 0.0, round(seconds * 50), 0
+for warm in (True, False):
+    cpu0 = time.process_time()
+    for k in range(steps // 5 if warm else steps):
+        t += 0.02
+        for v in range(vessels):
+            radio.offer(v, f"usv/{v}/state", b"s" * 64, t, positions)
+        heard = len(radio.due(t))
+print((time.process_time() - cpu0) / seconds, heard)
+"""
+#: workload -> (its script, the least its check may print: hulls under way, states heard)
+WORKLOADS = {"loop": (WORKLOAD, 0.1), "radio": (RADIO_WORKLOAD, 1.0)}
+
+
+def one_round(checkout: Path, vessels: int, seconds: float, workload: str = "loop") -> float:
     """CPU seconds per simulated second of one run of the workload on ``checkout``."""
+    script, least = WORKLOADS[workload]
     out = subprocess.run(
-        [sys.executable, "-c", WORKLOAD, str(checkout), str(vessels), str(seconds)],
+        [sys.executable, "-c", script, str(checkout), str(vessels), str(seconds)],
         cwd=checkout,
         capture_output=True,
         text=True,
@@ -84,9 +116,9 @@ def one_round(checkout: Path, vessels: int, seconds: float) -> float:
     )
     if out.returncode != 0:
         raise RuntimeError(f"the workload failed on {checkout}:\n{out.stderr[-3000:]}")
-    cpu, moving = (float(x) for x in out.stdout.split())
-    if moving <= 0.1:  # the setpoints must have driven every hull
-        raise RuntimeError(f"on {checkout} a vessel did not get under way (u = {moving} m/s)")
+    cpu, check = (float(x) for x in out.stdout.split())
+    if check <= least:  # every hull under way (loop); states heard (radio)
+        raise RuntimeError(f"on {checkout} the {workload} workload's check failed ({check})")
     return cpu
 
 
@@ -96,16 +128,18 @@ def main() -> int:
     parser.add_argument("--vessels", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated, per round")
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--workload", choices=sorted(WORKLOADS), default="loop")
     args = parser.parse_args()
     print(
         f"machine {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()};"
-        f" {args.vessels} vessels, {args.seconds:g} simulated s a round, {args.rounds} rounds"
+        f" {args.workload} workload, {args.vessels} vessels, {args.seconds:g} simulated s a round,"
+        f" {args.rounds} rounds"
     )
     with checked_out(ROOT, args.against) as base:
         runs: dict[str, list[float]] = {"this checkout": [], args.against: []}
         for _ in range(args.rounds):
-            runs[args.against].append(one_round(base, args.vessels, args.seconds))
-            runs["this checkout"].append(one_round(ROOT, args.vessels, args.seconds))
+            for name, tree in ((args.against, base), ("this checkout", ROOT)):
+                runs[name].append(one_round(tree, args.vessels, args.seconds, args.workload))
     print("CPU s per simulated s, each round, and the best:")
     for name, cpu in runs.items():
         print(f"  {name:>14}: " + " ".join(f"{c:.3f}" for c in cpu) + f"   best {min(cpu):.3f}")

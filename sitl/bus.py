@@ -182,6 +182,8 @@ class SimBus:
         #: the oldest instead of holding Zenoh's thread
         self._states: Any = None
         self._pubs: dict[str, zenoh.Publisher] = {}
+        #: (receiver index, sender's key) -> the publisher the radio relays it on
+        self._relays: dict[tuple[int, str], zenoh.Publisher] = {}
         self._nudger: Nudger | None = None
         if lockstep:
             self._states = self.session.declare_subscriber(
@@ -372,12 +374,14 @@ class SimBus:
             if vid is None or vid not in self.index:
                 continue
             self.radio.offer(self.index[vid], key, payload, t_s, positions)
+        relays = self._relays
         for d in self.radio.due(t_s):
-            rx = self.ids[d.receiver]
-            # the radio relays states only (its one subscription), under their own encoding
-            self._publisher(keys.heard(keys.radio_prefix(rx), d.key), _STATE_ENCODING).put(
-                d.payload
-            )
+            relay = relays.get((d.receiver, d.key))
+            if relay is None:
+                # the radio relays states only (its one subscription), under their own encoding
+                heard = keys.heard(keys.radio_prefix(self.ids[d.receiver]), d.key)
+                relay = relays[d.receiver, d.key] = self._publisher(heard, _STATE_ENCODING)
+            relay.put(d.payload)
         if self._sensor_scans.due(t_s):
             self._sensor_scans.advance()
             self._publish_detections(t_s, truth)

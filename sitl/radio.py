@@ -12,24 +12,29 @@ are counted as ``not_broadcast``.
 from __future__ import annotations
 
 import heapq
-import math
 from collections import Counter
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
 from sitl.comms import BroadcastClock, Channel, LinkModel
 
+#: What became of a broadcast on one link, in the order of ``Radio``'s count planes.
+OUTCOMES = ("delivered", "lost", "out_of_range")
+_DELIVERED, _LOST, _OUT_OF_RANGE = range(3)
 
-@dataclass(order=True)
-class Delivery:
+
+class Delivery(NamedTuple):
+    """One broadcast arriving at one receiver; ordered by arrival, then by the order sent (a
+    tuple: the queue compares them in C)."""
+
     at_s: float
     order: int
-    sender: int = field(compare=False)
-    receiver: int = field(compare=False)
-    key: str = field(compare=False)
-    payload: bytes = field(compare=False)
+    sender: int
+    receiver: int
+    key: str
+    payload: bytes
 
 
 class Radio:
@@ -45,10 +50,26 @@ class Radio:
         self.out_of_range = 0
         self.lost = 0
         self.not_broadcast = 0
-        #: (sender, receiver, outcome) -> count; outcome delivered, lost or out_of_range
-        self.links: Counter[tuple[int, int, str]] = Counter()
+        #: (outcome, sender, receiver) -> count, outcomes as in OUTCOMES; grown to the fleet
+        self._counts = np.zeros((len(OUTCOMES), 0, 0), dtype=np.int64)
         #: sender -> messages offered
         self.offered_by: Counter[int] = Counter()
+
+    @property
+    def links(self) -> Counter[tuple[int, int, str]]:
+        """(sender, receiver, outcome) -> count, for every count above zero; outcome
+        delivered, lost or out_of_range."""
+        counts = self._counts
+        return Counter(
+            {(s, r, OUTCOMES[o]): int(counts[o, s, r]) for o, s, r in np.argwhere(counts).tolist()}
+        )
+
+    def _grow(self, n: int) -> None:
+        old = self._counts.shape[1]
+        if n > old:
+            grown = np.zeros((len(OUTCOMES), n, n), dtype=np.int64)
+            grown[:, :old, :old] = self._counts
+            self._counts = grown
 
     def _channel(self, sender: int, receiver: int) -> Channel:
         ch = self._channels.get((sender, receiver))
@@ -73,18 +94,22 @@ class Radio:
         if not clock.due(t_s):
             self.not_broadcast += 1
             return
-        sx, sy = positions[sender]
-        for rx in range(positions.shape[0]):
-            if rx == sender:
-                continue
-            if math.hypot(positions[rx, 0] - sx, positions[rx, 1] - sy) >= self.range_m:
-                self.out_of_range += 1
-                self.links[sender, rx, "out_of_range"] += 1
-                continue
+        self._grow(positions.shape[0])
+        # every receiver's distance at once: each broadcast is judged on n - 1 links
+        north, east = positions[:, 0], positions[:, 1]
+        beyond = np.hypot(north - north[sender], east - east[sender]) >= self.range_m
+        beyond[sender] = False
+        far = int(np.count_nonzero(beyond))
+        if far:
+            self.out_of_range += far
+            self._counts[_OUT_OF_RANGE, sender] += beyond
+        beyond[sender] = True  # not its own receiver
+        counts = self._counts
+        for rx in np.flatnonzero(~beyond).tolist():
             at = self._channel(sender, rx).transmit(t_s)
             if at is None:
                 self.lost += 1
-                self.links[sender, rx, "lost"] += 1
+                counts[_LOST, sender, rx] += 1
                 continue
             self._order += 1
             heapq.heappush(self._queue, Delivery(at, self._order, sender, rx, key, payload))
@@ -94,6 +119,7 @@ class Radio:
         while self._queue and self._queue[0].at_s <= t_s + 1e-12:
             out.append(heapq.heappop(self._queue))
         self.delivered += len(out)
+        counts = self._counts
         for d in out:
-            self.links[d.sender, d.receiver, "delivered"] += 1
+            counts[_DELIVERED, d.sender, d.receiver] += 1
         return out

@@ -24,7 +24,11 @@ AGE_SLACK_MS = 1e-6
 
 
 class AgeHistogram:
-    """Ages in 1 ms bins over a whole run (p50 and p99 to the bin, the maximum exact)."""
+    """Ages in 1 ms bins over a whole run (p50 and p99 to the bin, the maximum exact).
+
+    The quantiles add up the bins only as far as the highest one filled (``top``): a companion
+    asks for them with every diagnostics message, of ages that fill the first few hundred of
+    the ten thousand bins."""
 
     BINS = 10_000  # 10 s; older ones share the last bin
 
@@ -32,6 +36,7 @@ class AgeHistogram:
         self.counts = np.zeros(self.BINS, dtype=np.int64)
         self.n = 0
         self.max_s = -math.inf
+        self.top = -1  # the highest bin filled
 
     def add(self, age_s: float) -> None:
         # ages are differences of whole-microsecond stamps in floating point: 5 ms comes out
@@ -40,11 +45,17 @@ class AgeHistogram:
         self.counts[k] += 1
         self.n += 1
         self.max_s = max(self.max_s, age_s)
+        if k > self.top:
+            self.top = k
+
+    def _quantiles_ms(self, *qs: float) -> list[float]:
+        """The bin (ms) in which each q-quantile lies."""
+        cumulative = np.cumsum(self.counts[: self.top + 1])
+        return [float(k) for k in np.searchsorted(cumulative, [q * self.n for q in qs])]
 
     def quantile_ms(self, q: float) -> float:
         """The bin (ms) in which the q-quantile lies."""
-        cumulative = np.cumsum(self.counts)
-        return float(np.searchsorted(cumulative, q * self.n))
+        return self._quantiles_ms(q)[0]
 
     def count_by_ms(self) -> dict[str, int]:
         """The count in each non-empty 1 ms bin, by the bin's lower edge in ms."""
@@ -53,9 +64,5 @@ class AgeHistogram:
     def summary_ms(self) -> dict[str, float] | None:
         if not self.n:
             return None
-        return {
-            "p50": self.quantile_ms(0.5),
-            "p99": self.quantile_ms(0.99),
-            "max": self.max_s * 1e3,
-            "samples": self.n,
-        }
+        p50, p99 = self._quantiles_ms(0.5, 0.99)
+        return {"p50": p50, "p99": p99, "max": self.max_s * 1e3, "samples": self.n}

@@ -110,6 +110,29 @@ def test_the_age_of_the_leader_state_used_is_kept_over_the_whole_run() -> None:
     assert h.summary_ms()["max"] == pytest.approx(12_000.0)  # type: ignore[index]
 
 
+def test_the_quantiles_over_the_bins_filled_are_those_over_every_bin() -> None:
+    """The quantiles add up the bins only as far as the highest filled: the same bins as the
+    sum over all ten thousand, whatever the ages (the last bin and ages past it included)."""
+    import numpy as np
+
+    from usvlink.numeric import AgeHistogram
+
+    rng = np.random.default_rng(5)
+    for scale_s in (0.004, 0.2, 3.0, 40.0):
+        h = AgeHistogram()
+        for age in rng.exponential(scale_s, 3000):
+            h.add(float(age))
+            if rng.random() < 0.05:
+                whole = np.cumsum(h.counts)
+                for q in (0.5, 0.99, 1.0):
+                    assert h.quantile_ms(q) == float(np.searchsorted(whole, q * h.n))
+        s = h.summary_ms()
+        assert s is not None
+        whole = np.cumsum(h.counts)
+        assert s["p50"] == float(np.searchsorted(whole, 0.5 * h.n))
+        assert s["p99"] == float(np.searchsorted(whole, 0.99 * h.n))
+
+
 def test_an_age_from_microsecond_stamps_is_binned_on_its_millisecond() -> None:
     """32.535 s - 32.530 s is 4.99999999999545 ms in floating point: the 5 ms bin, as every
     other sample one period old (a floor put half of them in the 4 ms bin, and the summary's
