@@ -1,7 +1,8 @@
 """How many vessels the whole fleet keeps in real time at 50 Hz telemetry: the simulator plus
 one real ``usvlink control`` process per vessel, and the same fleet's speed in lockstep.
 
-    python bench/fleet_scale.py [--counts 4 8 12 16] [--seconds 20]
+    python bench/fleet_scale.py [--counts 4 8 12 16] [--seconds 20] [--rounds 1]
+    python bench/fleet_scale.py --counts 32 --rounds 3 --against e5c6d5e
 
 For each size, a chain fleet (sitl.synthetic.line_fleet_toml: a leader and followers 4 m
 apart, each following the vessel before it, the controller at 50 Hz) runs with ``sitl fleet
@@ -11,7 +12,15 @@ vessel sent (a companion that falls behind takes only the newest of a backlog: i
 diagnostics count the ones it skipped).
 Then the same fleet runs with ``--lockstep`` and its simulated/wall ratio is printed.
 
+With ``--rounds R`` each size runs R times in turn (a row each): near the machine's limit one
+round holds and the next does not, so a size counts as held only when every round held it.
 The largest size in real time is printed last. Run it alone on the machine.
+
+The verdict is the machine's as much as the code's: on the development machine the same code's
+lockstep speed at 32 vessels moved by a fifth within an hour. ``--against REV`` runs that
+revision's code and fleet (checked out in a temporary git worktree, ``bench/_revision.py``)
+beside this checkout's, alternating round by round, so the two meet the same machine; its rows
+are labelled with the revision, and the largest size is printed for each.
 """
 
 from __future__ import annotations
@@ -29,26 +38,38 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sitl.synthetic import free_port_block, line_fleet_toml  # noqa: E402
+from _revision import checked_out  # noqa: E402
+
+from sitl.synthetic import free_port_block  # noqa: E402
 
 RATE_HZ = 50.0
 MAX_SKIPPED = 0.02
+THIS = "this"
+
+#: the chain fleet's scenario, written by the code under test's own sitl.synthetic
+SCENARIO = (
+    "import sys; from sitl.synthetic import line_fleet_toml as f; n, base, s = sys.argv[1:]; "
+    "print(f(int(n), int(base), zenoh_port=int(base) + int(n) + 1, control_rate_hz=50.0, "
+    "spacing_m=4.0, chain=True, duration_s=float(s)))"
+)
 
 
-def fleet(n: int, seconds: float, out: Path, lockstep: bool) -> dict[str, Any]:
+def fleet(n: int, seconds: float, out: Path, lockstep: bool, tree: Path = ROOT) -> dict[str, Any]:
+    """One run of an n-vessel chain fleet on the code of ``tree``; its summary."""
     base = free_port_block(n + 2)
+    env = {**os.environ, "PYTHONPATH": str(tree)}
     config = out.with_suffix(".toml")
     config.write_text(
-        line_fleet_toml(
-            n, base, zenoh_port=base + n + 1, control_rate_hz=RATE_HZ, spacing_m=4.0, chain=True,
-            duration_s=seconds,
-        )
+        subprocess.run(
+            [sys.executable, "-c", SCENARIO, str(n), str(base), str(seconds)],
+            cwd=tree, env=env, capture_output=True, text=True, check=True, timeout=120,
+        ).stdout
     )  # fmt: skip
     args = [sys.executable, "-m", "sitl", "fleet", str(config), "--headless",
             "--duration", str(seconds), "--out", str(out)]  # fmt: skip
     if lockstep:
         args.append("--lockstep")
-    proc = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(args, cwd=tree, env=env, capture_output=True, text=True, timeout=600)
     if proc.returncode != 0:
         raise SystemExit(f"{n} vessels: sitl fleet failed:\n{proc.stderr[-2000:]}")
     s: dict[str, Any] = json.loads((out / "summary.json").read_text())
@@ -61,29 +82,53 @@ def skipped_fraction(s: dict[str, Any], vid: str) -> float:
     return float(s["controllers"][vid]["samples_skipped"]) / sent
 
 
+def measure(trees: dict[str, Path], counts: list[int], seconds: float, rounds: int) -> None:
+    """Each size ``rounds`` times on each tree, alternating; a row a run."""
+    print(
+        f"{'code':>8} {'vessels':>7} {'round':>5} {'lag events':>10} {'skipped':>8}"
+        f" {'real time':>9} {'lockstep':>9}"
+    )
+    largest = dict.fromkeys(trees, 0)
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in counts:
+            held = dict.fromkeys(trees, 0)
+            for r in range(1, rounds + 1):
+                for name, tree in trees.items():
+                    out = Path(tmp) / f"{name}-{n}-{r}"
+                    paced = fleet(n, seconds, out.with_name(out.name + "-paced"), False, tree)
+                    lags = int(paced["wall_clock"]["lag_events"])
+                    worst = max(skipped_fraction(paced, str(k)) for k in range(n))
+                    ok = lags == 0 and worst <= MAX_SKIPPED
+                    held[name] += ok
+                    locked = fleet(n, seconds, out.with_name(out.name + "-lock"), True, tree)
+                    ratio = float(locked["wall_clock"]["sim_per_wall"])
+                    print(
+                        f"{name:>8} {n:>7} {r:>5} {lags:>10} {100 * worst:>7.1f}%"
+                        f" {'yes' if ok else 'NO':>9} {ratio:>8.2f}x",
+                        flush=True,
+                    )
+            for name in trees:
+                if rounds > 1:
+                    print(f"{name:>8} {n:>7} held real time in {held[name]} of {rounds} rounds")
+                if held[name] == rounds:
+                    largest[name] = max(largest[name], n)
+    for name, size in largest.items():
+        print(f"{name}: largest fleet in real time at {RATE_HZ:g} Hz: {size} vessels")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--counts", type=int, nargs="+", default=[4, 8, 12, 16])
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--rounds", type=int, default=1, help="runs of each size, one after another")
+    ap.add_argument("--against", help="a git revision run beside this checkout, round by round")
     args = ap.parse_args()
     print(f"machine: {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"{'vessels':>7} {'lag events':>10} {'skipped':>8} {'real time':>9} {'lockstep':>9}")
-    largest = 0
-    with tempfile.TemporaryDirectory() as tmp:
-        for n in args.counts:
-            paced = fleet(n, args.seconds, Path(tmp) / f"paced{n}", lockstep=False)
-            lags = int(paced["wall_clock"]["lag_events"])
-            worst = max(skipped_fraction(paced, str(k)) for k in range(n))
-            ok = lags == 0 and worst <= MAX_SKIPPED
-            locked = fleet(n, args.seconds, Path(tmp) / f"lock{n}", lockstep=True)
-            ratio = float(locked["wall_clock"]["sim_per_wall"])
-            print(
-                f"{n:>7} {lags:>10} {100 * worst:>7.1f}% {'yes' if ok else 'NO':>9} {ratio:>8.2f}x",
-                flush=True,
-            )
-            if ok:
-                largest = max(largest, n)
-    print(f"largest fleet in real time at {RATE_HZ:g} Hz: {largest} vessels")
+    if args.against is None:
+        measure({THIS: ROOT}, args.counts, args.seconds, args.rounds)
+        return 0
+    with checked_out(ROOT, args.against) as base:
+        measure({args.against: base, THIS: ROOT}, args.counts, args.seconds, args.rounds)
     return 0
 
 

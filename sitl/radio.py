@@ -98,14 +98,15 @@ class Radio:
         # every receiver's distance at once: each broadcast is judged on n - 1 links
         north, east = positions[:, 0], positions[:, 1]
         beyond = np.hypot(north - north[sender], east - east[sender]) >= self.range_m
-        beyond[sender] = False
+        beyond[sender] = False  # no link to itself
+        heard = ~beyond
+        heard[sender] = False
         far = int(np.count_nonzero(beyond))
         if far:
             self.out_of_range += far
             self._counts[_OUT_OF_RANGE, sender] += beyond
-        beyond[sender] = True  # not its own receiver
         counts = self._counts
-        for rx in np.flatnonzero(~beyond).tolist():
+        for rx in np.flatnonzero(heard).tolist():
             at = self._channel(sender, rx).transmit(t_s)
             if at is None:
                 self.lost += 1
