@@ -22,9 +22,10 @@ uses ``FleetSim`` internals (``_advance_to``, ``Autopilot._arm``, ``_set_mode``)
 
 ``--workload radio`` measures the simulated radio alone (``sitl.radio.Radio``, which the loop's
 bus calls): every vessel of a line 4 m apart offers a state at 50 Hz, as a companion publishes
-one per sample, and the arrivals are taken each step; lossless, without delay, the range 30 m
-(each vessel in reach of the 14 nearest). That is O(n^2) in the fleet's size: at 32 vessels
-the loop workload above does not see it (no companion publishes there).
+one per sample, and the arrivals are taken each step; lossless, without delay, the range 10 m
+(each vessel in reach of the 4 nearest), as in ``bench/fleet_scale.py``'s chain fleets. Every
+broadcast is judged on every link, so it is O(n^2) in the fleet's size; the loop workload
+above does not see it (no companion publishes there).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ from sitl.comms import LinkModel
 from sitl.radio import Radio
 
 vessels, seconds = int(sys.argv[2]), float(sys.argv[3])
-radio = Radio(30.0, LinkModel())
+radio = Radio(10.0, LinkModel())
 positions = np.column_stack([np.arange(vessels) * -4.0, np.zeros(vessels)])
 t, steps, heard = 0.0, round(seconds * 50), 0
 for warm in (True, False):
