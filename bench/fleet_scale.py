@@ -95,12 +95,12 @@ def measure(trees: dict[str, Path], counts: list[int], seconds: float, rounds: i
             for r in range(1, rounds + 1):
                 for name, tree in trees.items():
                     out = Path(tmp) / f"{name}-{n}-{r}"
-                    paced = fleet(n, seconds, out.with_name(out.name + "-paced"), False, tree)
+                    paced = fleet(n, seconds, Path(f"{out}-paced"), False, tree)
                     lags = int(paced["wall_clock"]["lag_events"])
                     worst = max(skipped_fraction(paced, str(k)) for k in range(n))
                     ok = lags == 0 and worst <= MAX_SKIPPED
                     held[name] += ok
-                    locked = fleet(n, seconds, out.with_name(out.name + "-lock"), True, tree)
+                    locked = fleet(n, seconds, Path(f"{out}-lock"), True, tree)
                     ratio = float(locked["wall_clock"]["sim_per_wall"])
                     print(
                         f"{name:>8} {n:>7} {r:>5} {lags:>10} {100 * worst:>7.1f}%"

@@ -48,14 +48,10 @@ class AgeHistogram:
         if k > self.top:
             self.top = k
 
-    def _quantiles_ms(self, *qs: float) -> list[float]:
+    def quantiles_ms(self, *qs: float) -> list[float]:
         """The bin (ms) in which each q-quantile lies."""
         cumulative = np.cumsum(self.counts[: self.top + 1])
         return [float(k) for k in np.searchsorted(cumulative, [q * self.n for q in qs])]
-
-    def quantile_ms(self, q: float) -> float:
-        """The bin (ms) in which the q-quantile lies."""
-        return self._quantiles_ms(q)[0]
 
     def count_by_ms(self) -> dict[str, int]:
         """The count in each non-empty 1 ms bin, by the bin's lower edge in ms."""
@@ -64,5 +60,5 @@ class AgeHistogram:
     def summary_ms(self) -> dict[str, float] | None:
         if not self.n:
             return None
-        p50, p99 = self._quantiles_ms(0.5, 0.99)
+        p50, p99 = self.quantiles_ms(0.5, 0.99)
         return {"p50": p50, "p99": p99, "max": self.max_s * 1e3, "samples": self.n}

@@ -124,8 +124,8 @@ def test_the_quantiles_over_the_bins_filled_are_those_over_every_bin() -> None:
             h.add(float(age))
             if rng.random() < 0.05:
                 whole = np.cumsum(h.counts)
-                for q in (0.5, 0.99, 1.0):
-                    assert h.quantile_ms(q) == float(np.searchsorted(whole, q * h.n))
+                qs = (0.5, 0.99, 1.0)
+                assert h.quantiles_ms(*qs) == [float(np.searchsorted(whole, q * h.n)) for q in qs]
         s = h.summary_ms()
         assert s is not None
         whole = np.cumsum(h.counts)
