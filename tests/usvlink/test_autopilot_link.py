@@ -83,3 +83,46 @@ def test_setup_signing_sends_the_key_to_an_autopilot(
     assert msg.get_type() == "SETUP_SIGNING"
     assert (msg.target_system, bytes(msg.secret_key)) == (2, key)
     assert msg.initial_timestamp > 0
+
+
+def heartbeat(sysid: int = 1) -> bytes:
+    mav = MAV.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    msg = mav.heartbeat_encode(
+        MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        MAV.MAV_MODE_FLAG_SAFETY_ARMED | MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
+        MAV.MAV_STATE_ACTIVE,
+    )  # fmt: skip
+    return bytes(msg.pack(mav))
+
+
+def test_every_frame_of_a_datagram_is_read_and_junk_is_counted(
+    autopilot: tuple[socket.socket, int],
+) -> None:
+    """An autopilot may pack several frames into one datagram (ArduPilot's UDP ports buffer
+    what a loop tick sends); each one is parsed, in order. Junk is counted and dropped, and a
+    frame from another system id in the same datagram is ignored, all in one poll."""
+    sock, port = autopilot
+    with AutopilotLink(f"udpout:127.0.0.1:{port}", 1, 191, 1) as link:
+        link.heartbeat()
+        _, companion = sock.recvfrom(2048)
+        sock.sendto(
+            odometry(1.0) + heartbeat() + odometry(1.02, sysid=7) + odometry(1.04), companion
+        )
+        sock.sendto(b"\x00junk that is no MAVLink\xff", companion)
+        sock.sendto(odometry(1.06), companion)
+        got: list[tuple[str, float]] = []
+
+        def heard() -> bool:
+            for m in link.poll():
+                got.append((m.get_type(), getattr(m, "time_usec", 0) * 1e-6))
+            return len(got) >= 4
+
+        until(heard, 5.0, "four messages from the autopilot")
+        assert got == [
+            ("ODOMETRY", 1.0),
+            ("HEARTBEAT", 0.0),
+            ("ODOMETRY", 1.04),
+            ("ODOMETRY", 1.06),
+        ]
+        assert link.bad_frames >= 1
+        assert link.armed  # the heartbeat in the middle of the datagram was judged

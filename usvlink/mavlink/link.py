@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import socket
+from collections.abc import Iterator
 from typing import Any
 
 from pymavlink import mavutil
@@ -84,12 +85,31 @@ class AutopilotLink(Closing):
     def fileno(self) -> int:
         return int(self.conn.fd) if getattr(self.conn, "fd", None) is not None else -1
 
+    def _waiting(self) -> Iterator[Any]:
+        """Every message waiting now (non-blocking), as pymavlink parses it.
+
+        Over UDP each datagram waiting is read whole and parsed at once
+        (``MAVLink.parse_buffer``); other transports go through ``recv_msg``, a message a
+        call. The UDP path leaves out ``mavfile.post_message``, the connection's bookkeeping
+        for MAVProxy-like tools (its last message of each type, sequence losses, parameter
+        tables), which nothing here reads; and the calls that find nothing left after
+        every message. The messages, their order and the signature checks are the same."""
+        conn = self.conn
+        if not isinstance(conn, mavutil.mavudp):
+            while (msg := conn.recv_msg()) is not None:
+                yield msg
+            return
+        parse = conn.mav.parse_buffer
+        while datagram := conn.recv():  # b"" or "" when nothing is waiting
+            yield from parse(datagram) or ()
+
     def poll(self) -> list[Any]:
         """Every message waiting now (non-blocking); autopilot heartbeats update mode/armed."""
         out = []
+        messages = self._waiting()
         while True:
             try:
-                msg = self.conn.recv_msg()
+                msg = next(messages, None)
             except (OSError, ConnectionError):
                 break
             if msg is None:
