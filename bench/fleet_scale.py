@@ -11,6 +11,10 @@ behind the wall clock), and no companion skipped more than 2 % of the ODOMETRY s
 vessel sent (a companion that falls behind takes only the newest of a backlog: its final
 diagnostics count the ones it skipped).
 Then the same fleet runs with ``--lockstep`` and its simulated/wall ratio is printed.
+For the paced run it also prints where the CPU went, read from /proc every 0.2 s
+(``bench/_cpu.py``): the simulator's process, and a companion's on average (all its threads,
+Zenoh's included), in ms of CPU per wall second, from 5 s after the last companion came up
+to 1 s before the end.
 
 With ``--rounds R`` each size runs R times in turn (a row each): near the machine's limit one
 round holds and the next does not, so a size counts as held only when every round held it.
@@ -38,12 +42,17 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _cpu import Readings  # noqa: E402
 from _revision import checked_out  # noqa: E402
 
 from sitl.synthetic import free_port_block  # noqa: E402
 
 RATE_HZ = 50.0
 MAX_SKIPPED = 0.02
+#: the CPU columns' window: from this long after the last companion appeared (its start-up,
+#: imports and the kernel's load, done) to this long before the run's end
+SETTLE_S = 5.0
+SETTLE_END_S = 1.0
 THIS = "this"
 
 #: the chain fleet's scenario, written by the code under test's own sitl.synthetic
@@ -54,8 +63,12 @@ SCENARIO = (
 )
 
 
-def fleet(n: int, seconds: float, out: Path, lockstep: bool, tree: Path = ROOT) -> dict[str, Any]:
-    """One run of an n-vessel chain fleet on the code of ``tree``; its summary."""
+def fleet(
+    n: int, seconds: float, out: Path, lockstep: bool, tree: Path = ROOT
+) -> tuple[dict[str, Any], tuple[float, float]]:
+    """One run of an n-vessel chain fleet on the code of ``tree``: its summary, and the
+    simulator's CPU and a companion's on average, in ms per second, once all were up
+    (``_cpu.Readings.steady_ms_per_s``)."""
     base = free_port_block(n + 2)
     env = {**os.environ, "PYTHONPATH": str(tree)}
     config = out.with_suffix(".toml")
@@ -69,11 +82,15 @@ def fleet(n: int, seconds: float, out: Path, lockstep: bool, tree: Path = ROOT) 
             "--duration", str(seconds), "--out", str(out)]  # fmt: skip
     if lockstep:
         args.append("--lockstep")
-    proc = subprocess.run(args, cwd=tree, env=env, capture_output=True, text=True, timeout=600)
+    err = out.with_suffix(".stderr")
+    with err.open("w") as stderr:
+        proc = subprocess.Popen(args, cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=stderr)
+        with Readings(proc.pid) as readings:
+            proc.wait(timeout=600)
     if proc.returncode != 0:
-        raise SystemExit(f"{n} vessels: sitl fleet failed:\n{proc.stderr[-2000:]}")
+        raise SystemExit(f"{n} vessels: sitl fleet failed:\n{err.read_text()[-2000:]}")
     s: dict[str, Any] = json.loads((out / "summary.json").read_text())
-    return s
+    return s, readings.steady_ms_per_s(SETTLE_S, SETTLE_END_S)
 
 
 def skipped_fraction(s: dict[str, Any], vid: str) -> float:
@@ -86,7 +103,7 @@ def measure(trees: dict[str, Path], counts: list[int], seconds: float, rounds: i
     """Each size ``rounds`` times on each tree, alternating; a row a run."""
     print(
         f"{'code':>8} {'vessels':>7} {'round':>5} {'lag events':>10} {'skipped':>8}"
-        f" {'real time':>9} {'lockstep':>9}"
+        f" {'real time':>9} {'sim ms/s':>8} {'comp. ms/s':>10} {'lockstep':>9}"
     )
     largest = dict.fromkeys(trees, 0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -95,16 +112,19 @@ def measure(trees: dict[str, Path], counts: list[int], seconds: float, rounds: i
             for r in range(1, rounds + 1):
                 for name, tree in trees.items():
                     out = Path(tmp) / f"{name}-{n}-{r}"
-                    paced = fleet(n, seconds, Path(f"{out}-paced"), False, tree)
+                    paced, (sim_ms, companion_ms) = fleet(
+                        n, seconds, Path(f"{out}-paced"), False, tree
+                    )
                     lags = int(paced["wall_clock"]["lag_events"])
                     worst = max(skipped_fraction(paced, str(k)) for k in range(n))
                     ok = lags == 0 and worst <= MAX_SKIPPED
                     held[name] += ok
-                    locked = fleet(n, seconds, Path(f"{out}-lock"), True, tree)
+                    locked, _ = fleet(n, seconds, Path(f"{out}-lock"), True, tree)
                     ratio = float(locked["wall_clock"]["sim_per_wall"])
                     print(
                         f"{name:>8} {n:>7} {r:>5} {lags:>10} {100 * worst:>7.1f}%"
-                        f" {'yes' if ok else 'NO':>9} {ratio:>8.2f}x",
+                        f" {'yes' if ok else 'NO':>9} {sim_ms:>8.0f} {companion_ms:>10.1f}"
+                        f" {ratio:>8.2f}x",
                         flush=True,
                     )
             for name in trees:

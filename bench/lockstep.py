@@ -35,11 +35,11 @@ import platform
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import NamedTuple
 
+from _cpu import Readings
 from _revision import checked_out
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,8 +51,6 @@ from sitl.synthetic import free_port_block, with_ports  # noqa: E402
 #: simulated/wall each scenario must reach (issue #13); and the wall time's to the CPU bound
 TARGETS = {"paper_case2": 2.5, "realistic_case2": 10.0}
 BOUND_RATIO_MAX = 1.3
-#: how often the per-process CPU is read
-POLL_S = 0.2
 
 
 class Result(NamedTuple):
@@ -67,40 +65,6 @@ class Result(NamedTuple):
     @property
     def bound_s(self) -> float:
         return self.cpu_s / (os.cpu_count() or 1)
-
-
-class Readings:
-    """The process tree's CPU by process, read every ``POLL_S`` with the monotonic time."""
-
-    def __init__(self, pid: int) -> None:
-        self.pid = pid
-        self.rows: list[tuple[float, dict[int, float]]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            self.rows.append((time.monotonic(), tree_cpu_by_pid(self.pid)))
-            self._stop.wait(POLL_S)
-
-    def __enter__(self) -> Readings:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def split(self, start: dict[int, float], until: float) -> tuple[float, float]:
-        """The simulator's and the companions' CPU seconds from ``start`` to the last reading
-        of each process at or before ``until``."""
-        last: dict[int, float] = {}
-        for t, by_pid in self.rows:
-            if t <= until:
-                last.update(by_pid)
-        sim = last.get(self.pid, 0.0) - start.get(self.pid, 0.0)
-        companions = sum(c - start.get(p, 0.0) for p, c in last.items() if p != self.pid)
-        return sim, companions
 
 
 def run(checkout: Path, name: str, duration_s: float, tmp: Path) -> Result:
