@@ -67,10 +67,10 @@ SCENARIO = (
 
 def fleet(
     n: int, seconds: float, out: Path, lockstep: bool, tree: Path = ROOT
-) -> tuple[dict[str, Any], tuple[float, float] | None]:
+) -> tuple[dict[str, Any], tuple[float, float]]:
     """One run of an n-vessel chain fleet on the code of ``tree``: its summary, and paced the
     simulator's CPU and a companion's on average, in ms per second, once all were up
-    (``_cpu.Readings.steady_ms_per_s``; None in lockstep, which is not read)."""
+    (``_cpu.Readings.steady_ms_per_s``; NaN in lockstep, which is not read)."""
     base = free_port_block(n + 2)
     env = {**os.environ, "PYTHONPATH": str(tree)}
     config = out.with_suffix(".toml")
@@ -92,7 +92,9 @@ def fleet(
     if proc.returncode != 0:
         raise SystemExit(f"{n} vessels: sitl fleet failed:\n{err.read_text()[-2000:]}")
     s: dict[str, Any] = json.loads((out / "summary.json").read_text())
-    return s, None if readings is None else readings.steady_ms_per_s(SETTLE_S, SETTLE_END_S)
+    if readings is None:
+        return s, (math.nan, math.nan)
+    return s, readings.steady_ms_per_s(SETTLE_S, SETTLE_END_S)
 
 
 def skipped_fraction(s: dict[str, Any], vid: str) -> float:
@@ -114,8 +116,9 @@ def measure(trees: dict[str, Path], counts: list[int], seconds: float, rounds: i
             for r in range(1, rounds + 1):
                 for name, tree in trees.items():
                     out = Path(tmp) / f"{name}-{n}-{r}"
-                    paced, cpu = fleet(n, seconds, Path(f"{out}-paced"), False, tree)
-                    sim_ms, companion_ms = cpu or (math.nan, math.nan)
+                    paced, (sim_ms, companion_ms) = fleet(
+                        n, seconds, Path(f"{out}-paced"), False, tree
+                    )
                     lags = int(paced["wall_clock"]["lag_events"])
                     worst = max(skipped_fraction(paced, str(k)) for k in range(n))
                     ok = lags == 0 and worst <= MAX_SKIPPED
